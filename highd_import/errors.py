@@ -1,0 +1,42 @@
+"""The one error a user's bad input raises.
+
+Every check that rejects input raises :class:`InputError` naming the file, the row
+and/or column, and what was expected. The command line prints it as one line and
+exits with code 2; nothing half-written is left behind.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+
+
+class InputError(Exception):
+    """Bad input from the user: a file, argument or value that is not what was expected.
+
+    ``row`` is the 1-based line number in the file, counting the header as line 1,
+    so it matches what an editor shows.
+    """
+
+    def __init__(self, message: str, *, file: str | Path | None = None,
+                 row: int | None = None, column: str | None = None,
+                 expected: str | None = None):
+        self.file = str(file) if file is not None else None
+        self.row = row
+        self.column = column
+        self.expected = expected
+        self.detail = message
+        super().__init__(self.format())
+
+    def format(self) -> str:
+        where = []
+        if self.file:
+            where.append(self.file)
+        if self.row is not None:
+            where.append(f"line {self.row}")
+        if self.column:
+            where.append(f"column '{self.column}'")
+        text = ": ".join([", ".join(where), self.detail]) if where else self.detail
+        if self.expected:
+            text += f" (expected {self.expected})"
+        return text

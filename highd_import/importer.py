@@ -1,0 +1,176 @@
+"""Import highD recordings: validated tables, labels and SUMO artifacts per recording.
+
+``import_recordings(DATA, WORK)`` writes, for every selected recording XX, a folder
+``WORK/XX/`` with
+
+* ``XX.nod.xml``, ``XX.edg.xml``, ``XX.net.xml``: the rebuilt highway;
+* ``XX.rou.xml``, ``XX.sumocfg``: one vType and vehicle per track, replay settings;
+* ``events.csv``: the lane-change labels (``id,crossFrame,fromLane,toLane,cls``);
+* ``tracks.parquet``: the road-frame table (:mod:`highd_import.roadtable`);
+* ``road.json``, ``recording.json``: the road geometry and the recording's meta data.
+
+Every recording is read and validated before anything of it is written, and all of
+them are written to a staging folder first: a failure leaves ``WORK`` as it was.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+import pandas as pd
+
+from .columns import RECORDING_META_FILE, TRACKS_FILE, TRACKS_META_FILE
+from .errors import InputError
+from .events import find_lane_changes
+from .reader import Recording, read_recording
+from .roadtable import road_table
+from .sumo_network import build_network
+from .sumo_routes import write_routes, write_sumocfg
+
+_RID = re.compile(r"^(\d+)_(recordingMeta|tracksMeta|tracks)\.csv$")
+
+
+@dataclass
+class RecordingSummary:
+    """One line per imported recording."""
+
+    recording: str
+    tracks: int
+    cars: int
+    trucks: int
+    lcl: int
+    lcr: int
+    lanes: str  # upper+lower, e.g. "3+3"
+    duration_s: float
+    rows: int
+
+    def line(self) -> str:
+        return (f"{self.recording}: {self.tracks} tracks ({self.cars} cars, {self.trucks} trucks), "
+                f"lanes {self.lanes}, {self.lcl} LCL / {self.lcr} LCR, "
+                f"{self.duration_s / 60:.1f} min, {self.rows} rows")
+
+
+def discover_recordings(folder: str | Path) -> list[str]:
+    """Recording ids (e.g. '01') that have any highD file in ``folder``, sorted."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError("not a folder", file=folder, expected="a folder of highD CSV files")
+    ids = sorted({m.group(1) for p in folder.iterdir() if (m := _RID.match(p.name))},
+                 key=int)
+    if not ids:
+        raise InputError("no highD recordings found", file=folder,
+                         expected="files named XX_recordingMeta.csv, XX_tracksMeta.csv, XX_tracks.csv")
+    return ids
+
+
+def parse_selection(text: str | None, available: Iterable[str], source: str = "--recordings") -> list[str]:
+    """Parse '01-05,09' against the available ids (numbers may be written without zeros)."""
+    available = list(available)
+    if text is None or text.strip() == "":
+        return available
+    by_number = {int(r): r for r in available}
+    chosen: list[str] = []
+    for part in text.split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
+        if not m:
+            raise InputError(f"'{part}' is not a recording number or range", column=source,
+                             expected="numbers and ranges like 01-05,09")
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) else lo
+        if hi < lo:
+            raise InputError(f"range '{part}' runs backwards", column=source,
+                             expected="a range low-high")
+        for n in range(lo, hi + 1):
+            if n not in by_number:
+                raise InputError(f"recording {n:02d} is not there", column=source,
+                                 expected="one of " + ", ".join(available))
+            if by_number[n] not in chosen:
+                chosen.append(by_number[n])
+    return chosen
+
+
+def section_extent(rec: Recording) -> tuple[float, float]:
+    """Image x range of the recorded section, from where vehicles were seen."""
+    x = rec.tracks["x"].to_numpy()
+    x_end = x + rec.tracks["width"].to_numpy()
+    return float(min(0.0, math.floor(x.min()))), float(math.ceil(x_end.max()))
+
+
+def summarise(rec: Recording, events: pd.DataFrame, rows: int) -> RecordingSummary:
+    cls = rec.tracks_meta["class"]
+    return RecordingSummary(
+        recording=rec.rid, tracks=len(rec.tracks_meta), cars=int((cls == "Car").sum()),
+        trucks=int((cls == "Truck").sum()), lcl=int((events["cls"] == "LCL").sum()),
+        lcr=int((events["cls"] == "LCR").sum()),
+        lanes=f"{rec.road.upper.n_lanes}+{rec.road.lower.n_lanes}",
+        duration_s=float(rec.meta["duration"]), rows=rows)
+
+
+def _meta_json(rec: Recording) -> dict:
+    meta = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in rec.meta.items()}
+    return {"recording": rec.rid, "source": str(rec.folder.resolve()), "meta": meta}
+
+
+def write_recording(rec: Recording, folder: Path) -> RecordingSummary:
+    """Write every artifact of one validated recording into ``folder`` (created)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    x_min, x_max = section_extent(rec)
+    rec.road = rec.road.with_section(x_min, x_max)
+    table = road_table(rec)
+    events = find_lane_changes(rec.tracks, rec.tracks_meta)
+    name = rec.rid
+    net = build_network(rec.road, folder, name, rec.meta["speedLimit"])
+    routes = write_routes(table, rec.tracks_meta, rec.road, rec.meta["speedLimit"],
+                          rec.frame_rate, folder / f"{name}.rou.xml")
+    end = (int(rec.tracks["frame"].max())) / rec.frame_rate
+    write_sumocfg(folder / f"{name}.sumocfg", net.name, routes.name, end)
+    events.to_csv(folder / "events.csv", index=False)
+    table.to_parquet(folder / "tracks.parquet", index=False)
+    rec.tracks_meta.reset_index(drop=True).to_csv(folder / "tracksMeta.csv", index=False)
+    (folder / "road.json").write_text(json.dumps(rec.road.to_dict(), indent=1))
+    summary = summarise(rec, events, len(table))
+    info = _meta_json(rec)
+    info["summary"] = asdict(summary)
+    (folder / "recording.json").write_text(json.dumps(info, indent=1))
+    return summary
+
+
+def import_recordings(data: str | Path, out: str | Path, recordings: str | None = None,
+                      progress: Callable[[str], None] | None = None) -> list[RecordingSummary]:
+    """Import the selected recordings of ``data`` into ``out/XX/``; return their summaries."""
+    data, out = Path(data), Path(out)
+    chosen = parse_selection(recordings, discover_recordings(data))
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a folder", file=out, expected="an output folder")
+    out.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".import-", dir=out))
+    summaries = []
+    try:
+        for rid in chosen:
+            rec = read_recording(data, rid)
+            summaries.append(write_recording(rec, staging / rid))
+            if progress:
+                progress(summaries[-1].line())
+        # Everything validated and written: move into place, replacing older imports.
+        for rid in chosen:
+            target = out / rid
+            if target.exists():
+                shutil.rmtree(target)
+            os.replace(staging / rid, target)
+        pd.DataFrame([asdict(s) for s in summaries]).to_csv(out / "summary.csv", index=False)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return summaries
+
+
+def recording_files(folder: Path, rid: str) -> list[Path]:
+    return [folder / t.format(rid=rid) for t in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE)]

@@ -1,0 +1,120 @@
+"""The ``sumo-dncimm`` command line.
+
+Every subcommand is a thin layer over a library function; heavy imports (torch,
+libsumo) happen inside the handlers so that ``--help`` is instant. A user's mistake
+(bad file, bad argument) ends with one line on stderr and exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from highd_import.errors import EXIT_BAD_INPUT, InputError
+
+from . import settings
+
+PROG = "sumo-dncimm"
+DEMO_DIR = Path("dncimm-demo")  # relative to the working directory
+
+
+# --- handlers --------------------------------------------------------------------
+def cmd_import(args: argparse.Namespace) -> int:
+    from highd_import.importer import import_recordings
+
+    summaries = import_recordings(args.data, args.out, args.recordings,
+                                  progress=lambda line: print(line, flush=True))
+    print(f"imported {len(summaries)} recording(s) into {Path(args.out).resolve()}")
+    return 0
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from .generator import generate
+
+    stats = generate(Path(args.out), recordings=args.recordings, minutes=args.minutes,
+                     lanes=args.lanes, demand=args.demand, seed=args.seed)
+    for s in stats:
+        print(s.line() if hasattr(s, "line") else s)
+    print(f"wrote {len(stats)} highD-format recording(s) to {Path(args.out).resolve()}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    return run_demo(Path(args.out), quick=args.quick)
+
+
+# --- argument types ----------------------------------------------------------------
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{value} is not positive")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{value} is not positive")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="Early lane-change intention recognition (DNC-IMM) for SUMO "
+        "and highD: import, generate, train, evaluate, co-simulate.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("demo", help="the main job: generate, import and run on embedded data",
+                       description="Generate a small highD-format recording set with SUMO, "
+                       "import it and summarise it.")
+    p.add_argument("--out", type=Path, default=DEMO_DIR, help=f"work folder (default ./{DEMO_DIR})")
+    p.add_argument("--quick", action="store_true", help="smaller set, for tests")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("import", help="highD CSVs -> validated recording, labels, SUMO network and routes",
+                       description="Read highD recordings (XX_recordingMeta.csv, XX_tracksMeta.csv, "
+                       "XX_tracks.csv) from DATA, validate them and write per recording WORK/XX/ "
+                       "with the rebuilt network, routes, .sumocfg, events.csv and the road-frame table.")
+    p.add_argument("data", type=Path, metavar="DATA", help="folder with highD CSV files")
+    p.add_argument("--out", type=Path, required=True, metavar="WORK", help="output folder")
+    p.add_argument("--recordings", metavar="LIST", help="e.g. 01-05,09 (default: all in DATA)")
+    p.set_defaults(func=cmd_import)
+
+    p = sub.add_parser("generate", help="highD-format recordings from SUMO free simulation",
+                       description="Simulate traffic on the shipped 2+2 / 3+3 highways with SUMO's "
+                       "sublane model and record the 420 m section at 25 Hz in highD's exact format.")
+    p.add_argument("out", type=Path, metavar="OUT", help="output folder")
+    p.add_argument("--recordings", type=_positive_int, default=3, metavar="N")
+    p.add_argument("--minutes", type=_positive_float, default=5.0, metavar="M",
+                   help="recorded minutes per recording")
+    p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed")
+    p.add_argument("--demand", type=_positive_float, default=3000.0, metavar="VEH_PER_H",
+                   help="vehicles per hour per carriageway")
+    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.set_defaults(func=cmd_generate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
