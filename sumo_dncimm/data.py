@@ -1,0 +1,124 @@
+"""Recordings as the plugin sees them, and the offline source of snapshots.
+
+``DATA`` on the command line is either a folder of highD CSV files (read and
+validated in memory by :mod:`highd_import`) or a work folder written by
+``sumo-dncimm import`` (one ``XX/`` per recording, read from its Parquet table).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from highd_import.errors import InputError
+from highd_import.events import find_lane_changes
+from highd_import.importer import discover_recordings, parse_selection, section_extent
+from highd_import.reader import read_recording
+from highd_import.roadframe import RoadGeometry
+from highd_import.roadtable import road_table
+
+from . import settings
+from .snapshot import Snapshot, lane_geometry
+
+
+@dataclass
+class RecordingData:
+    """One recording: road-frame rows sorted by (id, frame), labels and geometry."""
+
+    rid: str
+    table: pd.DataFrame  # highd_import.roadtable columns
+    events: pd.DataFrame  # id, crossFrame, fromLane, toLane, cls
+    road: RoadGeometry
+    frame_rate: int
+    folder: Path | None = None  # the imported folder, when there is one
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.table["frame"].max()) / self.frame_rate
+
+    def track_start(self) -> np.ndarray:
+        """[N] index of the first row of each row's track."""
+        ids = self.table["id"].to_numpy()
+        first = np.r_[True, ids[1:] != ids[:-1]]
+        return np.maximum.accumulate(np.where(first, np.arange(len(ids)), 0))
+
+    def snapshot(self) -> tuple[Snapshot, np.ndarray, np.ndarray]:
+        """All rows as one snapshot (group = frame x carriageway), track starts, s refs."""
+        t = self.table
+        direction = t["direction"].to_numpy()
+        d = t["d"].to_numpy()
+        geo = {k: np.empty(len(t), v.dtype) for k, v in
+               lane_geometry(d[:1], self.road.upper.boundaries).items()}
+        for cw in (self.road.upper, self.road.lower):
+            m = direction == cw.direction
+            for k, v in lane_geometry(d[m], cw.boundaries).items():
+                geo[k][m] = v
+        snap = Snapshot(
+            key=t["id"].to_numpy().astype(np.int64),
+            group=t["frame"].to_numpy().astype(np.int64) * 4 + direction,
+            s=t["s"].to_numpy(), d=d, v_s=t["v_s"].to_numpy(),
+            length=t["length"].to_numpy(), width=t["width"].to_numpy(),
+            truck=t["truck"].to_numpy(), **geo)
+        start = self.track_start()
+        return snap, start, snap.s[start]
+
+
+def _is_imported(folder: Path) -> bool:
+    return (folder / "tracks.parquet").exists() and (folder / "road.json").exists()
+
+
+def load_imported(folder: Path) -> RecordingData:
+    folder = Path(folder)
+    for name in ("tracks.parquet", "road.json", "events.csv", "recording.json"):
+        if not (folder / name).exists():
+            raise InputError("missing from an imported recording", file=folder / name,
+                             expected="the output of 'sumo-dncimm import'")
+    info = json.loads((folder / "recording.json").read_text())
+    return RecordingData(
+        rid=info["recording"], table=pd.read_parquet(folder / "tracks.parquet"),
+        events=pd.read_csv(folder / "events.csv"),
+        road=RoadGeometry.from_dict(json.loads((folder / "road.json").read_text())),
+        frame_rate=int(info["meta"]["frameRate"]), folder=folder)
+
+
+def load_raw(folder: Path, rid: str) -> RecordingData:
+    rec = read_recording(folder, rid)
+    rec.road = rec.road.with_section(*section_extent(rec))
+    return RecordingData(rid=rid, table=road_table(rec),
+                         events=find_lane_changes(rec.tracks, rec.tracks_meta),
+                         road=rec.road, frame_rate=rec.frame_rate)
+
+
+def available(path: Path) -> tuple[str, list[str]]:
+    """('imported' | 'raw', recording ids) found at ``path``."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError("not found", file=path, expected="a folder of highD CSV files or of imported recordings")
+    if _is_imported(path):
+        return "single", [path.name]
+    subs = sorted((p.name for p in path.iterdir() if p.is_dir() and _is_imported(p)), key=lambda n: (len(n), n)) \
+        if path.is_dir() else []
+    if subs:
+        return "imported", subs
+    return "raw", discover_recordings(path)
+
+
+def open_recordings(path: str | Path, selection: str | None = None) -> list[RecordingData]:
+    """Load the selected recordings of ``path`` (raw highD or imported)."""
+    path = Path(path)
+    kind, ids = available(path)
+    if kind == "single":
+        return [load_imported(path)]
+    chosen = parse_selection(selection, ids)
+    if kind == "imported":
+        return [load_imported(path / rid) for rid in chosen]
+    return [load_raw(path, rid) for rid in chosen]
+
+
+def recording_ids(path: str | Path) -> list[str]:
+    return available(Path(path))[1]
+
+

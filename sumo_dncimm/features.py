@@ -1,0 +1,368 @@
+"""The 186 context features g_t of the calibration network, batched.
+
+One code path for both sources. Per vehicle and frame:
+
+1. kinematics the sources do not report alike are *derived from positions*: lateral
+   speed v_d is the least-squares slope of d over the last ``KIN_FRAMES`` frames,
+   a_s and a_d the slopes of v_s and v_d (same window);
+2. the *instant* features (72): target-vehicle kinematics and lane geometry (22),
+   the six neighbours (7 each) and the two alongside vehicles (4 each);
+3. the *history* features (111): mean, standard deviation and temporal gradient
+   (least-squares slope) over the last 1 s of 37 channels;
+4. the prediction-horizon indicator (3, one-hot), added by the model per horizon.
+
+Windows reach back only to frames at or before t (never after) and never before the
+vehicle's first frame. Offline, windows are gathered from a recording's rows
+(:func:`recording_features`); online, from a ring buffer (:class:`FeatureHistory`).
+Both call the same window functions, so they give the same numbers.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import settings
+from .snapshot import ALONGSIDE, NEIGHBOURS, Neighbours, Snapshot, find_neighbours
+
+FEATURE_SCHEMA_VERSION = 1
+KIN_FRAMES = 5  # [frames] window of the derived speeds/accelerations (0.16 s)
+HISTORY_FRAMES = int(round(settings.HISTORY_S * settings.FRAME_RATE)) + 1  # t-25 .. t
+TLC_MAX = 10.0  # [s] time to line crossing reported when not moving toward the line
+THW_MAX = 10.0  # [s] time headway reported for no neighbour
+GAP_MIN = -10.0  # [m] overlapping bounding boxes (real data) give small negative gaps
+LATERAL_SPEED_MIN = 0.05  # [m/s] below this a vehicle is not moving toward a marking
+SPEED_MIN = 1.0  # [m/s] speeds below this do not divide gaps (standstill)
+
+
+@dataclass(frozen=True)
+class Feature:
+    name: str
+    unit: str
+    source: str
+
+
+def _schema() -> tuple[list[Feature], list[Feature], list[Feature]]:
+    target = [
+        Feature("v_s", "m/s", "speed along the carriageway"),
+        Feature("v_d", "m/s", "lateral speed, + to the left (slope of d over 0.16 s)"),
+        Feature("a_s", "m/s^2", "longitudinal acceleration (slope of v_s over 0.16 s)"),
+        Feature("a_d", "m/s^2", "lateral acceleration (slope of v_d over 0.16 s)"),
+        Feature("d", "m", "lateral position from the carriageway's right edge"),
+        Feature("d_offset", "m", "lateral offset from the own lane centre, + left"),
+        Feature("dist_left", "m", "vehicle's left side to the lane's left marking"),
+        Feature("dist_right", "m", "vehicle's right side to the lane's right marking"),
+        Feature("lane_width", "m", "width of the own lane"),
+        Feature("left_lane_width", "m", "width of the left neighbour lane (0: none)"),
+        Feature("right_lane_width", "m", "width of the right neighbour lane (0: none)"),
+        Feature("heading", "rad", "atan2(v_d, v_s), + to the left"),
+        Feature("tlc_left", "s", f"time to cross the left marking at v_d (<= {TLC_MAX:g})"),
+        Feature("tlc_right", "s", f"time to cross the right marking at v_d (<= {TLC_MAX:g})"),
+        Feature("lane_index", "-", "own lane counted from the right (0)"),
+        Feature("lane_from_left", "-", "own lane counted from the left (0)"),
+        Feature("n_lanes", "-", "lanes of the carriageway"),
+        Feature("has_left_lane", "0/1", "a lane exists to the left"),
+        Feature("has_right_lane", "0/1", "a lane exists to the right"),
+        Feature("length", "m", "vehicle length"),
+        Feature("width", "m", "vehicle width"),
+        Feature("truck", "0/1", "vehicle class is truck"),
+    ]
+    nb = []
+    for slot in NEIGHBOURS:
+        lead = slot.endswith("receding")
+        nb += [
+            Feature(f"{slot}.exists", "0/1", f"a {slot} vehicle exists"),
+            Feature(f"{slot}.gap", "m", f"net bumper gap (<= {settings.NEIGHBOUR_RANGE:g}, "
+                    f"{settings.NEIGHBOUR_RANGE:g} if none)"),
+            Feature(f"{slot}.dv", "m/s", "its speed minus the ego's (0 if none)"),
+            Feature(f"{slot}.dd", "m", "its d minus the ego's (0 if none)"),
+            Feature(f"{slot}.dv_d", "m/s", "its lateral speed minus the ego's (0 if none)"),
+            Feature(f"{slot}.thw", "s", ("gap / ego speed" if lead else "gap / its speed") +
+                    f" (<= {THW_MAX:g})"),
+            Feature(f"{slot}.ttc", "s", f"gap / closing speed (<= {settings.TTC_MAX:g}, "
+                    f"{settings.TTC_MAX:g} if not closing)"),
+        ]
+    for slot in ALONGSIDE:
+        nb += [
+            Feature(f"{slot}.exists", "0/1", f"a vehicle overlaps the ego in the {slot[:-9]} lane"),
+            Feature(f"{slot}.dv", "m/s", "its speed minus the ego's (0 if none)"),
+            Feature(f"{slot}.dd", "m", "its d minus the ego's (0 if none)"),
+            Feature(f"{slot}.dv_d", "m/s", "its lateral speed minus the ego's (0 if none)"),
+        ]
+    by_name = {f.name: f for f in target + nb}
+    channels = [by_name[n] for n in ("v_s", "v_d", "a_s", "a_d", "d", "d_offset", "dist_left",
+                                     "dist_right", "heading")]
+    for slot in NEIGHBOURS:
+        channels += [by_name[f"{slot}.{k}"] for k in ("exists", "gap", "dv", "ttc")]
+    for slot in ALONGSIDE:
+        channels += [by_name[f"{slot}.{k}"] for k in ("exists", "dv")]
+    return target, nb, channels
+
+
+_TARGET, _NEIGHBOUR, _CHANNELS = _schema()
+INSTANT = _TARGET + _NEIGHBOUR
+
+
+def _stat_unit(stat: str, unit: str) -> str:
+    if stat != "slope":
+        return unit
+    return "1/s" if unit in ("-", "0/1") else f"{unit}/s"
+
+
+HISTORY = [Feature(f"hist.{stat}.{c.name}", _stat_unit(stat, c.unit),
+                   f"{stat} over the last {settings.HISTORY_S:g} s of {c.name}")
+           for stat in ("mean", "std", "slope") for c in _CHANNELS]
+HORIZON = [Feature(f"horizon_{h}s", "0/1", f"prediction horizon is {h} s")
+           for h in settings.HORIZONS_S]
+FEATURES: list[Feature] = INSTANT + HISTORY + HORIZON
+N_FEATURES = len(FEATURES)
+N_BASE = N_FEATURES - len(HORIZON)  # everything but the horizon indicator
+CHANNEL_INDEX = [INSTANT.index(c) for c in _CHANNELS]
+_NAME_INDEX = {f.name: i for i, f in enumerate(FEATURES)}
+assert N_FEATURES == 186, N_FEATURES
+
+
+def feature_index(name: str) -> int:
+    return _NAME_INDEX[name]
+
+
+def feature_table_markdown() -> str:
+    """The README's table of all features."""
+    lines = ["| # | name | unit | source |", "|---|---|---|---|"]
+    lines += [f"| {i} | `{f.name}` | {f.unit} | {f.source} |" for i, f in enumerate(FEATURES)]
+    return "\n".join(lines)
+
+
+# --- window functions: the one code path of every statistic -------------------------
+def window_slope(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
+    """Least-squares slope over time of each row's window.
+
+    values [N, T] (oldest first, last = now), valid [N, T] bool. Rows with fewer than two
+    valid frames get 0. slope = sum w (t - t_bar)(x - x_bar) / sum w (t - t_bar)^2.
+    """
+    t = np.arange(values.shape[1], dtype=np.float64) * dt
+    w = valid.astype(np.float64)
+    n = w.sum(axis=1)
+    safe_n = np.maximum(n, 1.0)
+    t_bar = (w * t).sum(axis=1) / safe_n
+    x = np.where(valid, values, 0.0)
+    x_bar = (w * x).sum(axis=1) / safe_n
+    tc = (t[None, :] - t_bar[:, None]) * w
+    den = (tc * tc).sum(axis=1)
+    num = (tc * (x - x_bar[:, None])).sum(axis=1)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+def window_stats(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
+    """Mean, standard deviation and least-squares slope of every channel.
+
+    values [N, T, C] (oldest first), valid [N, T] -> [N, 3C] laid out as all means,
+    all standard deviations, all slopes.
+    """
+    n_rows, n_t, n_c = values.shape
+    t = np.arange(n_t, dtype=np.float64) * dt
+    w = valid.astype(np.float64)[:, :, None]
+    n = np.maximum(w.sum(axis=1), 1.0)  # [N, 1]
+    x = np.where(valid[:, :, None], values, 0.0)
+    mean = (w * x).sum(axis=1) / n
+    dev = (x - mean[:, None, :]) * w
+    std = np.sqrt((dev * dev).sum(axis=1) / n)
+    t_bar = (w[:, :, 0] * t).sum(axis=1, keepdims=True) / n  # [N, 1]
+    tc = (t[None, :] - t_bar) * w[:, :, 0]  # [N, T]
+    den = (tc * tc).sum(axis=1, keepdims=True)  # [N, 1]
+    num = np.einsum("nt,ntc->nc", tc, dev)
+    slope = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    return np.concatenate([mean, std, slope], axis=1)
+
+
+# --- instant features --------------------------------------------------------------
+@dataclass
+class Kinematics:
+    """Derived per-vehicle kinematics [N] each: lateral speed, accelerations."""
+
+    v_d: np.ndarray
+    a_s: np.ndarray
+    a_d: np.ndarray
+
+
+def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours) -> np.ndarray:
+    """The 72 instant features [N, 72] (float64) of every vehicle of the snapshot."""
+    n = len(snap)
+    out = np.empty((n, len(INSTANT)), np.float64)
+    v_s, v_d = snap.v_s, kin.v_d
+    half_w = 0.5 * snap.width.astype(np.float64)
+    dist_left = snap.lane_right + snap.lane_width - (snap.d + half_w)
+    dist_right = (snap.d - half_w) - snap.lane_right
+    toward_left = v_d > LATERAL_SPEED_MIN
+    toward_right = v_d < -LATERAL_SPEED_MIN
+    tlc_left = np.where(toward_left, np.maximum(dist_left, 0.0) / np.where(toward_left, v_d, 1.0), TLC_MAX)
+    tlc_right = np.where(toward_right, np.maximum(dist_right, 0.0) / np.where(toward_right, -v_d, 1.0), TLC_MAX)
+    cols = [v_s, v_d, kin.a_s, kin.a_d, snap.d, snap.d - snap.lane_centre, dist_left, dist_right,
+            snap.lane_width, snap.left_width, snap.right_width,
+            np.arctan2(v_d, np.maximum(v_s, SPEED_MIN)),
+            np.minimum(tlc_left, TLC_MAX), np.minimum(tlc_right, TLC_MAX),
+            snap.lane, snap.n_lanes - 1 - snap.lane, snap.n_lanes,
+            snap.has_left, snap.has_right, snap.length, snap.width, snap.truck]
+    for k, c in enumerate(cols):
+        out[:, k] = c
+    col = len(cols)
+    rng = settings.NEIGHBOUR_RANGE
+    for k, slot in enumerate(NEIGHBOURS):
+        j = nb.index[:, k]
+        has = j >= 0
+        jj = np.where(has, j, 0)
+        gap = np.where(has, np.clip(nb.gap[:, k], GAP_MIN, rng), rng)
+        v_nb = v_s[jj]
+        lead = slot.endswith("receding")
+        closing = (v_s - v_nb) if lead else (v_nb - v_s)
+        denom_speed = np.maximum(v_s if lead else v_nb, SPEED_MIN)
+        is_closing = has & (closing > 1e-2)
+        ttc = np.where(is_closing, np.maximum(gap, 0.0) / np.where(is_closing, closing, 1.0),
+                       settings.TTC_MAX)
+        out[:, col + 0] = has
+        out[:, col + 1] = gap
+        out[:, col + 2] = np.where(has, v_nb - v_s, 0.0)
+        out[:, col + 3] = np.where(has, snap.d[jj] - snap.d, 0.0)
+        out[:, col + 4] = np.where(has, v_d[jj] - v_d, 0.0)
+        out[:, col + 5] = np.where(has, np.minimum(np.maximum(gap, 0.0) / denom_speed, THW_MAX), THW_MAX)
+        out[:, col + 6] = np.minimum(ttc, settings.TTC_MAX)
+        col += 7
+    for k in range(len(ALONGSIDE)):
+        j = nb.alongside[:, k]
+        has = j >= 0
+        jj = np.where(has, j, 0)
+        out[:, col + 0] = has
+        out[:, col + 1] = np.where(has, v_s[jj] - v_s, 0.0)
+        out[:, col + 2] = np.where(has, snap.d[jj] - snap.d, 0.0)
+        out[:, col + 3] = np.where(has, v_d[jj] - v_d, 0.0)
+        col += 4
+    return out
+
+
+def horizon_onehot(horizon_index: np.ndarray) -> np.ndarray:
+    """[N, 3] one-hot of the horizon index (0 -> 1 s, 1 -> 2 s, 2 -> 3 s)."""
+    return np.eye(len(settings.HORIZONS_S), dtype=np.float32)[np.asarray(horizon_index)]
+
+
+# --- offline: every row of a recording at once --------------------------------------
+@dataclass
+class RowFeatures:
+    """Per-row outputs for rows of a recording (or of one simulation step).
+
+    ``base`` [N, 183] float32 (all features but the horizon indicator), ``z`` [N, 4]
+    float64 the IMM observation [s, d, v_s, v_d], ``targets`` [N, 3] the lateral targets
+    of LK, LCL, LCR, ``lanes_valid`` [N, 3] bool whether each mode's lane exists.
+    """
+
+    base: np.ndarray
+    z: np.ndarray
+    targets: np.ndarray
+    lanes_valid: np.ndarray
+
+
+def _lag_windows(track_start: np.ndarray, rows: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices [len(rows), length] of each row's window (oldest first) and validity."""
+    lags = np.arange(length - 1, -1, -1)
+    idx = rows[:, None] - lags[None, :]
+    valid = idx >= track_start[rows][:, None]
+    return np.where(valid, idx, rows[:, None]), valid
+
+
+def derive_kinematics_rows(s_d_v: dict, track_start: np.ndarray) -> Kinematics:
+    """Derived kinematics for all rows of a recording (sorted by track, then frame)."""
+    rows = np.arange(len(track_start))
+    idx, valid = _lag_windows(track_start, rows, KIN_FRAMES)
+    v_d = window_slope(s_d_v["d"][idx], valid)
+    a_s = window_slope(s_d_v["v_s"][idx], valid)
+    a_d = window_slope(v_d[idx], valid)
+    return Kinematics(v_d, a_s, a_d)
+
+
+def recording_features(snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray,
+                       rows: np.ndarray | None = None, chunk: int = 20000) -> RowFeatures:
+    """Features of the rows ``rows`` (default all) of a recording-wide snapshot.
+
+    ``snap`` holds every row of the recording sorted by (track, frame), with ``group``
+    separating frames and carriageways; ``track_start[i]`` is the first row of row i's
+    track and ``s_ref[i]`` the s of that first row (the IMM works in s - s_ref).
+    """
+    kin = derive_kinematics_rows({"d": snap.d, "v_s": snap.v_s}, track_start)
+    nb = find_neighbours(snap)
+    channels = instant_features(snap, kin, nb)
+    instants = channels  # [N, 72]; channel columns are picked below
+    chan = channels[:, CHANNEL_INDEX]
+    rows = np.arange(len(snap)) if rows is None else np.asarray(rows)
+    base = np.empty((len(rows), N_BASE), np.float32)
+    for a in range(0, len(rows), chunk):
+        r = rows[a:a + chunk]
+        idx, valid = _lag_windows(track_start, r, HISTORY_FRAMES)
+        base[a:a + chunk, :len(INSTANT)] = instants[r]
+        base[a:a + chunk, len(INSTANT):] = window_stats(chan[idx], valid)
+    sub = snap.take(rows)
+    z = np.stack([sub.s - s_ref[rows], sub.d, sub.v_s, kin.v_d[rows]], axis=1)
+    valid_lanes = np.stack([np.ones(len(rows), bool), sub.has_left, sub.has_right], axis=1)
+    return RowFeatures(base, z, sub.lateral_targets(), valid_lanes)
+
+
+# --- online: one step at a time ----------------------------------------------------
+class FeatureHistory:
+    """Per-vehicle ring buffer of the last 1 s, for the step-by-step path.
+
+    Vehicles live in slots (the caller's :class:`~sumo_dncimm.model.bank.Slots` assign
+    them); ``step`` takes the current snapshot and the slot of each of its vehicles and
+    returns the same :class:`RowFeatures` as :func:`recording_features` would.
+    """
+
+    def __init__(self, capacity: int = 256):
+        self.capacity = 0
+        self.chan = np.zeros((0, HISTORY_FRAMES, len(CHANNEL_INDEX)))
+        self.age = np.zeros(0, np.int64)  # frames seen, including the current one
+        self.s_ref = np.zeros(0)
+        self._grow(capacity)
+
+    def _grow(self, capacity: int) -> None:
+        if capacity <= self.capacity:
+            return
+        chan = np.zeros((capacity, HISTORY_FRAMES, self.chan.shape[2]))
+        chan[:self.capacity] = self.chan
+        age = np.zeros(capacity, np.int64)
+        age[:self.capacity] = self.age
+        s_ref = np.zeros(capacity)
+        s_ref[:self.capacity] = self.s_ref
+        self.chan, self.age, self.s_ref, self.capacity = chan, age, s_ref, capacity
+
+    def reset(self, slots: np.ndarray) -> None:
+        """Slots that a new vehicle takes over."""
+        self.age[slots] = 0
+
+    def step(self, snap: Snapshot, slots: np.ndarray) -> RowFeatures:
+        self._grow(int(slots.max()) + 1 if len(slots) else 0)
+        entering = self.age[slots] == 0
+        self.s_ref[slots[entering]] = snap.s[entering]
+        self.age[slots] += 1
+        # Shift the windows of the vehicles present (oldest first, now last).
+        win = np.roll(self.chan[slots], -1, axis=1)
+        valid = (np.arange(HISTORY_FRAMES)[None, :] >= HISTORY_FRAMES - self.age[slots][:, None])
+        k = HISTORY_FRAMES - KIN_FRAMES
+        kvalid = valid[:, k:]
+        ci = {name: _CHANNELS.index(next(c for c in _CHANNELS if c.name == name))
+              for name in ("d", "v_s", "v_d")}
+        d_win = win[:, k:, ci["d"]].copy()
+        d_win[:, -1] = snap.d
+        v_d = window_slope(d_win, kvalid)
+        vs_win = win[:, k:, ci["v_s"]].copy()
+        vs_win[:, -1] = snap.v_s
+        a_s = window_slope(vs_win, kvalid)
+        vd_win = win[:, k:, ci["v_d"]].copy()
+        vd_win[:, -1] = v_d
+        a_d = window_slope(vd_win, kvalid)
+        kin = Kinematics(v_d, a_s, a_d)
+        inst = instant_features(snap, kin, find_neighbours(snap))
+        win[:, -1, :] = inst[:, CHANNEL_INDEX]
+        self.chan[slots] = win
+        base = np.empty((len(snap), N_BASE), np.float32)
+        base[:, :len(INSTANT)] = inst
+        base[:, len(INSTANT):] = window_stats(win, valid)
+        z = np.stack([snap.s - self.s_ref[slots], snap.d, snap.v_s, v_d], axis=1)
+        valid_lanes = np.stack([np.ones(len(snap), bool), snap.has_left, snap.has_right], axis=1)
+        return RowFeatures(base, z, snap.lateral_targets(), valid_lanes)

@@ -1,0 +1,209 @@
+"""A snapshot of the world: per vehicle its road-frame state, lane and neighbours.
+
+Two sources fill it the same way: a recording (offline, every frame of a recording at
+once) and libsumo (co-simulation, one step at a time). Everything here is batched over
+vehicles; a snapshot may span many frames, which ``group`` keeps apart (vehicles only
+see neighbours of the same group: same frame, same carriageway).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+# Neighbour slots, in this order everywhere (features, logs, plots).
+NEIGHBOURS = ("preceding", "following", "leftPreceding", "leftFollowing",
+              "rightPreceding", "rightFollowing")
+ALONGSIDE = ("leftAlongside", "rightAlongside")
+_OVERLAP_SEARCH = 4  # [-] vehicles examined on each side in a neighbour lane
+
+
+@dataclass
+class Snapshot:
+    """Road-frame state of N vehicles (arrays of shape [N]).
+
+    ``s`` [m] along the carriageway, ``d`` [m] lateral (positive left, 0 on the
+    carriageway's outer edge), ``v_s`` [m/s] speed along the carriageway. Lane geometry
+    comes from the source: ``lane`` index from the right (0), ``n_lanes``,
+    ``lane_right`` [m] d of the own lane's right boundary, ``lane_width`` [m], and
+    ``left_width`` / ``right_width`` [m] of the neighbour lanes (0 where there is none).
+    """
+
+    key: np.ndarray  # int64 vehicle key (highD id, or the source's key for a SUMO id)
+    group: np.ndarray  # int64: vehicles see neighbours only within their group
+    s: np.ndarray
+    d: np.ndarray
+    v_s: np.ndarray
+    lane: np.ndarray  # int
+    n_lanes: np.ndarray  # int
+    lane_right: np.ndarray
+    lane_width: np.ndarray
+    left_width: np.ndarray
+    right_width: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    truck: np.ndarray  # bool
+
+    def __len__(self) -> int:
+        return len(self.key)
+
+    def take(self, index: np.ndarray) -> "Snapshot":
+        return Snapshot(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+    @property
+    def has_left(self) -> np.ndarray:
+        return self.left_width > 0
+
+    @property
+    def has_right(self) -> np.ndarray:
+        return self.right_width > 0
+
+    @property
+    def lane_centre(self) -> np.ndarray:
+        return self.lane_right + 0.5 * self.lane_width
+
+    def lateral_targets(self) -> np.ndarray:
+        """[N, 3] lateral targets d* of the modes LK, LCL, LCR (lane centres).
+
+        Where a neighbour lane does not exist, its target is a virtual lane of the own
+        lane's width beyond the road edge: the filter stays well posed and the network
+        learns (lane-validity loss) that such a change is impossible.
+        """
+        c = self.lane_centre
+        w_left = np.where(self.has_left, self.left_width, self.lane_width)
+        w_right = np.where(self.has_right, self.right_width, self.lane_width)
+        return np.stack([c, c + 0.5 * (self.lane_width + w_left),
+                         c - 0.5 * (self.lane_width + w_right)], axis=1)
+
+
+def lane_geometry(d: np.ndarray, boundaries: np.ndarray) -> dict:
+    """Lane of lateral position ``d`` on a carriageway with lane ``boundaries`` (d, increasing).
+
+    The lane is the one containing the vehicle centre, as highD's laneId is. Returns the
+    per-vehicle fields of :class:`Snapshot` that describe the lane.
+    """
+    n = len(boundaries) - 1
+    widths = np.diff(boundaries)
+    lane = np.clip(np.searchsorted(boundaries, d, side="right") - 1, 0, n - 1)
+    padded = np.r_[0.0, widths, 0.0]  # neighbour widths, 0 beyond the edges
+    return {"lane": lane.astype(np.int16), "n_lanes": np.full(len(d), n, np.int16),
+            "lane_right": boundaries[lane], "lane_width": widths[lane],
+            "left_width": padded[lane + 2], "right_width": padded[lane]}
+
+
+@dataclass
+class Neighbours:
+    """Indices into the snapshot of each vehicle's neighbours (-1 where absent).
+
+    ``index[:, k]`` is the neighbour in slot ``NEIGHBOURS[k]``; ``alongside[:, k]`` the
+    nearest overlapping vehicle in slot ``ALONGSIDE[k]``. ``gap[:, k]`` [m] is the net
+    bumper-to-bumper gap along s (NaN where absent).
+    """
+
+    index: np.ndarray  # [N, 6] int64
+    gap: np.ndarray  # [N, 6] float64
+    alongside: np.ndarray  # [N, 2] int64
+
+
+def find_neighbours(snap: Snapshot) -> Neighbours:
+    """The six neighbours and two alongside vehicles of every vehicle, by geometry.
+
+    Same lane: preceding/following = nearest vehicle ahead/behind by centre. In each
+    adjacent lane a vehicle is *alongside* when its longitudinal extent overlaps the
+    ego's, and preceding/following are the nearest non-overlapping ones ahead/behind.
+    One sort of all vehicles by (group, lane, s); no per-vehicle Python loop.
+    """
+    n = len(snap)
+    index = np.full((n, 6), -1, np.int64)
+    gap = np.full((n, 6), np.nan)
+    alongside = np.full((n, 2), -1, np.int64)
+    if n == 0:
+        return Neighbours(index, gap, alongside)
+    lane = snap.lane.astype(np.int64)
+    # A key that orders by group, then lane; s orders within it.
+    lane_key = snap.group.astype(np.int64) * 64 + lane + 1
+    order = np.lexsort((snap.s, lane_key))
+    skey, ss = lane_key[order], snap.s[order]
+    half = 0.5 * snap.length.astype(np.float64)
+    shalf = half[order]
+    front, rear = snap.s + half, snap.s - half
+
+    # Same lane: neighbours in the sorted order.
+    pos = np.empty(n, np.int64)
+    pos[order] = np.arange(n)
+    ahead = pos + 1
+    ok = ahead < n
+    ok[ok] = skey[ahead[ok]] == lane_key[ok]
+    index[ok, 0] = order[ahead[ok]]
+    behind = pos - 1
+    ok = behind >= 0
+    ok[ok] = skey[behind[ok]] == lane_key[ok]
+    index[ok, 1] = order[behind[ok]]
+
+    # Adjacent lanes (left = lane + 1, right = lane - 1): walk outwards from the ego's s.
+    for slot_pre, slot_fol, slot_along, dl in ((2, 3, 0, +1), (4, 5, 1, -1)):
+        target = lane_key + dl
+        valid_lane = (lane + dl >= 0) & (lane + dl < snap.n_lanes)
+        start = _insertion_points(skey, ss, target, snap.s)
+        pre = np.full(n, -1, np.int64)
+        fol = np.full(n, -1, np.int64)
+        along = np.full(n, -1, np.int64)
+        along_dist = np.full(n, np.inf)
+        # Ahead: the first vehicle at or after `start` not overlapping the ego is the
+        # preceding one; overlapping ones on the way are alongside.
+        for step in range(_OVERLAP_SEARCH):
+            ego, j = _live(start + step, valid_lane & (pre < 0), skey, target)
+            overlap = (ss[j] - shalf[j]) < front[ego]
+            pre[ego[~overlap]] = order[j[~overlap]]
+            _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
+                          np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
+        for step in range(1, _OVERLAP_SEARCH + 1):
+            ego, j = _live(start - step, valid_lane & (fol < 0), skey, target)
+            overlap = (ss[j] + shalf[j]) > rear[ego]
+            fol[ego[~overlap]] = order[j[~overlap]]
+            _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
+                          np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
+        index[:, slot_pre], index[:, slot_fol], alongside[:, slot_along] = pre, fol, along
+
+    # Net gaps along s: leaders' rear minus ego front, ego rear minus followers' front.
+    for k in range(6):
+        j = index[:, k]
+        has = j >= 0
+        if k in (0, 2, 4):
+            gap[has, k] = rear[j[has]] - front[has]
+        else:
+            gap[has, k] = rear[has] - front[j[has]]
+    return Neighbours(index, gap, alongside)
+
+
+def _insertion_points(keys: np.ndarray, s: np.ndarray, q_keys: np.ndarray, q_s: np.ndarray) -> np.ndarray:
+    """For each query (q_key, q_s), the position in the (key, s)-sorted vehicles of the
+    first vehicle with key == q_key and s >= q_s (or of the next key's block).
+
+    One lexsort of vehicles and queries together; on equal s the query sorts first.
+    """
+    n = len(keys)
+    all_keys = np.r_[keys, q_keys]
+    all_s = np.r_[s, q_s]
+    is_vehicle = np.r_[np.ones(n, np.int8), np.zeros(len(q_keys), np.int8)]
+    order = np.lexsort((is_vehicle, all_s, all_keys))
+    vehicles_before = np.cumsum(is_vehicle[order]) - is_vehicle[order]
+    out = np.empty(len(q_keys), np.int64)
+    queries = order >= n
+    out[order[queries] - n] = vehicles_before[queries]
+    return out
+
+
+def _live(j: np.ndarray, want: np.ndarray, skey: np.ndarray, target: np.ndarray):
+    """Egos still searching whose candidate position j is inside the target lane's block."""
+    ok = want & (j >= 0) & (j < len(skey))
+    ok[ok] = skey[j[ok]] == target[ok]
+    ego = np.flatnonzero(ok)
+    return ego, j[ego]
+
+
+def _keep_nearest(best, best_dist, ego, cand, dist) -> None:
+    """Keep, per ego, the candidate at the smallest distance (egos are unique per call)."""
+    better = dist < best_dist[ego]
+    best[ego[better]] = cand[better]
+    best_dist[ego[better]] = dist[better]
