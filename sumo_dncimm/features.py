@@ -268,54 +268,68 @@ def _lag_windows(track_start: np.ndarray, rows: np.ndarray, length: int) -> tupl
     return np.where(valid, idx, rows[:, None]), valid
 
 
-def derive_kinematics_rows(s_d_v: dict, track_start: np.ndarray) -> Kinematics:
+def derive_kinematics_rows(d: np.ndarray, v_s: np.ndarray, track_start: np.ndarray) -> Kinematics:
     """Derived kinematics for all rows of a recording (sorted by track, then frame)."""
     rows = np.arange(len(track_start))
     idx, valid = _lag_windows(track_start, rows, KIN_FRAMES)
-    v_d = window_slope(s_d_v["d"][idx], valid)
-    a_s = window_slope(s_d_v["v_s"][idx], valid)
+    v_d = window_slope(d[idx], valid)
+    a_s = window_slope(v_s[idx], valid)
     a_d = window_slope(v_d[idx], valid)
     return Kinematics(v_d, a_s, a_d)
 
 
-def recording_features(snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray,
-                       rows: np.ndarray | None = None, chunk: int = 20000) -> RowFeatures:
-    """Features of the rows ``rows`` (default all) of a recording-wide snapshot.
+class RecordingContext:
+    """Everything per row of a recording that features of any row may need.
 
-    ``snap`` holds every row of the recording sorted by (track, frame), with ``group``
-    separating frames and carriageways; ``track_start[i]`` is the first row of row i's
-    track and ``s_ref[i]`` the s of that first row (the IMM works in s - s_ref).
+    Built once per recording from a recording-wide snapshot (rows sorted by track then
+    frame, ``group`` = frame x carriageway): derived kinematics, neighbours, the instant
+    features (float32) and the history channels. ``features(rows)`` then gives the
+    :class:`RowFeatures` of any subset of rows, so memory scales with the subset.
     """
-    kin = derive_kinematics_rows({"d": snap.d, "v_s": snap.v_s}, track_start)
-    nb = find_neighbours(snap)
-    channels = instant_features(snap, kin, nb)
-    instants = channels  # [N, 72]; channel columns are picked below
-    chan = channels[:, CHANNEL_INDEX]
-    rows = np.arange(len(snap)) if rows is None else np.asarray(rows)
-    base = np.empty((len(rows), N_BASE), np.float32)
-    for a in range(0, len(rows), chunk):
-        r = rows[a:a + chunk]
-        idx, valid = _lag_windows(track_start, r, HISTORY_FRAMES)
-        base[a:a + chunk, :len(INSTANT)] = instants[r]
-        base[a:a + chunk, len(INSTANT):] = window_stats(chan[idx], valid)
-    sub = snap.take(rows)
-    z = np.stack([sub.s - s_ref[rows], sub.d, sub.v_s, kin.v_d[rows]], axis=1)
-    valid_lanes = np.stack([np.ones(len(rows), bool), sub.has_left, sub.has_right], axis=1)
-    return RowFeatures(base, z, sub.lateral_targets(), valid_lanes)
+
+    def __init__(self, snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray):
+        self.snap, self.track_start, self.s_ref = snap, track_start, s_ref
+        self.kin = derive_kinematics_rows(snap.d, snap.v_s, track_start)
+        self.instants = instant_features(snap, self.kin, find_neighbours(snap)).astype(np.float32)
+        self.chan = self.instants[:, CHANNEL_INDEX]
+
+    def __len__(self) -> int:
+        return len(self.snap)
+
+    def features(self, rows: np.ndarray | None = None, chunk: int = 20000) -> RowFeatures:
+        rows = np.arange(len(self.snap)) if rows is None else np.asarray(rows, np.int64)
+        base = np.empty((len(rows), N_BASE), np.float32)
+        for a in range(0, len(rows), chunk):
+            r = rows[a:a + chunk]
+            idx, valid = _lag_windows(self.track_start, r, HISTORY_FRAMES)
+            base[a:a + chunk, :len(INSTANT)] = self.instants[r]
+            base[a:a + chunk, len(INSTANT):] = window_stats(self.chan[idx], valid)
+        sub = self.snap.take(rows)
+        z = np.stack([sub.s - self.s_ref[rows], sub.d, sub.v_s, self.kin.v_d[rows]], axis=1)
+        lanes_valid = np.stack([np.ones(len(rows), bool), sub.has_left, sub.has_right], axis=1)
+        return RowFeatures(base, z, sub.lateral_targets(), lanes_valid)
+
+
+def recording_features(snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray,
+                       rows: np.ndarray | None = None) -> RowFeatures:
+    """Features of the rows ``rows`` (default all) of a recording-wide snapshot."""
+    return RecordingContext(snap, track_start, s_ref).features(rows)
 
 
 # --- online: one step at a time ----------------------------------------------------
 class FeatureHistory:
     """Per-vehicle ring buffer of the last 1 s, for the step-by-step path.
 
-    Vehicles live in slots (the caller's :class:`~sumo_dncimm.model.bank.Slots` assign
-    them); ``step`` takes the current snapshot and the slot of each of its vehicles and
-    returns the same :class:`RowFeatures` as :func:`recording_features` would.
+    Vehicles live in slots that the caller assigns (a slot is reset when a new vehicle
+    takes it over); ``step`` takes the current snapshot and the slot of each of its
+    vehicles and returns the same :class:`RowFeatures` as :class:`RecordingContext`
+    gives for the same rows: the windows hold the same values in the same order.
     """
 
     def __init__(self, capacity: int = 256):
         self.capacity = 0
-        self.chan = np.zeros((0, HISTORY_FRAMES, len(CHANNEL_INDEX)))
+        self.chan = np.zeros((0, HISTORY_FRAMES, len(CHANNEL_INDEX)), np.float32)
+        self.kin = np.zeros((0, KIN_FRAMES, 3))  # d, v_s, v_d of the last frames (float64)
         self.age = np.zeros(0, np.int64)  # frames seen, including the current one
         self.s_ref = np.zeros(0)
         self._grow(capacity)
@@ -323,46 +337,43 @@ class FeatureHistory:
     def _grow(self, capacity: int) -> None:
         if capacity <= self.capacity:
             return
-        chan = np.zeros((capacity, HISTORY_FRAMES, self.chan.shape[2]))
-        chan[:self.capacity] = self.chan
-        age = np.zeros(capacity, np.int64)
-        age[:self.capacity] = self.age
-        s_ref = np.zeros(capacity)
-        s_ref[:self.capacity] = self.s_ref
-        self.chan, self.age, self.s_ref, self.capacity = chan, age, s_ref, capacity
+        capacity = max(capacity, 2 * self.capacity)
+        for name in ("chan", "kin", "age", "s_ref"):
+            old = getattr(self, name)
+            new = np.zeros((capacity,) + old.shape[1:], old.dtype)
+            new[:self.capacity] = old
+            setattr(self, name, new)
+        self.capacity = capacity
 
     def reset(self, slots: np.ndarray) -> None:
-        """Slots that a new vehicle takes over."""
+        """Forget the slots' history: a new vehicle takes them over."""
         self.age[slots] = 0
 
     def step(self, snap: Snapshot, slots: np.ndarray) -> RowFeatures:
+        slots = np.asarray(slots, np.int64)
         self._grow(int(slots.max()) + 1 if len(slots) else 0)
         entering = self.age[slots] == 0
         self.s_ref[slots[entering]] = snap.s[entering]
         self.age[slots] += 1
-        # Shift the windows of the vehicles present (oldest first, now last).
+        age = self.age[slots][:, None]
+        # Windows oldest first, now last: shift the vehicles' rows by one frame.
+        kin = np.roll(self.kin[slots], -1, axis=1)
+        kvalid = np.arange(KIN_FRAMES)[None, :] >= KIN_FRAMES - age
+        kin[:, -1, 0] = snap.d
+        kin[:, -1, 1] = snap.v_s
+        v_d = window_slope(kin[:, :, 0], kvalid)
+        a_s = window_slope(kin[:, :, 1], kvalid)
+        kin[:, -1, 2] = v_d
+        a_d = window_slope(kin[:, :, 2], kvalid)
+        self.kin[slots] = kin
+        inst = instant_features(snap, Kinematics(v_d, a_s, a_d), find_neighbours(snap)).astype(np.float32)
         win = np.roll(self.chan[slots], -1, axis=1)
-        valid = (np.arange(HISTORY_FRAMES)[None, :] >= HISTORY_FRAMES - self.age[slots][:, None])
-        k = HISTORY_FRAMES - KIN_FRAMES
-        kvalid = valid[:, k:]
-        ci = {name: _CHANNELS.index(next(c for c in _CHANNELS if c.name == name))
-              for name in ("d", "v_s", "v_d")}
-        d_win = win[:, k:, ci["d"]].copy()
-        d_win[:, -1] = snap.d
-        v_d = window_slope(d_win, kvalid)
-        vs_win = win[:, k:, ci["v_s"]].copy()
-        vs_win[:, -1] = snap.v_s
-        a_s = window_slope(vs_win, kvalid)
-        vd_win = win[:, k:, ci["v_d"]].copy()
-        vd_win[:, -1] = v_d
-        a_d = window_slope(vd_win, kvalid)
-        kin = Kinematics(v_d, a_s, a_d)
-        inst = instant_features(snap, kin, find_neighbours(snap))
         win[:, -1, :] = inst[:, CHANNEL_INDEX]
         self.chan[slots] = win
+        valid = np.arange(HISTORY_FRAMES)[None, :] >= HISTORY_FRAMES - age
         base = np.empty((len(snap), N_BASE), np.float32)
         base[:, :len(INSTANT)] = inst
         base[:, len(INSTANT):] = window_stats(win, valid)
         z = np.stack([snap.s - self.s_ref[slots], snap.d, snap.v_s, v_d], axis=1)
-        valid_lanes = np.stack([np.ones(len(snap), bool), snap.has_left, snap.has_right], axis=1)
-        return RowFeatures(base, z, snap.lateral_targets(), valid_lanes)
+        lanes_valid = np.stack([np.ones(len(snap), bool), snap.has_left, snap.has_right], axis=1)
+        return RowFeatures(base, z, snap.lateral_targets(), lanes_valid)

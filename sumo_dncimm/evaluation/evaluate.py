@@ -1,0 +1,176 @@
+"""Score posteriors against a recording's lane-crossing labels.
+
+The same scoring serves offline evaluation and co-simulation: both produce posteriors
+per (row, horizon) and this module reads them at the sample times.
+
+Metrics per horizon: per-class and macro F1, precision, recall, support, confusion
+matrix, expected calibration error of the posterior at the samples, the robust
+prediction time of each lane change (that horizon's IMM), and false alarms per hour of
+lane keeping. Across horizons: the mean macro F1 and the 2-3 s average.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .. import settings
+from ..data import RecordingData
+from ..training.samples import recording_samples
+from .metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
+
+SETTLE_AFTER_S = 3.0  # [s] after a crossing the manoeuvre is still ending: not lane keeping
+PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set beside ours
+    "DNC-IMM": (0.9726, 0.9567, 0.8804),
+    "Likelihood-only": (0.9600, 0.9500, 0.8767),
+    "Transition-only": (0.9578, 0.9395, 0.8426),
+    "No Neural IMM": (0.5335, 0.5430, 0.4487),
+}
+ECE_BINS = 10
+
+
+def lane_keeping_rows(rec: RecordingData) -> np.ndarray:
+    """[N] rows that count as lane keeping for false alarms: not within LK_MARGIN_S before
+    a crossing of the track, nor within SETTLE_AFTER_S after one."""
+    t = rec.table
+    fps = rec.frame_rate
+    ids, frames = t["id"].to_numpy(), t["frame"].to_numpy()
+    lk = np.ones(len(t), bool)
+    if len(rec.events) == 0:
+        return lk
+    before = int(round(settings.LK_MARGIN_S * fps))
+    after = int(round(SETTLE_AFTER_S * fps))
+    ev = rec.events[["id", "crossFrame"]].to_numpy()
+    # Mark per event the rows of its track in [c - before, c + after) with a difference array.
+    first_row = pd.Series(np.arange(len(t)), index=ids).groupby(level=0).first()
+    first_frame = pd.Series(frames, index=ids).groupby(level=0).first()
+    last_row = pd.Series(np.arange(len(t)), index=ids).groupby(level=0).last()
+    fr = first_row.reindex(ev[:, 0]).to_numpy()
+    ff = first_frame.reindex(ev[:, 0]).to_numpy()
+    lr = last_row.reindex(ev[:, 0]).to_numpy()
+    lo = np.clip(fr + (ev[:, 1] - before - ff), fr, lr + 1)
+    hi = np.clip(fr + (ev[:, 1] + after - ff), fr, lr + 1)
+    diff = np.zeros(len(t) + 1, np.int64)
+    np.add.at(diff, lo, 1)
+    np.add.at(diff, hi, -1)
+    return np.cumsum(diff[:-1]) == 0
+
+
+def _event_windows(rec: RecordingData, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows at c-1, c-2, ... c-max_frames of every event (nearest first) and their validity
+    (same track and still in the lane being left)."""
+    t = rec.table
+    ids, lane_id = t["id"].to_numpy(), t["laneId"].to_numpy()
+    first_row = pd.Series(np.arange(len(t)), index=ids).groupby(level=0).first()
+    first_frame = pd.Series(t["frame"].to_numpy(), index=ids).groupby(level=0).first()
+    ev = rec.events
+    cross_row = first_row.reindex(ev["id"]).to_numpy() + ev["crossFrame"].to_numpy() - \
+        first_frame.reindex(ev["id"]).to_numpy()
+    rows = cross_row[:, None] - np.arange(1, max_frames + 1)[None, :]
+    ok = rows >= first_row.reindex(ev["id"]).to_numpy()[:, None]
+    rows_c = np.where(ok, rows, 0)
+    ok &= (ids[rows_c] == ev["id"].to_numpy()[:, None]) & \
+        (lane_id[rows_c] == ev["fromLane"].to_numpy()[:, None])
+    # the run stops at the first row of another lane
+    ok = np.cumprod(ok, axis=1).astype(bool)
+    return rows_c, ok
+
+
+def expected_calibration_error(probs: np.ndarray, labels: np.ndarray, bins: int = ECE_BINS) -> float:
+    """Confidence-binned |accuracy - confidence|, weighted by bin size."""
+    if len(labels) == 0:
+        return float("nan")
+    conf = probs.max(axis=1)
+    correct = probs.argmax(axis=1) == labels
+    edges = np.linspace(0, 1, bins + 1)
+    which = np.clip(np.digitize(conf, edges[1:-1]), 0, bins - 1)
+    ece = 0.0
+    for b in range(bins):
+        m = which == b
+        if m.any():
+            ece += m.mean() * abs(correct[m].mean() - conf[m].mean())
+    return float(ece)
+
+
+def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataFrame | None = None,
+          horizons=settings.HORIZONS_S) -> dict:
+    """Metrics of posteriors ``log_mu[k] [N_k, H, 3]`` of recordings ``recs``.
+
+    ``samples`` (default: the labelling rules on each recording) lists the scored
+    (recording, row, horizon, label).
+    """
+    if samples is None:
+        samples = pd.concat([recording_samples(r) for r in recs], ignore_index=True)
+    index = {r.rid: k for k, r in enumerate(recs)}
+    result = {"horizons": {}, "recordings": [r.rid for r in recs]}
+    max_frames = int(round(10.0 * settings.FRAME_RATE))  # look back at most 10 s
+    for hi, h in enumerate(horizons):
+        s = samples[samples["horizon"] == settings.HORIZONS_S.index(h)]
+        y_true, probs = [], []
+        for rid, g in s.groupby("recording"):
+            lm = log_mu[index[rid]][g["row"].to_numpy(), hi]
+            probs.append(np.exp(lm))
+            y_true.append(g["label"].to_numpy())
+        y_true = np.concatenate(y_true) if y_true else np.empty(0, np.int64)
+        probs = np.concatenate(probs) if probs else np.empty((0, 3))
+        m = f1_scores(y_true.astype(np.int64), probs.argmax(axis=1) if len(probs) else np.empty(0, np.int64))
+        m["ece"] = expected_calibration_error(probs, y_true)
+        # robust prediction time and false alarms use every frame of this horizon's IMM
+        rpt, alarms, hours = [], 0, 0.0
+        for k, rec in enumerate(recs):
+            pred = log_mu[k][:, hi].argmax(axis=1)
+            if len(rec.events):
+                rows, ok = _event_windows(rec, max_frames)
+                labels = rec.events["cls"].map({"LCL": 1, "LCR": 2}).to_numpy()
+                rpt.append(robust_prediction_time(pred[rows], ok, labels, 1.0 / rec.frame_rate))
+            _, a, hr = false_alarms_per_hour(pred, lane_keeping_rows(rec), rec.table["id"].to_numpy(),
+                                             1.0 / rec.frame_rate)
+            alarms += a
+            hours += hr
+        rpt = np.concatenate(rpt) if rpt else np.empty(0)
+        m["robust_prediction_time_s"] = {
+            "mean": float(rpt.mean()) if len(rpt) else float("nan"),
+            "median": float(np.median(rpt)) if len(rpt) else float("nan"),
+            "events": int(len(rpt))}
+        m["false_alarms_per_hour"] = alarms / hours if hours > 0 else float("nan")
+        m["false_alarms"] = int(alarms)
+        m["lane_keeping_hours"] = hours
+        result["horizons"][str(h)] = m
+    f1s = {h: result["horizons"][str(h)]["macro_f1"] for h in horizons}
+    result["mean_macro_f1"] = float(np.mean(list(f1s.values())))
+    if 2 in f1s and 3 in f1s:
+        result["macro_f1_2_3s"] = float((f1s[2] + f1s[3]) / 2)
+    result["n_samples"] = int(len(samples))
+    return result
+
+
+def table_row(name: str, metrics: dict) -> str:
+    h = metrics["horizons"]
+    cells = [f"{h[str(k)]['macro_f1']:.4f}" if str(k) in h else "-" for k in (1, 2, 3)]
+    cells.append(f"{metrics.get('macro_f1_2_3s', float('nan')):.4f}")
+    cells.append(f"{metrics['mean_macro_f1']:.4f}")
+    return f"| {name} | " + " | ".join(cells) + " |"
+
+
+TABLE_HEADER = "| Method | F1@1s | F1@2s | F1@3s | 2-3 s | Mean |\n|---|---|---|---|---|---|"
+
+
+def paper_rows() -> list[str]:
+    rows = []
+    for name, (a, b, c) in PAPER_HIGHD.items():
+        rows.append(f"| {name} (paper, real highD) | {a:.4f} | {b:.4f} | {c:.4f} | "
+                    f"{(b + c) / 2:.4f} | {(a + b + c) / 3:.4f} |")
+    return rows
+
+
+def format_report(name: str, metrics: dict) -> str:
+    """The paper-like table plus per-horizon detail, for the terminal."""
+    lines = [TABLE_HEADER, table_row(name, metrics), *paper_rows(), ""]
+    lines.append("| horizon | F1 LK | F1 LCL | F1 LCR | support LK/LCL/LCR | robust pred. time (median) | false alarms / h | ECE |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for h, m in metrics["horizons"].items():
+        sup = m["support"]
+        lines.append(f"| {h} s | {m['f1']['LK']:.3f} | {m['f1']['LCL']:.3f} | {m['f1']['LCR']:.3f} | "
+                     f"{sup['LK']}/{sup['LCL']}/{sup['LCR']} | "
+                     f"{m['robust_prediction_time_s']['median']:.2f} s | "
+                     f"{m['false_alarms_per_hour']:.1f} | {m['ece']:.3f} |")
+    return "\n".join(lines)

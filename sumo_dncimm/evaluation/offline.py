@@ -1,0 +1,94 @@
+"""Offline runs: the bank over every track of a recording, exactly as co-simulation does.
+
+A vehicle's IMM depends only on its own measurements and features, so instead of
+walking the recording frame by frame the tracks are stepped side by side, aligned on
+their own first frame (step k = k-th frame of every track). The bank, the features and
+the IMM are the ones co-simulation uses; only the batching differs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .. import settings
+from ..data import RecordingData
+from ..features import RecordingContext, RowFeatures
+from ..model.bank import IntentionBank
+from ..model.calibration import DirectClassifier
+from ..model.dncimm import DNCIMM
+
+TRACK_CHUNK = 512  # [tracks] stepped together: bounds the memory of one recording's run
+
+
+@dataclass
+class RecordingRun:
+    """Posteriors of every row of a recording: ``log_mu [N, H, 3]`` (float32), and the
+    calibration signals ``delta [N, H, 3, 3]``, ``r_centred [N, H, 3]`` when kept."""
+
+    rec: RecordingData
+    log_mu: np.ndarray
+    delta: np.ndarray | None = None
+    r_centred: np.ndarray | None = None
+
+    @property
+    def pred(self) -> np.ndarray:
+        return self.log_mu.argmax(axis=-1)
+
+
+def _track_layout(rec: RecordingData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ids = rec.table["id"].to_numpy()
+    first = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    lengths = np.diff(np.r_[first, len(ids)])
+    return ids[first], first, lengths
+
+
+def run_recording(model: DNCIMM | DirectClassifier, rec: RecordingData,
+                  horizons=settings.HORIZONS_S, keep_signals: bool = False,
+                  context: RecordingContext | None = None, progress=None) -> RecordingRun:
+    """Posterior of every row for every horizon (see module docstring)."""
+    snap, start, s_ref = rec.snapshot()
+    ctx = context or RecordingContext(snap, start, s_ref)
+    H = len(horizons)
+    n = len(rec.table)
+    log_mu = np.zeros((n, H, 3), np.float32)
+    delta = np.zeros((n, H, 3, 3), np.float32) if keep_signals else None
+    r_c = np.zeros((n, H, 3), np.float32) if keep_signals else None
+    track_ids, first, lengths = _track_layout(rec)
+    if isinstance(model, DirectClassifier):
+        _run_direct(model, ctx, log_mu, horizons)
+        return RecordingRun(rec, log_mu)
+    order = np.argsort(-lengths, kind="stable")
+    for a in range(0, len(order), TRACK_CHUNK):
+        chunk = order[a:a + TRACK_CHUNK]
+        rows_all = np.concatenate([np.arange(first[k], first[k] + lengths[k]) for k in chunk])
+        feats = ctx.features(rows_all)
+        offset = np.r_[0, np.cumsum(lengths[chunk])[:-1]]  # chunk-local first row
+        bank = IntentionBank(model, horizons)
+        for t in range(int(lengths[chunk].max())):
+            alive = np.flatnonzero(lengths[chunk] > t)  # a prefix: sorted by length
+            local = offset[alive] + t
+            sub = RowFeatures(feats.base[local], feats.z[local], feats.targets[local],
+                              feats.lanes_valid[local])
+            out = bank.step(track_ids[chunk[alive]], sub)
+            rows = rows_all[local]
+            log_mu[rows] = out.log_mu
+            if keep_signals:
+                delta[rows] = out.delta
+                r_c[rows] = out.r_centred
+        if progress:
+            progress(len(chunk))
+    return RecordingRun(rec, log_mu, delta, r_c)
+
+
+def _run_direct(model: DirectClassifier, ctx: RecordingContext, log_mu: np.ndarray, horizons) -> None:
+    from ..features import horizon_onehot
+
+    with torch.inference_mode():
+        for a in range(0, len(ctx), 50000):
+            rows = np.arange(a, min(a + 50000, len(ctx)))
+            base = torch.from_numpy(ctx.features(rows).base)
+            for hi, h in enumerate(horizons):
+                onehot = torch.from_numpy(horizon_onehot(np.full(len(rows), settings.HORIZONS_S.index(h))))
+                log_mu[rows, hi] = model(model.normalise(torch.cat([base, onehot], dim=1))).numpy()

@@ -1,0 +1,1 @@
+"""The DNC-IMM model: calibration network + calibrated IMM, its file, and the per-vehicle bank."""

@@ -1,0 +1,146 @@
+"""The bank: one calibrated IMM per live vehicle and per horizon (1, 2, 3 s).
+
+The horizon indicator is an input of the network, and a live simulation does not know
+when a vehicle will cross, so every vehicle carries one IMM state per horizon and the
+bank reports all three posteriors. Vehicles come and go: an entering vehicle gets a
+fresh state (the entry probabilities, no calibration on its first frame), a leaving
+one is dropped. Offline evaluation drives the same bank with a recording's tracks.
+
+Cost: the first encoder layer is computed once per vehicle for all horizons (only the
+one-hot horizon columns differ), and every IMM of every horizon runs in one batched
+:func:`~sumo_dncimm.imm.imm_step`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .. import settings
+from ..features import N_BASE, RowFeatures, horizon_onehot
+from ..imm import IMMState, imm_step
+from .dncimm import DNCIMM
+
+
+@dataclass
+class BankOutput:
+    """Per vehicle (caller's order) and horizon: ``log_mu [N,H,3]`` posterior log-probabilities,
+    ``delta [N,H,3,3]`` transition corrections, ``r_centred [N,H,3]`` centred likelihood scores."""
+
+    keys: np.ndarray
+    log_mu: np.ndarray
+    delta: np.ndarray
+    r_centred: np.ndarray
+
+    @property
+    def probs(self) -> np.ndarray:
+        return np.exp(self.log_mu)
+
+    @property
+    def intention(self) -> np.ndarray:
+        """[N, H] argmax class per horizon (0 LK, 1 LCL, 2 LCR)."""
+        return self.log_mu.argmax(axis=-1)
+
+
+class IntentionBank:
+    """Stateful DNC-IMM for a changing set of vehicles, ``H`` horizons each."""
+
+    def __init__(self, model: DNCIMM, horizons=settings.HORIZONS_S, dtype=torch.float32):
+        self.model = model.eval()
+        self.horizons = tuple(horizons)
+        self.H = len(self.horizons)
+        self.dtype = dtype
+        self.models = model.models_as(dtype)
+        self.keys = np.empty(0, np.int64)  # internal order of the state rows (vehicle-major)
+        self.state: IMMState | None = None
+        hidx = [settings.HORIZONS_S.index(h) for h in self.horizons]
+        onehot = torch.from_numpy(horizon_onehot(np.array(hidx)))
+        with torch.inference_mode():
+            mean, std = model.norm_mean, model.norm_std
+            # The horizon columns of the normalised input, one row per horizon.
+            hnorm = torch.clamp((onehot - mean[N_BASE:]) / std[N_BASE:], -model.feature_clip,
+                                model.feature_clip)
+            fc1 = model.net.encoder.fc1
+            self._w_base = fc1.weight[:, :N_BASE].T.contiguous().to(dtype)  # [183, hidden]
+            self._pre_h = (hnorm @ fc1.weight[:, N_BASE:].T + fc1.bias).to(dtype)  # [H, hidden]
+            self._mean = mean[:N_BASE].to(dtype)
+            self._std = std[:N_BASE].to(dtype)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def reset(self) -> None:
+        self.keys = np.empty(0, np.int64)
+        self.state = None
+
+    def _calibrate(self, base: torch.Tensor):
+        """Normalised base features [n, 183] -> Calibration for n*H rows (vehicle-major)."""
+        m = self.model
+        n = base.shape[0]
+        if not m.neural:
+            z = base.new_zeros
+            return m.calibration_from_signals(z(n * self.H, 3, 3), z(n * self.H, 3))
+        g = torch.clamp((base - self._mean) / self._std, -m.feature_clip, m.feature_clip)
+        pre = (g @ self._w_base).unsqueeze(1) + self._pre_h.unsqueeze(0)  # [n, H, hidden]
+        delta, r = m.net.heads(m.net.encoder.second(pre))
+        return m.calibration_from_signals(delta.reshape(n * self.H, 3, 3), r.reshape(n * self.H, 3))
+
+    @torch.inference_mode()
+    def step(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
+        """Advance every present vehicle by one frame.
+
+        keys [N] vehicle keys of this frame (unique); feats their features (rows aligned
+        with keys). Vehicles not in ``keys`` are dropped; new keys start fresh.
+        """
+        keys = np.asarray(keys, np.int64)
+        N, H = len(keys), self.H
+        if N == 0:
+            self.reset()
+            e = np.empty
+            return BankOutput(keys, e((0, H, 3)), e((0, H, 3, 3)), e((0, H, 3)))
+        # Which vehicles continue, and where their rows are in the current state.
+        order = np.argsort(self.keys)
+        sorted_keys = self.keys[order]
+        pos = np.searchsorted(sorted_keys, keys)
+        pos_c = np.minimum(pos, max(len(sorted_keys) - 1, 0))
+        cont = (len(sorted_keys) > 0) & (sorted_keys[pos_c] == keys) if len(sorted_keys) else \
+            np.zeros(N, bool)
+        ci, ei = np.flatnonzero(cont), np.flatnonzero(~cont)
+        old_rows = order[pos_c[ci]]
+
+        z = torch.from_numpy(feats.z).to(self.dtype)
+        targets = torch.from_numpy(feats.targets).to(self.dtype)
+        expand = lambda t: t.repeat_interleave(H, dim=0)  # noqa: E731  vehicle-major rows
+
+        parts_state, parts_log_mu, parts_delta, parts_r = [], [], [], []
+        if len(ci):
+            rows = torch.from_numpy((old_rows[:, None] * H + np.arange(H)[None, :]).ravel())
+            prev = self.state.index(rows)
+            cal = self._calibrate(torch.from_numpy(feats.base[ci]).to(self.dtype))
+            cidx = torch.from_numpy(ci)
+            res = imm_step(prev, expand(z[cidx]), None, expand(targets[cidx]), self.models,
+                           cal.log_Pi, cal.correction)
+            parts_state.append(res.state)
+            parts_delta.append(cal.delta)
+            parts_r.append(cal.r_centred)
+        if len(ei):
+            eidx = torch.from_numpy(ei)
+            init = self.model.init_state(expand(z[eidx]))
+            parts_state.append(IMMState(init.x, init.P, init.log_mu))
+            parts_delta.append(z.new_zeros(len(ei) * H, 3, 3))
+            parts_r.append(z.new_zeros(len(ei) * H, 3))
+        if len(parts_state) == 1:
+            self.state = parts_state[0]
+        else:
+            self.state = IMMState(*(torch.cat([getattr(s, f) for s in parts_state])
+                                    for f in ("x", "P", "log_mu")))
+        internal = np.r_[ci, ei]
+        self.keys = keys[internal]
+        # Outputs back in the caller's order.
+        inverse = np.empty(N, np.int64)
+        inverse[internal] = np.arange(N)
+        log_mu = self.state.log_mu.reshape(len(internal), H, 3).numpy()[inverse]
+        delta = torch.cat(parts_delta).reshape(len(internal), H, 3, 3).numpy()[inverse]
+        r_c = torch.cat(parts_r).reshape(len(internal), H, 3).numpy()[inverse]
+        return BankOutput(keys, log_mu, delta, r_c)

@@ -1,0 +1,81 @@
+"""Neural calibration branch: g_t -> (Delta_t, r_t).
+
+    h_t     = MLP(g_t)                      g_t in R^186, h_t in R^64
+    Delta_t = 3 tanh(FC_tr(h_t))            3 x 3 transition correction
+    r_t     = 3 tanh(FC_like(h_t))          3 likelihood scores (centred later)
+
+The heads start at zero, so an untrained network is the base IMM.
+"""
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from .. import settings
+from ..features import N_FEATURES
+
+N_MODES = len(settings.MODES)
+HEAD_SCALE = 3.0  # [-] bound of Delta and r (the paper's 3 tanh)
+
+
+class Encoder(nn.Module):
+    """Shared MLP: 186 -> ENCODER_HIDDEN -> HIDDEN with ReLU."""
+
+    def __init__(self, n_in: int = N_FEATURES, hidden: int = settings.ENCODER_HIDDEN,
+                 out: int = settings.HIDDEN):
+        super().__init__()
+        self.fc1 = nn.Linear(n_in, hidden)
+        self.fc2 = nn.Linear(hidden, out)
+
+    def forward(self, g: Tensor) -> Tensor:
+        """g [..., 186] (normalised) -> h [..., 64]."""
+        return self.second(self.fc1(g))
+
+    def second(self, pre1: Tensor) -> Tensor:
+        """The rest of the encoder from the first layer's pre-activation (lets the bank
+        compute the first layer once per vehicle for all horizons)."""
+        return torch.relu(self.fc2(torch.relu(pre1)))
+
+
+class CalibrationNet(nn.Module):
+    """Encoder and two independent heads; ``forward(g) -> (Delta [...,3,3], r [...,3])``."""
+
+    def __init__(self, n_in: int = N_FEATURES):
+        super().__init__()
+        self.encoder = Encoder(n_in)
+        self.fc_tr = nn.Linear(settings.HIDDEN, N_MODES * N_MODES)
+        self.fc_like = nn.Linear(settings.HIDDEN, N_MODES)
+        for head in (self.fc_tr, self.fc_like):
+            nn.init.zeros_(head.weight)
+            nn.init.zeros_(head.bias)
+
+    def heads(self, h: Tensor) -> tuple[Tensor, Tensor]:
+        delta = HEAD_SCALE * torch.tanh(self.fc_tr(h)).unflatten(-1, (N_MODES, N_MODES))
+        r = HEAD_SCALE * torch.tanh(self.fc_like(h))
+        return delta, r
+
+    def forward(self, g: Tensor) -> tuple[Tensor, Tensor]:
+        return self.heads(self.encoder(g))
+
+
+class DirectClassifier(nn.Module):
+    """The baseline a user would otherwise pick: the same encoder, a softmax head."""
+
+    def __init__(self, n_in: int = N_FEATURES):
+        super().__init__()
+        self.encoder = Encoder(n_in)
+        self.fc_out = nn.Linear(settings.HIDDEN, N_MODES)
+        self.register_buffer("norm_mean", torch.zeros(n_in))
+        self.register_buffer("norm_std", torch.ones(n_in))
+
+    def set_normalisation(self, mean: Tensor, std: Tensor) -> None:
+        self.norm_mean.copy_(mean)
+        self.norm_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
+
+    def normalise(self, g: Tensor) -> Tensor:
+        g = (g - self.norm_mean.to(g.dtype)) / self.norm_std.to(g.dtype)
+        return torch.clamp(g, -settings.FEATURE_CLIP, settings.FEATURE_CLIP)
+
+    def forward(self, g: Tensor) -> Tensor:
+        """g [..., 186] normalised -> class log-probabilities [..., 3]."""
+        return torch.log_softmax(self.fc_out(self.encoder(g)), dim=-1)

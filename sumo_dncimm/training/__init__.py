@@ -1,0 +1,1 @@
+"""Samples, splits and training of the DNC-IMM calibration network."""

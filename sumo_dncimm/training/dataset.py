@@ -1,0 +1,89 @@
+"""Training windows: the rows the unrolled IMM needs for every sample.
+
+A sample at row r of a track gets the window of frames r-T+1 .. r (T =
+TRAIN_WINDOW_S x 25 + 1): the IMM starts at the window's first frame as a vehicle
+entering the simulation would, runs calibrated over the next T-1 frames and the loss
+reads its posterior at r. Each frame's features are computed with its own 1 s history
+(as online), so one recording's rows are computed once and windows index into them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .. import settings
+from ..data import RecordingData
+from ..features import RecordingContext, horizon_onehot
+
+
+def window_frames(window_s: float = settings.TRAIN_WINDOW_S, fps: int = settings.FRAME_RATE) -> int:
+    return int(round(window_s * fps)) + 1
+
+
+@dataclass
+class WindowSet:
+    """Unique rows (``base [U,183]`` float32, ``z [U,4]``, ``targets [U,3]``, ``lanes_valid [U,3]``)
+    and samples (``windows [S,T]`` indices into the rows, oldest first; ``horizon [S]``;
+    ``label [S]``; ``samples`` the sample table)."""
+
+    base: np.ndarray
+    z: np.ndarray
+    targets: np.ndarray
+    lanes_valid: np.ndarray
+    windows: np.ndarray
+    horizon: np.ndarray
+    label: np.ndarray
+    samples: pd.DataFrame
+
+    def __len__(self) -> int:
+        return len(self.label)
+
+    def inputs(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(z [B,T,4], g [B,T,186] raw, targets [B,T,3], lanes_valid [B,3] at the sample)."""
+        w = self.windows[idx]
+        onehot = horizon_onehot(self.horizon[idx])  # [B,3]
+        base = self.base[w]  # [B,T,183]
+        g = np.concatenate([base, np.broadcast_to(onehot[:, None, :], base.shape[:2] + (3,))], axis=2)
+        return self.z[w], g, self.targets[w], self.lanes_valid[w[:, -1]]
+
+    def sample_features(self) -> np.ndarray:
+        """g [S, 186] at the sample rows (for the direct classifier)."""
+        return np.concatenate([self.base[self.windows[:, -1]], horizon_onehot(self.horizon)], axis=1)
+
+
+def build_windows(recs: list[RecordingData], samples: pd.DataFrame, T: int | None = None,
+                  progress=None) -> WindowSet:
+    """Windows of length T for the samples of ``recs`` (samples whose window would start
+    before their track are dropped; with the default T = 1 s + 1 frame there are none)."""
+    T = T or window_frames()
+    parts = {k: [] for k in ("base", "z", "targets", "lanes_valid")}
+    windows, kept = [], []
+    offset = 0
+    for rec in recs:
+        s = samples[samples["recording"] == rec.rid]
+        if len(s) == 0:
+            continue
+        snap, start, s_ref = rec.snapshot()
+        rows = s["row"].to_numpy()
+        ok = rows - (T - 1) >= start[rows]
+        s, rows = s[ok], rows[ok]
+        win = rows[:, None] - np.arange(T - 1, -1, -1)[None, :]
+        needed, inverse = np.unique(win.ravel(), return_inverse=True)
+        feats = RecordingContext(snap, start, s_ref).features(needed)
+        parts["base"].append(feats.base)
+        parts["z"].append(feats.z.astype(np.float32))
+        parts["targets"].append(feats.targets.astype(np.float32))
+        parts["lanes_valid"].append(feats.lanes_valid)
+        windows.append(inverse.reshape(win.shape) + offset)
+        kept.append(s)
+        offset += len(needed)
+        if progress:
+            progress(rec.rid)
+    if not kept:
+        raise ValueError("no samples")
+    table = pd.concat(kept, ignore_index=True)
+    return WindowSet(*(np.concatenate(parts[k]) for k in ("base", "z", "targets", "lanes_valid")),
+                     windows=np.concatenate(windows), horizon=table["horizon"].to_numpy(),
+                     label=table["label"].to_numpy(), samples=table)

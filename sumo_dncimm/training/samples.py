@@ -1,0 +1,155 @@
+"""Labelled samples and recording splits, by the project's labelling rules.
+
+* LC samples: 1, 2 and 3 s (25, 50, 75 frames) before each crossing, each with a full
+  1 s history inside the track, all of it (and everything up to the crossing) in the
+  lane the vehicle leaves.
+* LK samples: from tracks that keep their lane, or from changing tracks at least 5 s
+  before their first crossing; never within 5 s before any crossing; each with 1 s of
+  history. Per recording and horizon there are ``lk_ratio`` x (LCL + LCR) of them
+  (default 0.5: the three classes are about equal), spread over distinct tracks.
+* Splits are by recording, never by sample.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from highd_import.errors import InputError
+
+from .. import settings
+from ..data import RecordingData
+
+LABELS = {m: i for i, m in enumerate(settings.MODES)}  # LK 0, LCL 1, LCR 2
+SAMPLE_COLUMNS = ("recording", "id", "frame", "row", "horizon", "label", "crossFrame")
+
+
+def _frames_per_s(rec: RecordingData) -> int:
+    return int(rec.frame_rate)
+
+
+def lc_samples(rec: RecordingData, horizons=settings.HORIZONS_S) -> pd.DataFrame:
+    """LC samples of one recording: one per (event, horizon) that satisfies the rules."""
+    t = rec.table
+    fps = _frames_per_s(rec)
+    hist = int(round(settings.HISTORY_S * fps))
+    ids = t["id"].to_numpy()
+    frames = t["frame"].to_numpy()
+    lane_id = t["laneId"].to_numpy()
+    start = rec.track_start()
+    first_frame_of_row = frames[start]
+    # row of (id, frame): rows of a track are consecutive frames
+    track_first_row = pd.Series(start, index=ids).groupby(level=0).first()
+    track_first_frame = pd.Series(first_frame_of_row, index=ids).groupby(level=0).first()
+    out = []
+    ev = rec.events
+    if len(ev) == 0:
+        return pd.DataFrame(columns=list(SAMPLE_COLUMNS))
+    ev_first_row = track_first_row.reindex(ev["id"]).to_numpy()
+    ev_first_frame = track_first_frame.reindex(ev["id"]).to_numpy()
+    cross_row = ev_first_row + (ev["crossFrame"].to_numpy() - ev_first_frame)
+    # Length of the run of the from-lane just before each crossing.
+    same_lane_run = _run_length_before(ids, lane_id)
+    label = ev["cls"].map(LABELS).to_numpy()
+    for hi, h in enumerate(horizons):
+        lead = int(round(h * fps))
+        row = cross_row - lead
+        frame = ev["crossFrame"].to_numpy() - lead
+        ok = frame - hist >= ev_first_frame  # full 1 s of history inside the track
+        # From the start of the history to the crossing, the vehicle is in the lane it leaves.
+        ok &= same_lane_run[cross_row - 1] >= lead + hist - 1
+        out.append(pd.DataFrame({"recording": rec.rid, "id": ev["id"].to_numpy()[ok],
+                                 "frame": frame[ok], "row": row[ok], "horizon": hi,
+                                 "label": label[ok], "crossFrame": ev["crossFrame"].to_numpy()[ok]}))
+    return pd.concat(out, ignore_index=True)[list(SAMPLE_COLUMNS)]
+
+
+def _run_length_before(ids: np.ndarray, lane_id: np.ndarray) -> np.ndarray:
+    """[N] number of consecutive rows ending at each row with the same track and laneId
+    (the row itself counted)."""
+    n = len(ids)
+    new_run = np.r_[True, (ids[1:] != ids[:-1]) | (lane_id[1:] != lane_id[:-1])]
+    run_start = np.maximum.accumulate(np.where(new_run, np.arange(n), 0))
+    return np.arange(n) - run_start
+
+
+def lk_candidates(rec: RecordingData) -> np.ndarray:
+    """Rows eligible as LK samples (boolean [N])."""
+    t = rec.table
+    fps = _frames_per_s(rec)
+    hist = int(round(settings.HISTORY_S * fps))
+    margin = int(round(settings.LK_MARGIN_S * fps))
+    ids = t["id"].to_numpy()
+    frames = t["frame"].to_numpy()
+    start = rec.track_start()
+    ok = frames - hist >= frames[start]
+    first_cross = rec.events.groupby("id")["crossFrame"].min()
+    limit = first_cross.reindex(ids).to_numpy()  # NaN for lane keepers
+    changing = ~np.isnan(limit)
+    ok &= ~changing | (frames <= np.where(changing, limit, 0) - margin)
+    return ok
+
+
+def lk_samples(rec: RecordingData, counts: dict[int, int], seed: int,
+               horizons=settings.HORIZONS_S) -> pd.DataFrame:
+    """``counts[h_index]`` LK samples per horizon, spread over distinct tracks first."""
+    t = rec.table
+    cand = np.flatnonzero(lk_candidates(rec))
+    ids = t["id"].to_numpy()
+    out = []
+    for hi, _ in enumerate(horizons):
+        n = counts.get(hi, 0)
+        if n == 0 or len(cand) == 0:
+            continue
+        rng = np.random.default_rng([seed, int(rec.rid), hi])
+        perm = rng.permutation(cand)
+        # One row per track first (a random one), then more rows if needed.
+        _, first_of_track = np.unique(ids[perm], return_index=True)
+        first_of_track = first_of_track[rng.permutation(len(first_of_track))]
+        rest = np.setdiff1d(np.arange(len(perm)), first_of_track, assume_unique=True)
+        picked = perm[np.r_[first_of_track, rest][:n]]
+        out.append(pd.DataFrame({"recording": rec.rid, "id": ids[picked],
+                                 "frame": t["frame"].to_numpy()[picked], "row": picked,
+                                 "horizon": hi, "label": LABELS["LK"], "crossFrame": -1}))
+    if not out:
+        return pd.DataFrame(columns=list(SAMPLE_COLUMNS))
+    return pd.concat(out, ignore_index=True)[list(SAMPLE_COLUMNS)]
+
+
+def recording_samples(rec: RecordingData, lk_ratio: float = settings.LK_RATIO,
+                      seed: int = settings.SEED) -> pd.DataFrame:
+    """LC and LK samples of one recording, by horizon."""
+    lc = lc_samples(rec)
+    counts = {hi: int(round(lk_ratio * (lc["horizon"] == hi).sum()))
+              for hi in range(len(settings.HORIZONS_S))}
+    lk = lk_samples(rec, counts, seed)
+    frames = [f for f in (lc, lk) if len(f)]
+    if not frames:
+        return pd.DataFrame(columns=list(SAMPLE_COLUMNS))
+    return pd.concat(frames, ignore_index=True).sort_values(["horizon", "row"], kind="stable") \
+        .reset_index(drop=True)
+
+
+def split_recordings(ids: list[str], proportions=settings.SPLIT, seed: int = settings.SEED
+                     ) -> tuple[list[str], list[str], list[str]]:
+    """Split recording ids into train / validation / test in the given proportions.
+
+    With the 60 recordings of highD and (43, 5, 12) this is the paper's split. Every part
+    gets at least one recording when there are three or more.
+    """
+    ids = sorted(ids, key=lambda r: (len(r), r))
+    n = len(ids)
+    if n < 3:
+        raise InputError(f"only {n} recording(s)", column="DATA",
+                         expected="at least 3 recordings to split into train/validation/test "
+                         "(or choose them with --recordings/--val)")
+    total = sum(proportions)
+    n_val = max(1, int(round(n * proportions[1] / total)))
+    n_test = max(1, int(round(n * proportions[2] / total)))
+    n_train = n - n_val - n_test
+    if n_train < 1:
+        n_train, n_val, n_test = n - 2, 1, 1
+    perm = np.random.default_rng(seed).permutation(n)
+    chosen = [ids[i] for i in perm]
+    sort = lambda xs: sorted(xs, key=lambda r: (len(r), r))  # noqa: E731
+    return (sort(chosen[:n_train]), sort(chosen[n_train:n_train + n_val]),
+            sort(chosen[n_train + n_val:]))

@@ -1,0 +1,157 @@
+"""Training of the calibration network through the unrolled IMM.
+
+Loss (the paper's Eq. 13), on the posterior at the sample time of each window:
+
+    L = L_post + lambda_Delta L_Delta + lambda_invalid L_invalid
+    L_post    = -log mu_t[true mode]                        posterior alignment
+    L_Delta   = mean of Delta^2 over the window's steps      keeps corrections small
+    L_invalid = mu_t[LCL] (no left lane) + mu_t[LCR] (no right lane)
+
+Gradients flow through every IMM step of the window (TRAIN_WINDOW_S, 1 s by default:
+the IMM starts at the window's first frame and is calibrated at the 25 frames up to the
+sample). AdamW with the paper's hyper-parameters; the checkpoint kept is the one with
+the best validation macro F1 (mean over horizons, on the validation windows).
+"""
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from .. import settings
+from ..evaluation.metrics import f1_scores
+from ..model.calibration import DirectClassifier
+from ..model.dncimm import DNCIMM
+from ..progress import Progress, say
+from .dataset import WindowSet
+
+
+@dataclass
+class TrainConfig:
+    variant: str = "full"  # full | likelihood-only | transition-only | no-neural | direct
+    epochs: int = settings.EPOCHS
+    batch_size: int = settings.BATCH_SIZE
+    lr: float = settings.LEARNING_RATE
+    weight_decay: float = settings.WEIGHT_DECAY
+    lambda_delta: float = settings.LAMBDA_DELTA
+    lambda_invalid: float = settings.LAMBDA_INVALID
+    seed: int = settings.SEED
+
+
+@dataclass
+class TrainResult:
+    model: DNCIMM | DirectClassifier
+    history: list = field(default_factory=list)  # one dict per epoch
+    best_epoch: int = 0
+    seconds: float = 0.0
+
+
+def normalisation(train: WindowSet) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and std [186] of the training split: base features over every window row,
+    the horizon indicator over the samples."""
+    base = train.base.astype(np.float64)
+    onehot = np.eye(3)[train.horizon]
+    mean = np.r_[base.mean(axis=0), onehot.mean(axis=0)]
+    std = np.r_[base.std(axis=0), onehot.std(axis=0)]
+    return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
+
+
+def losses(model: DNCIMM, ws: WindowSet, idx: np.ndarray, cfg: TrainConfig):
+    z, g, targets, lanes_valid = (torch.from_numpy(np.ascontiguousarray(a)) for a in ws.inputs(idx))
+    log_mu, delta = model.unroll(z, g, targets)
+    label = torch.from_numpy(ws.label[idx])
+    post = -log_mu.gather(1, label[:, None]).mean()
+    mu = log_mu.exp()
+    invalid = (mu * (~lanes_valid).float()).sum(dim=1).mean()
+    dpen = (delta ** 2).mean() if model.use_delta else delta.new_zeros(())
+    total = post + cfg.lambda_delta * dpen + cfg.lambda_invalid * invalid
+    return total, post, dpen, invalid, log_mu
+
+
+def direct_losses(model: DirectClassifier, g: torch.Tensor, label: torch.Tensor):
+    log_p = model(model.normalise(g))
+    return -log_p.gather(1, label[:, None]).mean(), log_p
+
+
+def _validate(model, val: WindowSet, cfg: TrainConfig, val_g=None) -> dict:
+    model.eval()
+    preds, total = [], 0.0
+    with torch.no_grad():
+        for a in range(0, len(val), 4096):
+            idx = np.arange(a, min(a + 4096, len(val)))
+            if isinstance(model, DirectClassifier):
+                loss, log_mu = direct_losses(model, val_g[idx], torch.from_numpy(val.label[idx]))
+            else:
+                loss, *_, log_mu = losses(model, val, idx, cfg)
+            total += float(loss) * len(idx)
+            preds.append(log_mu.argmax(dim=1).numpy())
+    model.train()
+    pred = np.concatenate(preds)
+    per_h = {}
+    for hi, h in enumerate(settings.HORIZONS_S):
+        m = val.horizon == hi
+        if m.any():
+            per_h[h] = f1_scores(val.label[m], pred[m])["macro_f1"]
+    return {"val_loss": total / max(len(val), 1), "val_macro_f1": per_h,
+            "val_mean_macro_f1": float(np.mean(list(per_h.values()))) if per_h else 0.0}
+
+
+def train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainResult:
+    """Train one variant (or the direct classifier) and return the best checkpoint."""
+    t0 = time.perf_counter()
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    mean, std = normalisation(train_set)
+    direct = cfg.variant == "direct"
+    model = DirectClassifier() if direct else DNCIMM(variant=cfg.variant)
+    model.set_normalisation(mean, std)
+    result = TrainResult(model)
+    if not direct and not model.neural:  # the base IMM: nothing to learn
+        result.history.append({"epoch": 0, **_validate(model, val_set, cfg)})
+        result.seconds = time.perf_counter() - t0
+        return result
+    params = model.parameters() if direct else model.net.parameters()
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    train_g = torch.from_numpy(train_set.sample_features()) if direct else None
+    val_g = torch.from_numpy(val_set.sample_features()) if direct else None
+    n_batches = int(np.ceil(len(train_set) / cfg.batch_size))
+    best, best_state = -1.0, None
+    bar = Progress(cfg.epochs * n_batches, f"train {cfg.variant}", "batch")
+    model.train()
+    for epoch in range(1, cfg.epochs + 1):
+        perm = rng.permutation(len(train_set))
+        sums = np.zeros(4)
+        for b in range(n_batches):
+            idx = np.sort(perm[b * cfg.batch_size:(b + 1) * cfg.batch_size])
+            opt.zero_grad(set_to_none=True)
+            if direct:
+                total, _ = direct_losses(model, train_g[idx], torch.from_numpy(train_set.label[idx]))
+                parts = (total, total, total.new_zeros(()), total.new_zeros(()))
+            else:
+                total, post, dpen, invalid, _ = losses(model, train_set, idx, cfg)
+                parts = (total, post, dpen, invalid)
+            total.backward()
+            opt.step()
+            sums += np.array([float(p.detach()) for p in parts]) * len(idx)
+            bar.update()
+            bar.set_postfix(f"loss {float(total):.3f}")
+        epoch_loss = sums / len(train_set)
+        val = _validate(model, val_set, cfg, val_g)
+        row = {"epoch": epoch, "loss": epoch_loss[0], "loss_post": epoch_loss[1],
+               "loss_delta": epoch_loss[2], "loss_invalid": epoch_loss[3], **val}
+        result.history.append(row)
+        improved = val["val_mean_macro_f1"] > best
+        if improved:
+            best, best_state, result.best_epoch = val["val_mean_macro_f1"], copy.deepcopy(model.state_dict()), epoch
+        f1 = " / ".join(f"{v:.3f}" for v in val["val_macro_f1"].values())
+        say(f"epoch {epoch}/{cfg.epochs}: loss {epoch_loss[0]:.4f} (post {epoch_loss[1]:.4f}, "
+            f"delta {epoch_loss[2]:.4f}, invalid {epoch_loss[3]:.4f}); val loss {val['val_loss']:.4f}, "
+            f"val macro F1 {f1} (1/2/3 s){'  *best' if improved else ''}")
+    bar.close()
+    model.load_state_dict(best_state)
+    model.eval()
+    result.seconds = time.perf_counter() - t0
+    return result
