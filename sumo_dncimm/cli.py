@@ -39,6 +39,31 @@ def cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from .training.run import train_model
+
+    train_model(args.data, args.out, args.variant, args.epochs, args.seed, args.recordings,
+                args.val, args.lk_ratio)
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluation.run import evaluate_model
+
+    evaluate_model(args.data, args.model, args.out, args.recordings)
+    if args.out:
+        print(f"wrote {Path(args.out).resolve()}")
+    return 0
+
+
+def cmd_ablate(args: argparse.Namespace) -> int:
+    from .evaluation.ablation import ablate
+
+    ablate(args.data, args.out, args.epochs, args.seed, args.recordings, args.val, args.lk_ratio)
+    print(f"wrote {Path(args.out).resolve() / 'ablation.md'} and ablation.json")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -100,6 +125,44 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vehicles per hour per carriageway")
     p.add_argument("--seed", type=int, default=settings.SEED)
     p.set_defaults(func=cmd_generate)
+
+    variants = ("full", "likelihood-only", "transition-only", "no-neural", "direct")
+    p = sub.add_parser("train", help="train a DNC-IMM (or an ablation variant) on recordings",
+                       description="Train the calibration network through the unrolled IMM on LC/LK "
+                       "samples of DATA (raw highD folder or import output). Without --recordings/--val "
+                       "the recordings are split 43/5/12 (train/validation/test) by proportion.")
+    p.add_argument("data", type=Path, metavar="DATA")
+    p.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model file to write (.pt)")
+    p.add_argument("--variant", choices=variants, default="full",
+                   help="full DNC-IMM, an ablation, or the direct classifier baseline")
+    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS)
+    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--recordings", metavar="LIST", help="training recordings, e.g. 01-43")
+    p.add_argument("--val", metavar="LIST", help="validation recordings, e.g. 44-48")
+    p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO,
+                   help="LK samples per LC sample per recording and horizon")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="score a model on test recordings (F1 at 1/2/3 s, ...)",
+                       description="Run the model over every track of the test recordings exactly as "
+                       "co-simulation does and score it against the lane-crossing labels.")
+    p.add_argument("data", type=Path, metavar="DATA")
+    p.add_argument("--model", type=Path, required=True, metavar="MODEL")
+    p.add_argument("--out", type=Path, metavar="METRICS_JSON", help="metrics file to write")
+    p.add_argument("--recordings", metavar="LIST", help="default: the model's test split")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("ablate", help="train and score the four variants and a direct classifier",
+                       description="Train DNC-IMM, Likelihood-only, Transition-only, No Neural IMM and "
+                       "a direct classifier on one split; write ablation.md / ablation.json.")
+    p.add_argument("data", type=Path, metavar="DATA")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS)
+    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--recordings", metavar="LIST")
+    p.add_argument("--val", metavar="LIST")
+    p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO)
+    p.set_defaults(func=cmd_ablate)
     return parser
 
 

@@ -137,7 +137,7 @@ def train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainRe
             opt.step()
             sums += np.array([float(p.detach()) for p in parts]) * len(idx)
             bar.update()
-            bar.set_postfix(f"loss {float(total):.3f}")
+            bar.set_postfix(f"loss {float(total.detach()):.3f}")
         epoch_loss = sums / len(train_set)
         val = _validate(model, val_set, cfg, val_g)
         row = {"epoch": epoch, "loss": epoch_loss[0], "loss_post": epoch_loss[1],

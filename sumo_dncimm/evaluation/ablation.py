@@ -1,0 +1,62 @@
+"""``sumo-dncimm ablate``: the four DNC-IMM configurations and a direct classifier,
+trained on one split and scored on its test recordings, beside the paper's rows."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import settings
+from ..model.dncimm import VARIANTS
+from ..progress import say
+from ..training.run import choose_split, prepare, train_model
+from .evaluate import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
+from .run import VARIANT_NAMES, evaluate_model, write_json
+
+ABLATION = VARIANTS + ("direct",)
+
+
+def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
+    lines = [f"# Ablation on {data_label}", "",
+             f"Test recordings: {', '.join(split['test'])} (train {len(split['train'])}, "
+             f"validation {len(split['val'])}).", "", TABLE_HEADER]
+    for variant in ABLATION:
+        if variant in results:
+            lines.append(table_row(f"{VARIANT_NAMES[variant]} (ours)", results[variant]["metrics"]))
+    lines += paper_rows()
+    lines += ["", "Rows marked *paper, real highD* are Byun & Kong's figures on the real highD "
+              "dataset, shown for reference only; ours are measured on the data named above.", "",
+              "| Method | train time [s] | best epoch | robust pred. time @2 s (median) [s] | false alarms/h @2 s |",
+              "|---|---|---|---|---|"]
+    for variant in ABLATION:
+        if variant in results:
+            r = results[variant]
+            m2 = r["metrics"]["horizons"].get("2", {})
+            lines.append(f"| {VARIANT_NAMES[variant]} | {r['train_seconds']:.0f} | {r['best_epoch']} | "
+                         f"{m2.get('robust_prediction_time_s', {}).get('median', float('nan')):.2f} | "
+                         f"{m2.get('false_alarms_per_hour', float('nan')):.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = settings.SEED,
+           recordings: str | None = None, val: str | None = None, lk_ratio: float = settings.LK_RATIO,
+           data_label: str | None = None) -> dict:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    split = choose_split(data, recordings, val, seed)
+    sets = prepare(data, split, lk_ratio, seed)
+    results = {}
+    for variant in ABLATION:
+        say(f"--- {VARIANT_NAMES[variant]} ---")
+        path, res, info = train_model(data, out / f"{variant}.pt", variant, epochs, seed,
+                                      split=split, sets=sets, lk_ratio=lk_ratio)
+        metrics = evaluate_model(data, path, out / f"{variant}.metrics.json",
+                                 ",".join(split["test"]), quiet=True)
+        results[variant] = {"metrics": metrics, "train_seconds": res.seconds,
+                            "best_epoch": res.best_epoch, "model": str(path)}
+    label = data_label or f"the recordings in {Path(data).resolve()}"
+    paper = {k: dict(zip(("1", "2", "3"), v)) for k, v in PAPER_HIGHD.items()}
+    write_json(out / "ablation.json", {"split": split, "data": str(Path(data).resolve()),
+                                       "results": results, "paper_real_highd": paper})
+    md = ablation_markdown(results, split, label)
+    (out / "ablation.md").write_text(md)
+    print(md)
+    return results

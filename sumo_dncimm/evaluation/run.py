@@ -1,0 +1,65 @@
+"""``sumo-dncimm evaluate``: run a model over test recordings and score it."""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from highd_import.errors import InputError
+
+from ..data import open_recordings, recording_ids
+from ..model.modelfile import load_model
+from ..progress import Progress
+from .evaluate import format_report, score
+from .offline import run_recording
+
+VARIANT_NAMES = {"full": "DNC-IMM", "likelihood-only": "Likelihood-only",
+                 "transition-only": "Transition-only", "no-neural": "No Neural IMM",
+                 "direct": "Direct classifier"}
+
+
+def test_recordings(data: Path, info: dict, recordings: str | None) -> str:
+    """Explicit selection, else the model's test split, else what it did not train on."""
+    if recordings:
+        return recordings
+    ids = recording_ids(data)
+    split = info.get("split", {})
+    test = [r for r in split.get("test", []) if r in ids]
+    if not test:
+        used = set(split.get("train", [])) | set(split.get("val", []))
+        test = [r for r in ids if r not in used]
+    if not test:
+        raise InputError("every recording here was used to train this model", file=data,
+                         column="--recordings", expected="recordings the model has not seen")
+    return ",".join(test)
+
+
+def write_json(path: Path, data: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=False))
+    os.replace(tmp, path)
+
+
+def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: str | None = None,
+                   model=None, info=None, quiet: bool = False) -> dict:
+    if model is None:
+        model, info = load_model(model_path)
+    selection = test_recordings(data, info, recordings)
+    recs = open_recordings(data, selection)
+    t0 = time.perf_counter()
+    bar = Progress(sum(r.table["id"].nunique() for r in recs), "evaluate", "tracks")
+    runs = [run_recording(model, r, progress=bar.update) for r in recs]
+    bar.close()
+    metrics = score(recs, [run.log_mu for run in runs])
+    variant = info.get("variant", "full")
+    metrics["model"] = {"file": str(model_path) if model_path else None, "variant": variant,
+                        "sha256": info.get("file_sha256")}
+    metrics["seconds"] = time.perf_counter() - t0
+    if out is not None:
+        write_json(out, metrics)
+    if not quiet:
+        print(format_report(f"{VARIANT_NAMES.get(variant, variant)} (this run)", metrics))
+    return metrics

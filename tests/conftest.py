@@ -1,0 +1,27 @@
+"""Shared, session-scoped data: a small generated recording set, imported once."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+SMALL_SET = dict(recordings=4, minutes=2.0, lanes="mixed", demand=3000.0, seed=7)
+
+
+@pytest.fixture(scope="session")
+def generated(tmp_path_factory) -> Path:
+    """Four 2-minute highD-format recordings (3+3 and 2+2) from SUMO."""
+    from sumo_dncimm.generator import generate
+
+    out = tmp_path_factory.mktemp("generated")
+    generate(out, **SMALL_SET)
+    return out
+
+
+@pytest.fixture(scope="session")
+def imported(generated, tmp_path_factory) -> Path:
+    from highd_import.importer import import_recordings
+
+    work = tmp_path_factory.mktemp("work")
+    import_recordings(generated, work)
+    return work

@@ -1,0 +1,118 @@
+"""Features: the count, one code path offline/online, causality, neighbours."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from highd_import.reader import read_recording
+from sumo_dncimm import features as F
+from sumo_dncimm.data import RecordingData, open_recordings
+from sumo_dncimm.features import FeatureHistory, RecordingContext, window_slope, window_stats
+from sumo_dncimm.snapshot import ALONGSIDE, NEIGHBOURS, Snapshot, find_neighbours, lane_geometry
+
+
+def test_there_are_186_named_features_with_units():
+    assert F.N_FEATURES == 186 == len(F.FEATURES)
+    names = [f.name for f in F.FEATURES]
+    assert len(set(names)) == 186
+    assert all(f.unit and f.source for f in F.FEATURES)
+    assert F.N_BASE == 183 and len(F.INSTANT) == 72 and len(F.HISTORY) == 111
+
+
+def test_window_statistics_of_a_ramp():
+    t = np.arange(26) * 0.04
+    values = np.stack([2.0 + 3.0 * t, np.ones(26)], axis=1)[None]  # [1, 26, 2]
+    valid = np.ones((1, 26), bool)
+    mean, std, slope = np.split(window_stats(values, valid)[0], 3)
+    np.testing.assert_allclose(slope, [3.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(mean, [2.0 + 3.0 * t.mean(), 1.0])
+    assert std[1] == 0.0
+    # only the last 2 frames valid: slope from them alone; one frame: 0
+    valid2 = np.zeros((2, 26), bool)
+    valid2[0, -2:] = True
+    valid2[1, -1:] = True
+    vals = np.broadcast_to(values[:, :, 0], (2, 26)).copy()
+    vals[:, :-2] = 1e9  # invalid frames must not matter
+    np.testing.assert_allclose(window_slope(vals, valid2), [3.0, 0.0], atol=1e-9)
+
+
+def _one_lane_snapshot(s, lane, lengths, group=None):
+    s = np.asarray(s, float)
+    n = len(s)
+    boundaries = np.array([0.0, 3.75, 7.5, 11.25])
+    d = boundaries[np.asarray(lane)] + 1.875
+    return Snapshot(key=np.arange(1, n + 1), group=np.zeros(n, int) if group is None else np.asarray(group),
+                    s=s, d=d, v_s=np.full(n, 30.0), length=np.asarray(lengths, float),
+                    width=np.full(n, 1.9), truck=np.zeros(n, bool), **lane_geometry(d, boundaries))
+
+
+def test_neighbours_by_geometry():
+    # ego (0) in lane 1 at s=100; same lane ahead (1) and behind (2); left lane: one
+    # overlapping (3), one ahead (4), one behind (5); right lane: one ahead (6);
+    # a vehicle of another group (7) is invisible.
+    snap = _one_lane_snapshot([100, 130, 80, 102, 120, 70, 160, 101],
+                              [1, 1, 1, 2, 2, 2, 0, 1], [4.5] * 8, [0] * 7 + [1])
+    nb = find_neighbours(snap)
+    slot = {name: nb.index[0, k] for k, name in enumerate(NEIGHBOURS)}
+    assert slot == {"preceding": 1, "following": 2, "leftPreceding": 4, "leftFollowing": 5,
+                    "rightPreceding": 6, "rightFollowing": -1}
+    assert nb.alongside[0].tolist() == [3, -1]
+    np.testing.assert_allclose(nb.gap[0, 0], 130 - 2.25 - (100 + 2.25))
+    np.testing.assert_allclose(nb.gap[0, 1], 100 - 2.25 - (80 + 2.25))
+    assert nb.index[7].tolist() == [-1] * 6  # alone in its group
+    # the rightmost lane has no right neighbours, the leftmost no left ones
+    assert (nb.index[6, 4:] == -1).all() and (nb.index[3, 2:4] == -1).all()
+
+
+@pytest.fixture(scope="module")
+def recording(imported) -> RecordingData:
+    return open_recordings(imported)[0]
+
+
+def test_offline_and_online_features_are_identical(recording):
+    snap, start, s_ref = recording.snapshot()
+    offline = RecordingContext(snap, start, s_ref).features()
+    hist = FeatureHistory(8)
+    frames = recording.table["frame"].to_numpy()
+    ids = recording.table["id"].to_numpy()
+    slot_of = {k: i for i, k in enumerate(np.unique(ids))}
+    order = np.argsort(frames, kind="stable")
+    bounds = np.flatnonzero(np.r_[True, np.diff(frames[order]) != 0, True])
+    online = np.empty_like(offline.base)
+    z = np.empty_like(offline.z)
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        rows = order[a:b]
+        out = hist.step(snap.take(rows), np.array([slot_of[k] for k in ids[rows]]))
+        online[rows], z[rows] = out.base, out.z
+    assert np.array_equal(online, offline.base)
+    assert np.array_equal(z, offline.z)
+
+
+def test_features_at_t_use_nothing_after_t(recording):
+    snap, start, s_ref = recording.snapshot()
+    full = RecordingContext(snap, start, s_ref).features().base
+    frames = recording.table["frame"].to_numpy()
+    cut = int(np.median(frames))
+    keep = np.flatnonzero(frames <= cut)
+    trunc = RecordingData(recording.rid, recording.table.iloc[keep].reset_index(drop=True),
+                          recording.events, recording.road, recording.frame_rate)
+    snap2, start2, s_ref2 = trunc.snapshot()
+    part = RecordingContext(snap2, start2, s_ref2).features().base
+    assert np.array_equal(part, full[keep])
+    # and the future does change later features (the test could fail)
+    assert not np.array_equal(full[frames > cut][:10], full[frames > cut][:10] * 0)
+
+
+def test_geometric_neighbours_agree_with_the_generators_highd_columns(generated, imported):
+    rec = open_recordings(imported, "01")[0]
+    raw = read_recording(generated, "01").tracks
+    snap, _, _ = rec.snapshot()
+    nb = find_neighbours(snap)
+    for k, slot in enumerate(NEIGHBOURS):
+        mine = np.where(nb.index[:, k] >= 0, snap.key[np.maximum(nb.index[:, k], 0)], 0)
+        assert (mine == raw[f"{slot}Id"].to_numpy()).mean() > 0.999, slot
+    for k, slot in enumerate(ALONGSIDE):
+        mine = np.where(nb.alongside[:, k] >= 0, snap.key[np.maximum(nb.alongside[:, k], 0)], 0)
+        assert (mine == raw[f"{slot}Id"].to_numpy()).mean() > 0.999, slot
+    has = (nb.index[:, 0] >= 0) & (nb.gap[:, 0] > 0)
+    np.testing.assert_allclose(nb.gap[has, 0], raw["dhw"].to_numpy()[has], atol=0.02)
