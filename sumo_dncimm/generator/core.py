@@ -1,0 +1,159 @@
+"""``generate``: highD-format recordings from SUMO free simulation.
+
+Each recording is simulated in a worker process of its own (libsumo runs one
+simulation per process) and written there; the figures returned are read back
+from the written files.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import multiprocessing as mp
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from highd_import.columns import (RECORDING_META_COLUMNS, RECORDING_META_FILE, TRACKS_COLUMNS,
+                                  TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
+
+from .networks import LANES_TO_LAYOUT, load_layout
+from .simulate import STEP_LENGTH, run_simulation, worker_env
+from .stats import RecordingStats, recording_stats
+from .tracks import build_tables
+from .writer import write_rows, write_table
+
+FRAME_RATE = 25  # [Hz]
+TRUTH_DIR = "sumo_truth"
+TRUTH_FILE = "{rid}_laneChanges.csv"
+TRUTH_COLUMNS = ("id", "frame", "fromLane", "toLane", "direction")
+MAX_RECORDINGS = 99  # two-digit recording ids
+MAX_DEMAND = 7000.0  # [veh/h per carriageway] beyond any highway's capacity
+FIRST_DAY = _dt.date(2017, 8, 1)  # recording dates are drawn in the year from here
+DAY_RANGE = 365  # [days]
+START_HOURS = (7, 18)  # [h] recordings start between these hours
+WEEKDAYS = ("Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun")  # locale-independent
+
+
+def _recording_seeds(seed: int, index: int) -> tuple[np.random.Generator, int]:
+    ss = np.random.SeedSequence([seed, index])
+    sumo_seed = int(ss.generate_state(1, dtype=np.uint32)[0] % 2_000_000_000)
+    return np.random.default_rng(ss), sumo_seed
+
+
+def layouts_for(recordings: int, lanes: str, seed: int) -> list[str]:
+    """Layout name per recording: fixed, or for ``mixed`` alternating 3+3 and 2+2
+    from a first one drawn from the seed."""
+    if lanes != "mixed":
+        return [LANES_TO_LAYOUT[lanes]] * recordings
+    first = int(np.random.default_rng(np.random.SeedSequence([seed, 10**9])).integers(2))
+    order = [LANES_TO_LAYOUT["3"], LANES_TO_LAYOUT["2"]]
+    return [order[(first + i) % 2] for i in range(recordings)]
+
+
+def _meta_time(rng: np.random.Generator) -> tuple[str, str, str]:
+    day = FIRST_DAY + _dt.timedelta(days=int(rng.integers(DAY_RANGE)))
+    if day.weekday() >= 5:  # highD was recorded on working days
+        day += _dt.timedelta(days=7 - day.weekday())
+    minute = int(rng.integers(START_HOURS[0] * 60, START_HOURS[1] * 60))
+    return f"{day.month:02d}.{day.year}", WEEKDAYS[day.weekday()], f"{minute // 60:02d}:{minute % 60:02d}"
+
+
+def _fmt(v: float, decimals: int = 2) -> str:
+    return f"{round(float(v), decimals) + 0.0:.{decimals}f}"
+
+
+def _recording_meta_row(rid: str, layout: dict, meta: dict, frames: int,
+                        rng: np.random.Generator) -> list[str]:
+    month, weekday, start = _meta_time(rng)
+    n = len(meta["id"])
+    trucks = int(np.count_nonzero(meta["class"] == "Truck"))
+    return [
+        str(int(rid)), str(FRAME_RATE), str(layout["locationId"]),
+        _fmt(layout["speedLimit"]), month, weekday, start,
+        _fmt(frames / FRAME_RATE),
+        _fmt(np.sum(meta["traveledDistance"])),
+        _fmt(np.sum(meta["numFrames"]) / FRAME_RATE),
+        str(n), str(n - trucks), str(trucks),
+        ";".join(f"{y:.2f}" for y in layout["upperLaneMarkings"]),
+        ";".join(f"{y:.2f}" for y in layout["lowerLaneMarkings"]),
+    ]
+
+
+def generate_recording(out_dir: str | Path, index: int, layout_name: str, minutes: float,
+                       demand: float, seed: int) -> RecordingStats:
+    """Simulate and write recording number ``index`` (1-based) into ``out_dir``.
+
+    Runs libsumo in the calling process: call it in a fresh process (``generate``
+    does) unless nothing else in this process uses libsumo.
+    """
+    t0 = time.perf_counter()
+    worker_env()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rid = f"{index:02d}"
+    layout = load_layout(layout_name)
+    rng, sumo_seed = _recording_seeds(seed, index)
+    meta_rng = np.random.default_rng(np.random.SeedSequence([seed, index, 1]))
+    run = run_simulation(layout, minutes, demand, rng, sumo_seed, workdir=out)
+    tables = build_tables(run, layout)
+    write_table(out / TRACKS_FILE.format(rid=rid), TRACKS_COLUMNS, tables.tracks)
+    write_table(out / TRACKS_META_FILE.format(rid=rid), TRACKS_META_COLUMNS, tables.tracks_meta)
+    (out / TRUTH_DIR).mkdir(exist_ok=True)
+    write_table(out / TRUTH_DIR / TRUTH_FILE.format(rid=rid), TRUTH_COLUMNS, tables.truth)
+    # recordingMeta last: its presence marks a complete recording.
+    write_rows(out / RECORDING_META_FILE.format(rid=rid), RECORDING_META_COLUMNS,
+               [_recording_meta_row(rid, layout, tables.tracks_meta, tables.frames, meta_rng)])
+    return recording_stats(out, rid, layout_name, seconds=time.perf_counter() - t0,
+                           nudged_rows=tables.nudged_rows)
+
+
+def _worker(args: tuple) -> RecordingStats:
+    return generate_recording(*args)
+
+
+def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
+             lanes: str = "mixed", demand: float = 3000.0, seed: int = 0,
+             progress: Callable[[str], None] | None = None,
+             workers: int | None = None) -> list[RecordingStats]:
+    """Generate ``recordings`` highD-format recordings into ``out_dir``.
+
+    Writes ``XX_recordingMeta.csv``, ``XX_tracksMeta.csv``, ``XX_tracks.csv`` for
+    XX = 01..N and SUMO's own lane changes to ``sumo_truth/XX_laneChanges.csv``
+    (id, frame of the first row in the new lane, SUMO fromLane/toLane index,
+    direction left/right).
+
+    minutes: recorded minutes per recording (after a warm-up that is not recorded).
+    lanes: ``"2"`` (2+2 road), ``"3"`` (3+3) or ``"mixed"`` (alternating, the first
+    drawn from the seed). demand: vehicles per hour *per carriageway*.
+    seed: the same arguments give byte-identical files. progress: called with one
+    line per finished recording. workers: parallel processes (default: CPU count).
+    Returns the per-recording figures, computed from the written files.
+    """
+    if not isinstance(recordings, (int, np.integer)) or not 1 <= recordings <= MAX_RECORDINGS:
+        raise ValueError(f"recordings must be a whole number in 1..{MAX_RECORDINGS}, got {recordings!r}")
+    if not minutes > 0:
+        raise ValueError(f"minutes must be positive, got {minutes!r}")
+    if lanes not in ("2", "3", "mixed"):
+        raise ValueError(f"lanes must be '2', '3' or 'mixed', got {lanes!r}")
+    if not 0 < demand <= MAX_DEMAND:
+        raise ValueError(f"demand must be in (0, {MAX_DEMAND:.0f}] vehicles/h per carriageway, got {demand!r}")
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative whole number, got {seed!r}")
+    if minutes * 60.0 / STEP_LENGTH < 1:
+        raise ValueError(f"minutes={minutes!r} is shorter than one frame")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = layouts_for(int(recordings), lanes, int(seed))
+    jobs = [(str(out), i + 1, names[i], float(minutes), float(demand), int(seed))
+            for i in range(recordings)]
+    n_workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    results: list[RecordingStats] = []
+    # spawn: a clean interpreter per worker, whatever the caller has loaded.
+    with mp.get_context("spawn").Pool(n_workers, maxtasksperchild=1) as pool:
+        for st in pool.imap_unordered(_worker, jobs):
+            results.append(st)
+            if progress is not None:
+                progress(st.line())
+    return sorted(results, key=lambda s: s.recording)
