@@ -1,0 +1,306 @@
+"""Per-mode linear motion models of the IMM, discretised exactly.
+
+State ``x = [s, d, v_s, v_d, a_s, a_d]`` in the road frame (s along travel, d lateral,
+positive to the driver's left); observation ``z = [s, d, v_s, v_d]``, so
+``H = [I_4 | 0]``. Modes, in order: LK, LCL, LCR (``settings.MODES``).
+
+Continuous-time models (``w`` is white noise, ``E[w(t) w(t')] = q delta(t - t')``)::
+
+    longitudinal, all modes (Singer: constant acceleration decaying with TAU_LONGITUDINAL)
+        s' = v_s          v_s' = a_s          a_s' = -a_s / tau_s + w_s
+    lateral, mode j (the acceleration lags TAU_LATERAL behind a PD command to d*_j)
+        d' = v_d          v_d' = a_d          a_d' = (u_j - a_d) / tau_d + w_d,j
+        u_j = -k_p,j (d - d*_j) - k_d,j v_d,   k_p,j = omega_j^2,  k_d,j = 2 zeta omega_j
+
+with ``omega_LK = OMEGA_LK`` and ``omega_LCL = omega_LCR = OMEGA_LC``, and lateral
+target ``d*_j`` per vehicle: own lane centre (LK), left / right neighbour lane centre
+(LCL / LCR). The white-jerk spectral densities are ``q = sigma^2 x 1 s`` from the
+SIGMA_JERK_* settings (sigma is the rms jerk averaged over one second); with the decay
+the stationary longitudinal acceleration has std ``sigma_s sqrt(tau_s / 2)``.
+
+Written ``dx/dt = A_j x + b_j d*_j + G w``, the exact discretisation over ``dt`` with the
+target held constant is::
+
+    expm([[A_j, b_j], [0, 0]] dt) = [[F_j, g_j], [0, 1]]     ->   x' = F_j x + g_j d*_j
+    expm([[-A_j, G q_j G^T], [0, A_j^T]] dt) = [[., E12], [0, E22]]   (Van Loan)
+                                                  ->   F_j = E22^T,  Q_j = F_j E12
+
+computed in float64 with ``torch.linalg.matrix_exp`` and then cast.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import torch
+from torch import Tensor
+
+from .. import settings
+from .kalman import UpdateConstants
+
+#: state components, in order
+STATE = ("s", "d", "v_s", "v_d", "a_s", "a_d")
+#: observed components, in order (the first ``N_OBS`` state components)
+OBS = ("s", "d", "v_s", "v_d")
+N_STATE = 6
+N_OBS = 4
+N_MODES = 3
+
+# indices into the state
+_S, _D, _VS, _VD, _AS, _AD = range(6)
+
+#: the tensors that define a model bank (what to_dict saves)
+_SAVED = ("F", "Q", "g", "H", "R", "pi_base", "mu0", "P0_diag", "dt")
+
+
+def continuous_model(
+    omega: float,
+    zeta: float,
+    tau_lateral: float,
+    tau_longitudinal: float,
+    sigma_jerk_longitudinal: float,
+    sigma_jerk_lateral: float,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Continuous-time ``(A [6,6], b [6], Qc [6,6])`` of one mode, float64.
+
+    ``dx/dt = A x + b d* + w`` with ``E[w w^T] = Qc delta``; ``b d*`` is the pull to the
+    lateral target ``d*``: ``b[a_d] = k_p / tau_lateral``.
+    """
+    kp = omega * omega
+    kd = 2.0 * zeta * omega
+    A = torch.zeros(6, 6, dtype=torch.float64)
+    A[_S, _VS] = 1.0
+    A[_D, _VD] = 1.0
+    A[_VS, _AS] = 1.0
+    A[_VD, _AD] = 1.0
+    A[_AS, _AS] = -1.0 / tau_longitudinal
+    A[_AD, _D] = -kp / tau_lateral
+    A[_AD, _VD] = -kd / tau_lateral
+    A[_AD, _AD] = -1.0 / tau_lateral
+    b = torch.zeros(6, dtype=torch.float64)
+    b[_AD] = kp / tau_lateral
+    Qc = torch.zeros(6, 6, dtype=torch.float64)
+    Qc[_AS, _AS] = sigma_jerk_longitudinal**2
+    Qc[_AD, _AD] = sigma_jerk_lateral**2
+    return A, b, Qc
+
+
+def discretise(A: Tensor, b: Tensor, Qc: Tensor, dt: float) -> tuple[Tensor, Tensor, Tensor]:
+    """Exact zero-order-hold discretisation ``(F [n,n], g [n], Q [n,n])``, float64.
+
+    ``expm([[A, b], [0, 0]] dt) = [[F, g], [0, 1]]`` and, by Van Loan,
+    ``expm([[-A, Qc], [0, A^T]] dt) = [[., E12], [0, E22]]``, ``F = E22^T``,
+    ``Q = F E12 = int_0^dt e^{A t} Qc e^{A^T t} dt`` (symmetrised).
+    """
+    A, b, Qc = A.double(), b.double(), Qc.double()
+    n = A.shape[-1]
+    aug = torch.zeros(n + 1, n + 1, dtype=torch.float64)
+    aug[:n, :n] = A
+    aug[:n, n] = b
+    E = torch.linalg.matrix_exp(aug * dt)
+    F, g = E[:n, :n], E[:n, n]
+    vl = torch.zeros(2 * n, 2 * n, dtype=torch.float64)
+    vl[:n, :n] = -A
+    vl[:n, n:] = Qc
+    vl[n:, n:] = A.T
+    V = torch.linalg.matrix_exp(vl * dt)
+    F_vl = V[n:, n:].T
+    Q = F_vl @ V[:n, n:]
+    Q = 0.5 * (Q + Q.T)
+    return F.clone(), g.clone(), Q
+
+
+def base_transition(p_lk_to_lc: float, p_lc_to_lk: float, p_lc_to_lc: float) -> Tensor:
+    """Base transition matrix ``Pi [3,3]``, float64, ``Pi[i,j] = P(mode j at t | mode i at t-1)``.
+
+    ::
+
+        LK : [1 - 2 p_lk_lc,  p_lk_lc,               p_lk_lc              ]
+        LCL: [p_lc_lk,        1 - p_lc_lk - p_lc_lc, p_lc_lc              ]
+        LCR: [p_lc_lk,        p_lc_lc,               1 - p_lc_lk - p_lc_lc]
+    """
+    a, c, e = p_lk_to_lc, p_lc_to_lk, p_lc_to_lc
+    pi = torch.tensor(
+        [[1.0 - 2.0 * a, a, a], [c, 1.0 - c - e, e], [c, e, 1.0 - c - e]], dtype=torch.float64
+    )
+    if (pi <= 0).any() or (pi >= 1).any():
+        raise ValueError(f"base transition probabilities out of (0, 1): {pi.tolist()}")
+    return pi
+
+
+def _kron_half(F: Tensor) -> Tensor:
+    """``0.5 (F kron F)`` [M,36,36]: ``vec(F P F^T) = (F kron F) vec(P)`` (row-major vec)."""
+    M, n, _ = F.shape
+    return 0.5 * (F[:, :, None, :, None] * F[:, None, :, None, :]).reshape(M, n * n, n * n)
+
+
+@dataclass(frozen=True)
+class MotionModels:
+    """A bank of ``M`` linear-Gaussian motion models sharing one observation model.
+
+    Prediction of mode ``j``: ``x' = F_j x + g_j d*_j``, ``P' = F_j P F_j^T + Q_j``;
+    observation ``z = H x + v``, ``v ~ N(0, R)`` with ``H = [I_4 | 0]``.
+
+    Fields (all tensors of one dtype and device):
+        F [M,6,6], Q [M,6,6], g [M,6]: per-mode transition, process noise, target gain.
+        H [4,6], R [4,4]: observation matrix (must be ``[I | 0]``) and noise.
+        pi_base [M,M]: base transition, rows sum to 1, ``Pi[i,j] = P(j at t | i at t-1)``.
+        mu0 [M]: mode probabilities of a newly tracked vehicle.
+        P0_diag [6]: initial state variances (measured components: R's diagonal;
+            accelerations: the stationary variance of a lag driven by the jerk noise).
+        dt []: the step [s].
+
+    Derived constants (not saved; recomputed by the constructor) that let
+    :func:`sumo_dncimm.imm.imm_step` predict every covariance of a mode with one GEMM:
+    ``kron_half [M,36,36] = 0.5 (F kron F)`` and ``Q_half [M,36,1] = 0.5 vec(Q)``, so
+    ``T = kron_half vec(P) + Q_half`` and ``F P F^T + Q = T + T^T`` (symmetric by construction);
+    ``update_consts``, the constants of the Kalman update for this ``R`` (kalman.py).
+    """
+
+    F: Tensor
+    Q: Tensor
+    g: Tensor
+    H: Tensor
+    R: Tensor
+    pi_base: Tensor
+    mu0: Tensor
+    P0_diag: Tensor
+    dt: Tensor
+    kron_half: Tensor = field(init=False, repr=False, compare=False)
+    Q_half: Tensor = field(init=False, repr=False, compare=False)
+    update_consts: UpdateConstants = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        M, n, _ = self.F.shape
+        m = self.H.shape[0]
+        ref = self.F
+        for f in _SAVED:
+            t = getattr(self, f)
+            if not isinstance(t, Tensor):
+                raise TypeError(f"MotionModels.{f} must be a tensor")
+            if t.dtype != ref.dtype or t.device != ref.device:
+                raise ValueError(f"MotionModels.{f}: {t.dtype}/{t.device}, F is {ref.dtype}/{ref.device}")
+        shapes = {
+            "F": (M, n, n), "Q": (M, n, n), "g": (M, n), "H": (m, n), "R": (m, m),
+            "pi_base": (M, M), "mu0": (M,), "P0_diag": (n,), "dt": (),
+        }
+        for f, shp in shapes.items():
+            if tuple(getattr(self, f).shape) != shp:
+                raise ValueError(f"MotionModels.{f} has shape {tuple(getattr(self, f).shape)}, expected {shp}")
+        eye = torch.eye(m, n, dtype=ref.dtype, device=ref.device)
+        if not torch.equal(self.H, eye):
+            raise ValueError("MotionModels.H must be [I | 0]: the filter exploits that structure")
+        F64 = self.F.double()
+        object.__setattr__(self, "kron_half", _kron_half(F64).to(ref.dtype))
+        object.__setattr__(self, "Q_half", (0.5 * self.Q.double()).reshape(M, n * n, 1).to(ref.dtype))
+        object.__setattr__(self, "update_consts", UpdateConstants.build(self.R, n))
+
+    # --- construction ------------------------------------------------------------
+    @classmethod
+    def from_constants(
+        cls,
+        *,
+        dt: float = settings.DT,
+        tau_longitudinal: float = settings.TAU_LONGITUDINAL,
+        sigma_jerk_longitudinal: float = settings.SIGMA_JERK_LONGITUDINAL,
+        tau_lateral: float = settings.TAU_LATERAL,
+        omega_lk: float = settings.OMEGA_LK,
+        omega_lc: float = settings.OMEGA_LC,
+        damping_lateral: float = settings.DAMPING_LATERAL,
+        sigma_jerk_lateral_lk: float = settings.SIGMA_JERK_LATERAL_LK,
+        sigma_jerk_lateral_lc: float = settings.SIGMA_JERK_LATERAL_LC,
+        sigma_obs: tuple[float, float, float, float] = (
+            settings.SIGMA_S, settings.SIGMA_D, settings.SIGMA_VS, settings.SIGMA_VD
+        ),
+        pi_lk_to_lc: float = settings.PI_BASE_LK_TO_LC,
+        pi_lc_to_lk: float = settings.PI_BASE_LC_TO_LK,
+        pi_lc_to_lc: float = settings.PI_BASE_LC_TO_LC,
+        mu_initial: tuple[float, ...] = settings.MU_INITIAL,
+        dtype: torch.dtype = torch.float32,
+        device: torch.device | str | None = None,
+    ) -> "MotionModels":
+        """Build the LK / LCL / LCR bank from physical constants (defaults: settings)."""
+        per_mode = (
+            (omega_lk, sigma_jerk_lateral_lk),  # LK
+            (omega_lc, sigma_jerk_lateral_lc),  # LCL
+            (omega_lc, sigma_jerk_lateral_lc),  # LCR
+        )
+        Fs, gs, Qs = [], [], []
+        for omega, sig_lat in per_mode:
+            A, b, Qc = continuous_model(
+                omega, damping_lateral, tau_lateral, tau_longitudinal, sigma_jerk_longitudinal, sig_lat
+            )
+            F, g, Q = discretise(A, b, Qc, dt)
+            Fs.append(F), gs.append(g), Qs.append(Q)
+        r = torch.tensor(sigma_obs, dtype=torch.float64) ** 2
+        P0 = torch.cat([
+            r,
+            torch.tensor([
+                sigma_jerk_longitudinal**2 * tau_longitudinal / 2.0,
+                sigma_jerk_lateral_lc**2 * tau_lateral / 2.0,
+            ], dtype=torch.float64),
+        ])
+        mu0 = torch.tensor(mu_initial, dtype=torch.float64)
+        if mu0.shape != (N_MODES,) or (mu0 <= 0).any() or abs(float(mu0.sum()) - 1.0) > 1e-9:
+            raise ValueError(f"mu_initial must be 3 positive probabilities summing to 1: {mu_initial}")
+        t = dict(
+            F=torch.stack(Fs), Q=torch.stack(Qs), g=torch.stack(gs),
+            H=torch.eye(N_OBS, N_STATE, dtype=torch.float64), R=torch.diag(r),
+            pi_base=base_transition(pi_lk_to_lc, pi_lc_to_lk, pi_lc_to_lc), mu0=mu0,
+            P0_diag=P0, dt=torch.tensor(float(dt), dtype=torch.float64),
+        )
+        return cls(**{k: v.to(dtype=dtype, device=device) for k, v in t.items()})
+
+    @classmethod
+    def from_settings(
+        cls, dt: float = settings.DT, dtype: torch.dtype = torch.float32,
+        device: torch.device | str | None = None,
+    ) -> "MotionModels":
+        """The bank defined by ``settings`` (section "IMM motion models")."""
+        return cls.from_constants(dt=dt, dtype=dtype, device=device)
+
+    # --- conversion --------------------------------------------------------------
+    def to(self, dtype: torch.dtype | None = None, device: torch.device | str | None = None) -> "MotionModels":
+        """Same models in another dtype / on another device (derived constants recomputed)."""
+        return MotionModels(**{f: getattr(self, f).to(dtype=dtype, device=device) for f in _SAVED})
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.F.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.F.device
+
+    @property
+    def n_modes(self) -> int:
+        return self.F.shape[0]
+
+    def to_dict(self) -> dict[str, Tensor]:
+        """Plain tensors (detached, contiguous, CPU), loadable with ``torch.load(weights_only=True)``."""
+        return {f: getattr(self, f).detach().cpu().contiguous().clone() for f in _SAVED}
+
+    @classmethod
+    def from_dict(
+        cls, d: dict[str, Tensor], dtype: torch.dtype | None = None, device: torch.device | str | None = None
+    ) -> "MotionModels":
+        """Inverse of :meth:`to_dict` (extra keys are ignored; missing ones raise)."""
+        missing = [f for f in _SAVED if f not in d]
+        if missing:
+            raise KeyError(f"MotionModels.from_dict: missing {missing}")
+        dtype = dtype or d["F"].dtype
+        return cls(**{f: torch.as_tensor(d[f]).to(dtype=dtype, device=device) for f in _SAVED})
+
+    # --- mode probabilities ------------------------------------------------------
+    def log_pi_base(self) -> Tensor:
+        """``log Pi_base`` [M,M] (rows renormalised in log space)."""
+        return torch.log_softmax(torch.log(self.pi_base), dim=-1)
+
+    def log_mu_initial(self) -> Tensor:
+        """``log mu_0`` [M] (renormalised in log space)."""
+        return torch.log_softmax(torch.log(self.mu0), dim=-1)
+
+
+def default_P0_diag(dtype: torch.dtype = torch.float32, device: torch.device | str | None = None) -> Tensor:
+    """Initial state variances [6] from settings (see :class:`MotionModels`)."""
+    return MotionModels.from_settings(dtype=dtype, device=device).P0_diag
+
