@@ -7,8 +7,11 @@ from the written files.
 from __future__ import annotations
 
 import datetime as _dt
-import multiprocessing as mp
+import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Callable
@@ -33,6 +36,7 @@ MAX_DEMAND = 7000.0  # [veh/h per carriageway] beyond any highway's capacity
 FIRST_DAY = _dt.date(2017, 8, 1)  # recording dates are drawn in the year from here
 DAY_RANGE = 365  # [days]
 START_HOURS = (7, 18)  # [h] recordings start between these hours
+WORKER_POLL = 0.05  # [s] between checks on running workers
 WEEKDAYS = ("Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun")  # locale-independent
 
 
@@ -82,11 +86,12 @@ def _recording_meta_row(rid: str, layout: dict, meta: dict, frames: int,
 
 
 def generate_recording(out_dir: str | Path, index: int, layout_name: str, minutes: float,
-                       demand: float, seed: int) -> RecordingStats:
+                       demand: float, seed: int, stats: bool = True) -> RecordingStats | dict:
     """Simulate and write recording number ``index`` (1-based) into ``out_dir``.
 
     Runs libsumo in the calling process: call it in a fresh process (``generate``
-    does) unless nothing else in this process uses libsumo.
+    does) unless nothing else in this process uses libsumo. With ``stats=False``
+    returns only the wall time and the count of nudged rows.
     """
     t0 = time.perf_counter()
     worker_env()
@@ -105,12 +110,94 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     # recordingMeta last: its presence marks a complete recording.
     write_rows(out / RECORDING_META_FILE.format(rid=rid), RECORDING_META_COLUMNS,
                [_recording_meta_row(rid, layout, tables.tracks_meta, tables.frames, meta_rng)])
-    return recording_stats(out, rid, layout_name, seconds=time.perf_counter() - t0,
-                           nudged_rows=tables.nudged_rows)
+    seconds = time.perf_counter() - t0
+    if not stats:
+        return {"seconds": seconds, "nudged_rows": tables.nudged_rows}
+    return recording_stats(out, rid, layout_name, seconds=seconds, nudged_rows=tables.nudged_rows)
 
 
-def _worker(args: tuple) -> RecordingStats:
-    return generate_recording(*args)
+def _worker_command(job: tuple) -> list[str]:
+    out, index, layout, minutes, demand, seed = job
+    return [sys.executable, "-m", "sumo_dncimm.generator.worker", out, str(index), layout,
+            repr(minutes), repr(demand), str(seed)]
+
+
+def _worker_env() -> dict[str, str]:
+    env = dict(os.environ)
+    # The worker must import this package even when it is not installed.
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.setdefault("OMP_NUM_THREADS", "1")
+    return env
+
+
+def _remove_partial(out: Path, rids: list[str]) -> None:
+    """Remove what failed workers left: their recordings' files and run folders."""
+    import shutil
+
+    for rid in rids:
+        for name in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE):
+            for path in (out / name.format(rid=rid), out / (name.format(rid=rid) + ".part")):
+                path.unlink(missing_ok=True)
+        (out / TRUTH_DIR / TRUTH_FILE.format(rid=rid)).unlink(missing_ok=True)
+    for tmp in out.glob(".sumo-run-*"):
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run_workers(jobs: list[tuple], n_workers: int, progress) -> list[RecordingStats]:
+    """Run one fresh Python process per recording, ``n_workers`` at a time.
+
+    Plain subprocesses rather than multiprocessing: libsumo wants a process of its
+    own, and this works whatever the caller is (a script read from stdin, a
+    notebook, a threaded server) without re-importing the caller's main module.
+    """
+    env = _worker_env()
+    pending = list(jobs)
+    running: list[tuple[tuple, subprocess.Popen]] = []
+    results: list[RecordingStats] = []
+    try:
+        while pending or running:
+            while pending and len(running) < n_workers:
+                job = pending.pop(0)
+                # stderr to a file: a full pipe would stall a chatty worker
+                err = tempfile.TemporaryFile(mode="w+")
+                proc = subprocess.Popen(_worker_command(job), env=env, stdout=subprocess.PIPE,
+                                        stderr=err, text=True)
+                proc.err_file = err  # type: ignore[attr-defined]
+                running.append((job, proc))
+            job, proc = running[0]
+            for j, p in running:  # collect whichever finished first
+                if p.poll() is not None:
+                    job, proc = j, p
+                    break
+            else:
+                time.sleep(WORKER_POLL)
+                continue
+            stdout, _ = proc.communicate()
+            proc.err_file.seek(0)  # type: ignore[attr-defined]
+            stderr = proc.err_file.read()  # type: ignore[attr-defined]
+            proc.err_file.close()  # type: ignore[attr-defined]
+            running.remove((job, proc))
+            if proc.returncode != 0:
+                failed = [f"{j[1]:02d}" for j in [job] + [r[0] for r in running]]
+                for _, p in running:
+                    p.kill()
+                    p.wait()
+                running.clear()
+                _remove_partial(Path(job[0]), failed)
+                raise RuntimeError(f"recording {job[1]:02d} failed (exit {proc.returncode}): "
+                                   f"{stderr.strip()[-2000:]}")
+            info = json.loads(stdout.strip().splitlines()[-1])
+            st = recording_stats(Path(job[0]), f"{job[1]:02d}", job[2], seconds=info["seconds"],
+                                 nudged_rows=info["nudged_rows"])
+            results.append(st)
+            if progress is not None:
+                progress(st.line())
+    finally:
+        for _, p in running:
+            p.kill()
+            p.wait()
+    return results
 
 
 def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
@@ -149,11 +236,5 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
     jobs = [(str(out), i + 1, names[i], float(minutes), float(demand), int(seed))
             for i in range(recordings)]
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    results: list[RecordingStats] = []
-    # spawn: a clean interpreter per worker, whatever the caller has loaded.
-    with mp.get_context("spawn").Pool(n_workers, maxtasksperchild=1) as pool:
-        for st in pool.imap_unordered(_worker, jobs):
-            results.append(st)
-            if progress is not None:
-                progress(st.line())
+    results = _run_workers(jobs, n_workers, progress)
     return sorted(results, key=lambda s: s.recording)

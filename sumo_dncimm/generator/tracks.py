@@ -290,7 +290,8 @@ def _truth(run: RawRun, t: dict, track_of_vehicle: np.ndarray) -> dict:
     lc = run.lane_changes
     lc_tid = track_of_vehicle[lc[:, 0]]
     keys = lc_tid * (run.frames + 2) + lc[:, 1]
-    recorded = (lc_tid > 0) & np.isin(keys, row_key) & np.isin(keys - 1, row_key)
+    in_recording = (lc[:, 1] >= 2) & (lc[:, 1] <= run.frames)  # keys are unique only there
+    recorded = in_recording & (lc_tid > 0) & np.isin(keys, row_key) & np.isin(keys - 1, row_key)
     lc, lc_tid = lc[recorded], lc_tid[recorded]
     order = np.lexsort((lc[:, 1], lc_tid))
     lc, lc_tid = lc[order], lc_tid[order]

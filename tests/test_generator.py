@@ -1,0 +1,314 @@
+"""The recording generator: files in highD's exact format, conventions, consistency.
+
+One small mixed set (a 3+3 and a 2+2 recording) is generated once per session.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from highd_import.columns import (NEIGHBOUR_ID_COLUMNS, RECORDING_META_COLUMNS, RECORDING_META_FILE,
+                                  TRACKS_COLUMNS, TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
+from sumo_dncimm.generator import (TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, format_stats, generate,
+                                   layouts_for)
+from sumo_dncimm.generator.networks import LAYOUTS, NETWORKS_DIR, load_layout
+
+SEED = 7
+ARGS = dict(recordings=2, minutes=1.0, lanes="mixed", demand=2500.0, seed=SEED)
+SECTION = 420.0  # [m]
+FRAME_RATE = 25  # [Hz]
+RIDS = ("01", "02")
+
+
+@pytest.fixture(scope="session")
+def generated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("generated")
+    stats = generate(out, **ARGS)
+    return out, stats
+
+
+def _load(out: Path, rid: str):
+    rec = pd.read_csv(out / RECORDING_META_FILE.format(rid=rid))
+    meta = pd.read_csv(out / TRACKS_META_FILE.format(rid=rid))
+    tracks = pd.read_csv(out / TRACKS_FILE.format(rid=rid))
+    truth = pd.read_csv(out / TRUTH_DIR / TRUTH_FILE.format(rid=rid))
+    return rec, meta, tracks, truth
+
+
+def _markings(rec: pd.DataFrame):
+    up = [float(v) for v in rec.loc[0, "upperLaneMarkings"].split(";")]
+    lo = [float(v) for v in rec.loc[0, "lowerLaneMarkings"].split(";")]
+    return up, lo
+
+
+def _lane_from_centre(tracks: pd.DataFrame, up, lo) -> np.ndarray:
+    """highD laneId from the centre and the markings: 1 above the road, median n+2."""
+    edges = np.array(up + lo)
+    cy = (tracks["y"] + 0.5 * tracks["height"]).to_numpy()
+    assert not np.isin(cy, edges).any(), "a centre lies exactly on a marking"
+    k = np.searchsorted(edges, cy)  # 0 above, 1..n upper lanes, n+1 median, ...
+    return k + 1
+
+
+@pytest.mark.parametrize("rid", RIDS)
+def test_files_exist_with_exact_columns(generated, rid):
+    out, _ = generated
+    for name, cols in ((RECORDING_META_FILE, RECORDING_META_COLUMNS),
+                       (TRACKS_META_FILE, TRACKS_META_COLUMNS), (TRACKS_FILE, TRACKS_COLUMNS)):
+        path = out / name.format(rid=rid)
+        assert path.exists()
+        assert path.read_text().splitlines()[0] == ",".join(cols)
+    truth = out / TRUTH_DIR / TRUTH_FILE.format(rid=rid)
+    assert truth.read_text().splitlines()[0] == ",".join(TRUTH_COLUMNS)
+    assert not list(out.glob("*.part")) and not list(out.glob(".sumo-run-*"))
+
+
+def test_mixed_set_has_both_layouts(generated):
+    out, stats = generated
+    assert sorted(s.layout for s in stats) == ["highway2x2", "highway3x3"]
+    assert [s.layout for s in stats] == layouts_for(2, "mixed", SEED)
+    text = format_stats(stats)
+    assert "01" in text and "all:" in text
+    for s in stats:
+        assert s.tracks > 20 and s.cars > s.trucks > 0
+        assert s.car_speed > s.truck_speed > 15.0
+
+
+def test_recording_meta(generated):
+    out, stats = generated
+    for rid, st in zip(RIDS, stats):
+        rec, meta, tracks, _ = _load(out, rid)
+        layout = load_layout(st.layout)
+        r = rec.loc[0]
+        assert int(r["id"]) == int(rid) and r["frameRate"] == FRAME_RATE
+        assert r["speedLimit"] == layout["speedLimit"]
+        assert r["duration"] == pytest.approx(ARGS["minutes"] * 60.0)
+        assert r["numVehicles"] == len(meta) == r["numCars"] + r["numTrucks"]
+        assert r["numTrucks"] == (meta["class"] == "Truck").sum()
+        assert r["totalDrivenDistance"] == pytest.approx(meta["traveledDistance"].sum(), abs=0.01)
+        assert r["totalDrivenTime"] == pytest.approx(len(tracks) / FRAME_RATE, abs=0.01)
+        assert len(str(r["month"]).split(".")) == 2 and r["weekDay"] in ("Mon", "Tue", "Wed", "Thu", "Fri")
+        assert len(r["startTime"]) == 5 and r["startTime"][2] == ":"
+        up, lo = _markings(rec)
+        assert up == layout["upperLaneMarkings"] and lo == layout["lowerLaneMarkings"]
+        assert up == sorted(up) and lo == sorted(lo) and up[-1] < lo[0]
+
+
+def test_determinism_and_seed(generated, tmp_path):
+    out, _ = generated
+    same = generate(tmp_path / "same", **{**ARGS, "recordings": 1})
+    assert same[0].layout == layouts_for(1, "mixed", SEED)[0]
+    for name in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE):
+        f = name.format(rid="01")
+        assert (tmp_path / "same" / f).read_bytes() == (out / f).read_bytes(), f
+    t = TRUTH_DIR + "/" + TRUTH_FILE.format(rid="01")
+    assert (tmp_path / "same" / t).read_bytes() == (out / t).read_bytes()
+    generate(tmp_path / "other", **{**ARGS, "recordings": 1, "seed": SEED + 1,
+                                    "lanes": "3" if same[0].layout == "highway3x3" else "2"})
+    f = TRACKS_FILE.format(rid="01")
+    assert (tmp_path / "other" / f).read_bytes() != (out / f).read_bytes()
+
+
+@pytest.mark.parametrize("rid", RIDS)
+def test_frames_geometry_and_directions(generated, rid):
+    out, _ = generated
+    rec, meta, tracks, _ = _load(out, rid)
+    up, lo = _markings(rec)
+    n, m = len(up) - 1, len(lo) - 1
+    assert tracks["frame"].min() >= 1 and tracks["frame"].max() <= rec.loc[0, "duration"] * FRAME_RATE
+    assert tracks["frame"].min() == 1  # vehicles are on the road when recording starts
+    cx = tracks["x"] + 0.5 * tracks["width"]
+    assert cx.between(0.0, SECTION).all()
+    assert np.allclose(tracks["frontSightDistance"] + tracks["backSightDistance"], SECTION, atol=2e-3)
+    direction = tracks["id"].map(meta.set_index("id")["drivingDirection"])
+    upper = direction == 1
+    assert (tracks.loc[upper, "xVelocity"] < 0).all() and (tracks.loc[~upper, "xVelocity"] > 0).all()
+    # frontSightDistance is measured along the direction of travel
+    assert np.allclose(tracks.loc[upper, "frontSightDistance"], cx[upper], atol=2e-3)
+    assert np.allclose(tracks.loc[~upper, "frontSightDistance"], SECTION - cx[~upper], atol=2e-3)
+    lane = tracks["laneId"]
+    assert lane[upper].isin(range(2, n + 2)).all()
+    assert lane[~upper].isin(range(n + 3, n + m + 3)).all()
+    expected = {3: {2, 3, 4, 6, 7, 8}, 2: {2, 3, 5, 6}}[n]
+    assert set(lane.unique()) <= expected
+    # laneId is the lane of the centre between the markings
+    assert np.array_equal(_lane_from_centre(tracks, up, lo), lane.to_numpy())
+    # positions move with the velocities: along the road with the mean of the last
+    # two speeds (SUMO's update with held accelerations), across with the lateral speed
+    same = tracks["id"].diff() == 0
+    vx = tracks["xVelocity"]
+    assert np.allclose(tracks["x"].diff()[same], (0.5 * (vx + vx.shift()) / FRAME_RATE)[same], atol=2e-3)
+    assert np.allclose(tracks["y"].diff()[same], (tracks["yVelocity"] / FRAME_RATE)[same], atol=3e-3)
+    assert np.allclose((vx.diff() * FRAME_RATE)[same], tracks["xAcceleration"][same], atol=0.03)
+    vy = tracks["yVelocity"]
+    assert np.allclose((vy.diff() * FRAME_RATE)[same], tracks["yAcceleration"][same], atol=0.03)
+
+
+@pytest.mark.parametrize("rid", RIDS)
+def test_lane_changes_match_sumo_truth_and_sides(generated, rid):
+    out, _ = generated
+    _, meta, tracks, truth = _load(out, rid)
+    same = tracks["id"].diff() == 0
+    changed = tracks[same & (tracks["laneId"].diff() != 0)]
+    assert set(zip(changed["id"], changed["frame"])) == set(zip(truth["id"], truth["frame"]))
+    assert len(changed) == len(truth)
+    # a left change raises laneId on direction 1 and lowers it on direction 2
+    before = tracks.set_index(["id", "frame"])["laneId"]
+    t = truth.assign(
+        lane_before=[before[(i, f - 1)] for i, f in zip(truth["id"], truth["frame"])],
+        lane_after=[before[(i, f)] for i, f in zip(truth["id"], truth["frame"])],
+        drivingDirection=truth["id"].map(meta.set_index("id")["drivingDirection"]))
+    step = np.sign(t["lane_after"] - t["lane_before"])
+    left = t["direction"] == "left"
+    assert (left == (t["toLane"] > t["fromLane"])).all()
+    d1 = t["drivingDirection"] == 1
+    assert (step[d1 & left] == 1).all() and (step[d1 & ~left] == -1).all()
+    assert (step[~d1 & left] == -1).all() and (step[~d1 & ~left] == 1).all()
+    assert (abs(t["lane_after"] - t["lane_before"]) == 1).all()
+
+
+def test_some_lane_changes_happen(generated):
+    out, stats = generated
+    assert sum(len(_load(out, rid)[3]) for rid in RIDS) > 0
+    assert sum(s.lane_changes for s in stats) == sum(len(_load(out, rid)[3]) for rid in RIDS)
+
+
+@pytest.mark.parametrize("rid", RIDS)
+def test_neighbours_present_and_consistent(generated, rid):
+    out, _ = generated
+    _, meta, tracks, _ = _load(out, rid)
+    present = set(zip(tracks["id"], tracks["frame"]))
+    lane_at = tracks.set_index(["id", "frame"])["laneId"]
+    direction = tracks["id"].map(meta.set_index("id")["drivingDirection"]).to_numpy()
+    left_step = np.where(direction == 1, 1, -1)
+    for col in NEIGHBOUR_ID_COLUMNS:
+        has = tracks[col] != 0
+        ids = tracks.loc[has, col].to_numpy()
+        frames = tracks.loc[has, "frame"].to_numpy()
+        assert all((i, f) in present for i, f in zip(ids, frames)), col
+        other_lane = lane_at.loc[list(zip(ids, frames))].to_numpy()
+        own = tracks.loc[has, "laneId"].to_numpy()
+        offset = {"preceding": 0, "following": 0, "left": 1, "right": -1}[
+            next(k for k in ("left", "right", "preceding", "following") if col.startswith(k))]
+        assert np.array_equal(other_lane, own + offset * left_step[has.to_numpy()]), col
+    # A precedes B  =>  B follows A (same lane, same frame)
+    p = tracks[tracks["precedingId"] != 0]
+    follower_of = tracks.set_index(["id", "frame"])["followingId"]
+    assert (follower_of.loc[list(zip(p["precedingId"], p["frame"]))].to_numpy() == p["id"].to_numpy()).all()
+    f = tracks[tracks["followingId"] != 0]
+    leader_of = tracks.set_index(["id", "frame"])["precedingId"]
+    assert (leader_of.loc[list(zip(f["followingId"], f["frame"]))].to_numpy() == f["id"].to_numpy()).all()
+    # geometry: preceding ahead, alongside overlapping, side preceding/following not overlapping
+    cx = (tracks["x"] + 0.5 * tracks["width"]).to_numpy()
+    s = np.where(direction == 2, cx, -cx)
+    half = 0.5 * tracks["width"].to_numpy()
+    row = pd.Series(np.arange(len(tracks)), index=pd.MultiIndex.from_arrays([tracks["id"], tracks["frame"]]))
+    for col, rel in (("precedingId", "ahead"), ("leftPrecedingId", "clear_ahead"),
+                     ("rightPrecedingId", "clear_ahead"), ("leftFollowingId", "clear_behind"),
+                     ("rightFollowingId", "clear_behind"), ("leftAlongsideId", "overlap"),
+                     ("rightAlongsideId", "overlap")):
+        has = np.flatnonzero(tracks[col].to_numpy() != 0)
+        o = row.loc[list(zip(tracks[col].to_numpy()[has], tracks["frame"].to_numpy()[has]))].to_numpy()
+        if rel == "ahead":
+            assert (s[o] > s[has]).all()
+        elif rel == "clear_ahead":
+            assert (s[o] - half[o] > s[has] + half[has]).all(), col
+        elif rel == "clear_behind":
+            assert (s[o] + half[o] < s[has] - half[has]).all(), col
+        else:
+            assert (np.abs(s[o] - s[has]) <= half[o] + half[has] + 1e-9).all(), col
+
+
+@pytest.mark.parametrize("rid", RIDS)
+def test_dhw_thw_ttc(generated, rid):
+    out, _ = generated
+    _, meta, tracks, _ = _load(out, rid)
+    has = tracks["precedingId"] != 0
+    none = tracks[~has]
+    assert (none[["dhw", "thw", "ttc", "precedingXVelocity"]] == 0).all().all()
+    p = tracks[has]
+    idx = tracks.set_index(["id", "frame"])
+    key = list(zip(p["precedingId"], p["frame"]))
+    lead = idx.loc[key]
+    direction = p["id"].map(meta.set_index("id")["drivingDirection"]).to_numpy()
+    # net gap from the ego's front bumper to the leader's rear along the travel direction
+    gap = np.where(direction == 2, lead["x"].to_numpy() - (p["x"] + p["width"]).to_numpy(),
+                   p["x"].to_numpy() - (lead["x"] + lead["width"]).to_numpy())
+    assert np.allclose(p["dhw"], np.maximum(gap, 0.0), atol=2e-3)
+    assert (p["dhw"] >= 0).all()
+    assert np.allclose(p["precedingXVelocity"], lead["xVelocity"].to_numpy())
+    v = p["xVelocity"].abs().to_numpy()
+    assert np.allclose(p["thw"], p["dhw"] / v, rtol=1e-3, atol=2e-3)
+    closing = v - p["precedingXVelocity"].abs().to_numpy()
+    ok = np.abs(closing) > 0.05
+    assert np.allclose(p["ttc"][ok], p["dhw"][ok] / closing[ok], rtol=1e-3, atol=2e-3)
+    nonzero = p["ttc"].to_numpy() != 0
+    assert np.array_equal(p["ttc"].to_numpy()[nonzero] < 0, closing[nonzero] < 0)  # < 0: gap opens
+
+
+@pytest.mark.parametrize("rid", RIDS)
+def test_tracks_meta_agrees_with_tracks(generated, rid):
+    out, _ = generated
+    _, meta, tracks, _ = _load(out, rid)
+    g = tracks.groupby("id")
+    m = meta.set_index("id")
+    assert list(m.index) == sorted(tracks["id"].unique()) == list(range(1, len(m) + 1))
+    assert (g["frame"].min() == m["initialFrame"]).all() and (g["frame"].max() == m["finalFrame"]).all()
+    assert (m["numFrames"] == m["finalFrame"] - m["initialFrame"] + 1).all()
+    assert (g.size() == m["numFrames"]).all()  # no gaps
+    assert (g["width"].nunique() == 1).all() and (g["width"].first() == m["width"]).all()
+    assert (g["height"].first() == m["height"]).all()
+    assert m["class"].isin(["Car", "Truck"]).all()
+    assert (m.loc[m["class"] == "Truck", "width"] > m.loc[m["class"] == "Car", "width"].max()).all()
+    speed = tracks["xVelocity"].abs().groupby(tracks["id"])
+    assert np.allclose(speed.min(), m["minXVelocity"]) and np.allclose(speed.max(), m["maxXVelocity"])
+    assert np.allclose(speed.mean(), m["meanXVelocity"], atol=1e-3)
+    assert (m["minXVelocity"] > 0).all()
+    for col, meta_col in (("dhw", "minDHW"), ("thw", "minTHW"), ("ttc", "minTTC")):
+        pos = tracks[col].where(tracks[col] > 0).groupby(tracks["id"]).min().fillna(-1.0)
+        assert np.allclose(pos, m[meta_col]), meta_col
+    changes = tracks.groupby("id")["laneId"].apply(lambda s: int((s.diff().fillna(0) != 0).sum()))
+    assert (changes == m["numLaneChanges"]).all()
+    cx = tracks["x"] + 0.5 * tracks["width"]
+    travelled = (cx.groupby(tracks["id"]).max() - cx.groupby(tracks["id"]).min())
+    assert np.allclose(m["traveledDistance"], travelled, rtol=0.01, atol=0.05)
+
+
+@pytest.mark.parametrize("name", sorted(LAYOUTS))
+def test_networks_match_layout(name):
+    import sumolib
+
+    layout = load_layout(name)
+    net = sumolib.net.readNet(str(NETWORKS_DIR / name / layout["netFile"]))
+    up, lo = layout["upperLaneMarkings"], layout["lowerLaneMarkings"]
+    for edge_id, markings in (("d1", up), ("d2", lo)):
+        edge = net.getEdge(edge_id)
+        lanes = edge.getLanes()
+        assert "_" not in edge_id
+        assert len(lanes) == len(layout["laneWidths"][edge_id]) == len(markings) - 1
+        assert [round(l.getWidth(), 3) for l in lanes] == layout["laneWidths"][edge_id]
+        assert edge.getLength() == pytest.approx(layout["leadIn"] + SECTION + layout["leadOut"])
+        for lane in lanes:
+            (x0, y0), (x1, y1) = lane.getShape()[0], lane.getShape()[-1]
+            assert y0 == y1  # straight, along x
+            # lane index 0 is the outer lane; its centre lies midway between its markings
+            i = lane.getIndex()
+            k = i if edge_id == "d1" else len(markings) - 2 - i
+            assert -y0 == pytest.approx(0.5 * (markings[k] + markings[k + 1]), abs=1e-4)
+            assert (x1 < x0) if edge_id == "d1" else (x1 > x0)
+    for w in layout["laneWidths"]["d1"] + layout["laneWidths"]["d2"]:
+        assert 3.6 <= w <= 4.0
+        assert (w / layout["lateralResolution"]) == pytest.approx(round(w / layout["lateralResolution"]))
+    assert 2.0 <= lo[0] - up[-1] <= 6.0
+    assert json.loads((NETWORKS_DIR / name / "layout.json").read_text())["edges"] == {"upper": "d1", "lower": "d2"}
+
+
+def test_bad_arguments_are_refused(tmp_path):
+    for kwargs in ({"recordings": 0}, {"lanes": "4"}, {"demand": -1.0}, {"minutes": 0.0}, {"seed": -3}):
+        with pytest.raises(ValueError):
+            generate(tmp_path, **kwargs)
+    assert not list(tmp_path.iterdir())
