@@ -64,6 +64,16 @@ def run(z, targets, models, mask=None, log_Pi=None, corr=None, dtype=torch.float
     return out
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _one_thread():
+    """Tiny batches gain nothing from threads, and on a 2-vCPU machine MKL's wake-up of an
+    idle thread can stall a 3x36x36 GEMM for ~10 ms; restored after this module."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture(scope="module")
 def m64() -> MotionModels:
     return MotionModels.from_settings(dtype=torch.float64)

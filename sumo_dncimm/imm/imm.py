@@ -179,14 +179,16 @@ def imm_step(
     lp = log_Pi.unsqueeze(-1) if log_Pi.dim() == 2 else log_Pi.permute(1, 2, 0).contiguous()  # [M,M,1|B]
     zt = z.transpose(0, 1).contiguous()  # [4,B]
 
-    # --- mixing ----------------------------------------------------------------------
+    # --- mixing (log-sum-exp over the previous mode i, max-shifted) ---------------------
     a = lp + log_mu.unsqueeze(1)  # [i,j,B]: log Pi_ij + log mu_i
-    log_mu_pred = torch.logsumexp(a, dim=0)  # [j,B]
-    w = torch.exp(a - log_mu_pred)  # [i,j,B], columns sum to 1
-    w3 = w.unsqueeze(2)  # [i,j,1,B]
-    x0 = (w3 * x.unsqueeze(1)).sum(0)  # [j,n,B]
+    a_max = a.amax(0)  # [j,B]
+    e = torch.exp(a - a_max)
+    e_sum = e.sum(0)
+    log_mu_pred = torch.log(e_sum) + a_max  # [j,B]: log sum_i Pi_ij mu_i
+    w = (e / e_sum).unsqueeze(2)  # [i,j,1,B]: mixing weights, sum_i w_ij = 1
+    x0 = (w * x.unsqueeze(1)).sum(0)  # [j,n,B]
     dx = x.unsqueeze(1) - x0  # [i,j,n,B]
-    P0 = torch.addcmul(w3.unsqueeze(2) * P.unsqueeze(1), (w3 * dx).unsqueeze(3), dx.unsqueeze(2)).sum(0)
+    P0 = torch.addcmul(w.unsqueeze(2) * P.unsqueeze(1), (w * dx).unsqueeze(3), dx.unsqueeze(2)).sum(0)
 
     # --- prediction: one GEMM per mode for all tracks ------------------------------------
     offset = models.g.unsqueeze(-1) * targets.transpose(0, 1).contiguous().unsqueeze(1)  # [M,n,B]

@@ -72,15 +72,19 @@ def kalman_predict(
 class UpdateConstants:
     """Constants of :func:`update_batch_last` for one ``R [m,m]`` and state size ``n``.
 
-    Fields: ``neg_R [m,m,1]``; ``R_pad [n,n,1]`` (R in the measured block, 0 elsewhere);
-    ``measured [n,n,1]`` bool (row or column measured); ``eye_aug [m, n+m+1, 1]``
-    (``[I | 0]``: the augmented rows of a track without measurement).
+    Fields: ``neg_R [m,m,1]``; ``R_aug [m, n+m+1, 1]`` (``[R | 0]``); ``R_pad [n,n,1]``
+    (R in the measured block, 0 elsewhere); ``measured [n,n,1]`` bool (row or column
+    measured); ``eye_aug [m, n+m+1, 1]`` (``[I | 0]``: the augmented rows of a track
+    without measurement); ``log_norm = -m/2 log(2 pi)``; ``zero``.
     """
 
     neg_R: Tensor
+    R_aug: Tensor
     R_pad: Tensor
     measured: Tensor
     eye_aug: Tensor
+    log_norm: Tensor
+    zero: Tensor
 
     @classmethod
     def build(cls, R: Tensor, n: int) -> "UpdateConstants":
@@ -88,13 +92,18 @@ class UpdateConstants:
         kw = dict(dtype=R.dtype, device=R.device)
         R_pad = torch.zeros(n, n, **kw)
         R_pad[:m, :m] = R
+        R_aug = torch.zeros(m, n + m + 1, **kw)
+        R_aug[:, :m] = R
         idx = torch.arange(n, device=R.device)
         measured = (idx[:, None] < m) | (idx[None, :] < m)
         return cls(
             neg_R=(-R).unsqueeze(-1),
+            R_aug=R_aug.unsqueeze(-1),
             R_pad=R_pad.unsqueeze(-1),
             measured=measured.unsqueeze(-1),
             eye_aug=torch.eye(m, n + m + 1, **kw).unsqueeze(-1),
+            log_norm=torch.tensor(-0.5 * m * math.log(2.0 * math.pi), **kw),
+            zero=torch.zeros((), **kw),
         )
 
 
@@ -137,34 +146,30 @@ def update_batch_last(
     x_z = x.narrow(1, 0, m)
     if mask is not None:
         z = torch.where(mask, z, x_z)  # a missing measurement is replaced by the prediction
-    nu = z - x_z  # [L, m, N]
     Pz = P.narrow(1, 0, m)
     rows = torch.cat(
-        [Pz.narrow(2, 0, m) + R.unsqueeze(-1), consts.neg_R.expand(L_, m, m, N), Pz.narrow(2, m, n - m), nu.unsqueeze(2)],
-        dim=2,
-    )  # [L, m, n+m+1, N]
+        [Pz.narrow(2, 0, m), consts.neg_R.expand(L_, m, m, N), Pz.narrow(2, m, n - m), (z - x_z).unsqueeze(2)], dim=2
+    ) + consts.R_aug  # [L, m, C, N]: [S | -R | P_za | nu], C = n + m + 1
     if mask is not None:
         rows = torch.where(mask, rows, consts.eye_aug)
     ys = []
     for k in range(m):  # the m pivots (a loop over measured components, not over data)
-        row = rows.select(1, 0)  # [L, C, N]
-        y = row * torch.rsqrt(row.narrow(1, k, 1))
+        row = rows.narrow(1, 0, 1)  # [L, 1, C, N]
+        y = row * torch.rsqrt(row.narrow(2, k, 1))
         ys.append(y)
         if k + 1 < m:
-            rows = torch.addcmul(
-                rows.narrow(1, 1, m - k - 1), y.narrow(1, k + 1, m - k - 1).unsqueeze(2), y.unsqueeze(1), value=-1.0
-            )
-    Y = torch.stack(ys, dim=1)  # [L, m, C, N]
+            rows = torch.addcmul(rows.narrow(1, 1, m - k - 1), y.narrow(2, k + 1, m - k - 1).transpose(1, 2), y, value=-1.0)
+    Y = torch.cat(ys, dim=1)  # [L, m, C, N]
     Vw = Y.narrow(2, m, n + 1)  # [L, m, n+1, N]: [-V | W | u]
     G = (Vw.unsqueeze(3) * Vw.unsqueeze(2)).sum(1)  # [L, n+1, n+1, N]
     Gx = G.select(1, n)  # [L, n+1, N]: [-u^T V | u^T W | u^T u]
     x_upd = torch.cat([z.expand(L_, m, N), x.narrow(1, m, n - m)], dim=1) + Gx.narrow(1, 0, n)
     sel = consts.measured if mask is None else consts.measured & mask
     P_upd = torch.where(sel, consts.R_pad, P) - G.narrow(1, 0, n).narrow(2, 0, n)
-    half_logdet = torch.diagonal(Y, dim1=1, dim2=2).log().sum(-1)  # [L, N] sum_k log L_kk
-    log_lik = (-0.5 * m * math.log(2.0 * math.pi)) - torch.add(half_logdet, Gx.select(1, n), alpha=0.5)
+    # log N = -sum_k log L_kk - u^T u / 2 - m/2 log(2 pi)
+    log_lik = torch.sub(consts.log_norm, torch.diagonal(Y, dim1=1, dim2=2).log().sum(-1)) - 0.5 * Gx.select(1, n)
     if mask is not None:
-        log_lik = torch.where(mask, log_lik, 0.0)
+        log_lik = torch.where(mask, log_lik, consts.zero)
     return x_upd, P_upd, log_lik
 
 
