@@ -27,7 +27,7 @@ TRUCK_WIDTH = (2.5, 0.04, 2.4, 2.6)  # [m]
 
 # Desired speeds: a car's is speedFactor x lane speed; a truck's is its maxSpeed
 # (German trucks are limited to 80 km/h and mostly drive 85-90 km/h).
-CAR_SPEED_FACTOR = (1.02, 0.13, 0.75, 1.4)  # [-] of the lane speed
+CAR_SPEED_FACTOR = (1.05, 0.13, 0.75, 1.45)  # [-] of the lane speed
 TRUCK_MAX_SPEED = (24.3, 0.9, 22.0, 26.5)  # [m/s]
 CAR_MAX_SPEED = 70.0  # [m/s] technical limit, never binding
 

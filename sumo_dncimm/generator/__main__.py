@@ -1,0 +1,40 @@
+"""``python -m sumo_dncimm.generator OUT``: highD-format recordings from SUMO."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .core import generate
+from .stats import format_stats
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line of the generator; prints the figures of every recording."""
+    p = argparse.ArgumentParser(prog="python -m sumo_dncimm.generator",
+                                description="Generate highD-format recordings by SUMO free simulation.")
+    p.add_argument("out", type=Path, help="output folder")
+    p.add_argument("--recordings", type=int, default=1)
+    p.add_argument("--minutes", type=float, default=5.0, help="recorded minutes per recording")
+    p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed")
+    p.add_argument("--demand", type=float, default=3000.0,
+                   help="vehicles per hour per carriageway (default 3000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: CPUs)")
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        stats = generate(args.out, recordings=args.recordings, minutes=args.minutes, lanes=args.lanes,
+                         demand=args.demand, seed=args.seed, workers=args.workers,
+                         progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_stats(stats))
+    print(f"wrote {len(stats)} recording(s) to {args.out.resolve()} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
