@@ -15,6 +15,7 @@ from sumo_dncimm.imm import (
     MotionModels,
     calibrate_likelihood,
     calibrate_transition,
+    default_P0_diag,
     imm_init,
     imm_step,
     kalman_predict,
@@ -173,12 +174,27 @@ def test_any_batch_size_and_shapes(B, m32):
     torch.testing.assert_close(res2.log_mu, res3.log_mu)
 
 
-def test_imm_init_defaults_from_settings():
+def test_imm_init_defaults_from_settings(m64):
     z = torch.tensor([[10.0, 0.2, 30.0, 0.0]], dtype=torch.float64)
     st = imm_init(z)
     torch.testing.assert_close(st.log_mu[0].exp(), torch.tensor(settings.MU_INITIAL, dtype=torch.float64))
     torch.testing.assert_close(st.x[0, 1], torch.tensor([10.0, 0.2, 30.0, 0.0, 0.0, 0.0], dtype=torch.float64))
-    assert torch.all(torch.diagonal(st.P[0, 2]) > 0)
+    torch.testing.assert_close(torch.diagonal(st.P[0, 2]), m64.P0_diag)
+    assert torch.equal(default_P0_diag(torch.float64), m64.P0_diag)
+
+
+def test_state_cat_index_and_no_combine(m64):
+    z = torch.tensor([[10.0, 0.2, 30.0, 0.0], [50.0, 3.6, 28.0, 0.1], [90.0, -3.4, 31.0, 0.0]], dtype=torch.float64)
+    st = imm_init(z, m64.log_mu_initial(), m64.P0_diag)
+    targets = torch.tensor([[0.0, 3.5, -3.5], [3.5, 7.0, 0.0], [-3.5, 0.0, -7.0]], dtype=torch.float64)
+    res = imm_step(st, z + 0.1, None, targets, m64, m64.log_pi_base())
+    parts = IMMState.cat([res.state.index(slice(0, 1)), res.state.index(torch.tensor([1, 2]))])
+    for a, b in zip((parts.x, parts.P, parts.log_mu), (res.state.x, res.state.P, res.state.log_mu)):
+        assert torch.equal(a, b)
+    nc = imm_step(res.state, z + 0.2, None, targets, m64, m64.log_pi_base(), combine=False)
+    wc = imm_step(parts, z + 0.2, None, targets, m64, m64.log_pi_base())
+    assert nc.x is None and nc.P is None
+    assert torch.equal(nc.log_mu, wc.log_mu) and torch.equal(nc.state.P, wc.state.P)
 
 
 # --- calibration ------------------------------------------------------------------------
@@ -488,5 +504,5 @@ def test_bench_returns_timings():
     from sumo_dncimm.imm.bench import time_imm_step
 
     r = time_imm_step(30, repeats=3)
-    assert set(r) == {"B", "us_per_step", "us_per_track", "us_per_vehicle"}
+    assert set(r) == {"B", "us_per_step", "us_per_track", "us_per_vehicle", "cpu_us_per_step"}
     assert r["us_per_step"] > 0 and math.isclose(r["us_per_vehicle"], 3 * r["us_per_track"])

@@ -51,6 +51,13 @@ class IMMState:
         """The tracks ``idx`` (an index, slice, bool mask or long tensor over B)."""
         return IMMState(self.x[idx], self.P[idx], self.log_mu[idx])
 
+    @staticmethod
+    def cat(states: "list[IMMState]") -> "IMMState":
+        """The tracks of several states, in order (e.g. the live ones and the new ones)."""
+        return IMMState(
+            torch.cat([s.x for s in states]), torch.cat([s.P for s in states]), torch.cat([s.log_mu for s in states])
+        )
+
 
 @dataclass(frozen=True)
 class IMMStepResult:
@@ -61,7 +68,7 @@ class IMMStepResult:
         log_mu_pred: ``[B,M]`` predicted mode log-probabilities ``log (Pi^T mu_{t-1})``.
         log_lik: ``[B,M]`` raw mode log-likelihoods ``log N(z; H x_j-, S_j)`` (0 where no measurement).
         log_mu: ``[B,M]`` posterior ``log_softmax(log_mu_pred + log_lik + correction)``.
-        x: ``[B,6]``, P: ``[B,6,6]`` combined (moment-matched) estimate.
+        x: ``[B,6]``, P: ``[B,6,6]`` combined (moment-matched) estimate (None when not asked for).
         x_pred: ``[B,M,6]``, P_pred: ``[B,M,6,6]`` per-mode predictions (before the update).
     """
 
@@ -69,8 +76,8 @@ class IMMStepResult:
     log_mu_pred: Tensor
     log_lik: Tensor
     log_mu: Tensor
-    x: Tensor
-    P: Tensor
+    x: Tensor | None
+    P: Tensor | None
     x_pred: Tensor
     P_pred: Tensor
 
@@ -150,6 +157,7 @@ def imm_step(
     models: MotionModels,
     log_Pi: Tensor,
     lik_correction: Tensor | None = None,
+    combine: bool = True,
 ) -> IMMStepResult:
     """One IMM cycle (see the module docstring for the equations).
 
@@ -161,6 +169,8 @@ def imm_step(
         models: the motion models, in the dtype/device of ``z``.
         log_Pi: ``[M,M]`` or ``[B,M,M]`` log transition, ``log Pi[i,j] = log P(j at t | i at t-1)``.
         lik_correction: ``[B,M]`` added to the log-likelihoods in the posterior, or None.
+        combine: compute the combined estimate ``x``, ``P`` (else they are None; the
+            per-mode state and the posterior do not depend on it).
 
     Returns:
         :class:`IMMStepResult`.
@@ -206,10 +216,12 @@ def imm_step(
     log_mu_post = torch.log_softmax(s, dim=0)  # [M,B]
 
     # --- combination -------------------------------------------------------------------
-    mu = torch.exp(log_mu_post).unsqueeze(1)  # [M,1,B]
-    xc = (mu * x_upd).sum(0)  # [n,B]
-    dxc = x_upd - xc  # [M,n,B]
-    Pc = (mu.unsqueeze(1) * torch.addcmul(P_upd, dxc.unsqueeze(2), dxc.unsqueeze(1))).sum(0)
+    xc = Pc = None
+    if combine:
+        mu = torch.exp(log_mu_post).unsqueeze(1)  # [M,1,B]
+        xc = (mu * x_upd).sum(0)  # [n,B]
+        dxc = x_upd - xc  # [M,n,B]
+        Pc = (mu.unsqueeze(1) * torch.addcmul(P_upd, dxc.unsqueeze(2), dxc.unsqueeze(1))).sum(0)
 
     # --- back to batch-first views -----------------------------------------------------
     log_mu_post_b = log_mu_post.transpose(0, 1)
@@ -218,8 +230,8 @@ def imm_step(
         log_mu_pred=log_mu_pred.transpose(0, 1),
         log_lik=log_lik.transpose(0, 1),
         log_mu=log_mu_post_b,
-        x=xc.transpose(0, 1),
-        P=Pc.permute(2, 0, 1),
+        x=None if xc is None else xc.transpose(0, 1),
+        P=None if Pc is None else Pc.permute(2, 0, 1),
         x_pred=x_pred.permute(2, 0, 1),
         P_pred=P_pred.permute(3, 0, 1, 2),
     )

@@ -232,13 +232,9 @@ class MotionModels:
             F, g, Q = discretise(A, b, Qc, dt)
             Fs.append(F), gs.append(g), Qs.append(Q)
         r = torch.tensor(sigma_obs, dtype=torch.float64) ** 2
-        P0 = torch.cat([
-            r,
-            torch.tensor([
-                sigma_jerk_longitudinal**2 * tau_longitudinal / 2.0,
-                sigma_jerk_lateral_lc**2 * tau_lateral / 2.0,
-            ], dtype=torch.float64),
-        ])
+        P0 = initial_variances(
+            sigma_obs, tau_longitudinal, sigma_jerk_longitudinal, tau_lateral, sigma_jerk_lateral_lc
+        )
         mu0 = torch.tensor(mu_initial, dtype=torch.float64)
         if mu0.shape != (N_MODES,) or (mu0 <= 0).any() or abs(float(mu0.sum()) - 1.0) > 1e-9:
             raise ValueError(f"mu_initial must be 3 positive probabilities summing to 1: {mu_initial}")
@@ -300,7 +296,27 @@ class MotionModels:
         return torch.log_softmax(torch.log(self.mu0), dim=-1)
 
 
-def default_P0_diag(dtype: torch.dtype = torch.float32, device: torch.device | str | None = None) -> Tensor:
-    """Initial state variances [6] from settings (see :class:`MotionModels`)."""
-    return MotionModels.from_settings(dtype=dtype, device=device).P0_diag
+def initial_variances(
+    sigma_obs: tuple[float, float, float, float],
+    tau_longitudinal: float,
+    sigma_jerk_longitudinal: float,
+    tau_lateral: float,
+    sigma_jerk_lateral: float,
+) -> Tensor:
+    """Initial state variances ``P0_diag [6]``, float64: the measurement variances for
+    ``[s, d, v_s, v_d]``, and for ``a_s``, ``a_d`` the stationary variance ``sigma^2 tau / 2``
+    of a first-order lag ``tau`` driven by white jerk of density ``sigma^2``."""
+    return torch.tensor(
+        [s * s for s in sigma_obs]
+        + [sigma_jerk_longitudinal**2 * tau_longitudinal / 2.0, sigma_jerk_lateral**2 * tau_lateral / 2.0],
+        dtype=torch.float64,
+    )
 
+
+def default_P0_diag(dtype: torch.dtype = torch.float32, device: torch.device | str | None = None) -> Tensor:
+    """``P0_diag [6]`` from settings (as in :meth:`MotionModels.from_settings`)."""
+    return initial_variances(
+        (settings.SIGMA_S, settings.SIGMA_D, settings.SIGMA_VS, settings.SIGMA_VD),
+        settings.TAU_LONGITUDINAL, settings.SIGMA_JERK_LONGITUDINAL,
+        settings.TAU_LATERAL, settings.SIGMA_JERK_LATERAL_LC,
+    ).to(dtype=dtype, device=device)
