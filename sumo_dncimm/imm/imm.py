@@ -114,34 +114,36 @@ def imm_init(
 
 
 def calibrate_transition(
-    log_pi_base: Tensor, delta: Tensor | None = None, beta: float = settings.BETA_TRANS
+    log_pi_base: Tensor, delta: Tensor | None = None, beta: float | None = None
 ) -> Tensor:
     """``log Pi = log_softmax_row(log Pi_base + beta Delta)``.
 
     Args:
         log_pi_base: ``[M,M]``.
         delta: ``[B,M,M]`` or None (then the base, renormalised: ``[M,M]``).
+        beta: None = ``settings.BETA_TRANS``.
     Returns:
         ``[B,M,M]`` (or ``[M,M]``), each row a log-probability vector over the new mode.
     """
     if delta is None:
         return torch.log_softmax(log_pi_base, dim=-1)
+    beta = settings.BETA_TRANS if beta is None else beta
     return torch.log_softmax(log_pi_base + beta * delta, dim=-1)
 
 
-def likelihood_correction(
-    r: Tensor, alpha: float = settings.ALPHA_LIKE, clip: float = settings.LIKELIHOOD_CLIP
-) -> Tensor:
-    """``clip(alpha r', -clip, clip)`` with ``r' = r - mean_j r_j``; ``r [B,M]`` -> ``[B,M]``."""
+def likelihood_correction(r: Tensor, alpha: float | None = None, clip: float | None = None) -> Tensor:
+    """``clip(alpha r', -clip, clip)`` with ``r' = r - mean_j r_j``; ``r [B,M]`` -> ``[B,M]``.
+
+    ``alpha`` / ``clip`` None: ``settings.ALPHA_LIKE`` / ``settings.LIKELIHOOD_CLIP``.
+    """
+    alpha = settings.ALPHA_LIKE if alpha is None else alpha
+    clip = settings.LIKELIHOOD_CLIP if clip is None else clip
     rc = r - r.mean(dim=-1, keepdim=True)
     return torch.clamp(alpha * rc, -clip, clip)
 
 
 def calibrate_likelihood(
-    log_lik: Tensor,
-    r: Tensor | None = None,
-    alpha: float = settings.ALPHA_LIKE,
-    clip: float = settings.LIKELIHOOD_CLIP,
+    log_lik: Tensor, r: Tensor | None = None, alpha: float | None = None, clip: float | None = None
 ) -> Tensor:
     """``log L~_j = log L_j + clip(alpha r'_j, -clip, clip)``; ``[B,M]`` -> ``[B,M]`` (r None: unchanged)."""
     if r is None:

@@ -21,13 +21,14 @@ gain, written so that the measured block is ``R`` minus a small term when the pr
 much wider than the measurement (``V^T V ~ R S^-1 R``), where the textbook
 ``P - K S K^T`` (and ``(I - K H) P``) cancel catastrophically and lose positive
 definiteness in float32. Every block is symmetric by construction (``P+`` is
-bit-symmetric when ``P`` is), and ``P - P+ = K S K^T`` is PSD. No inverse is formed.
+bit-symmetric when ``P`` is), and ``P - P+ = K S K^T`` is PSD (in exact arithmetic).
+No inverse is formed.
 
 The 4x4 Cholesky factorisation and the forward substitution are written out as
 element-wise operations vectorised over the batch (:func:`update_batch_last`): on CPU,
-``torch.linalg.cholesky_ex`` / ``solve_triangular`` / ``cholesky_solve`` make one LAPACK
-call per 4x4 system, which for the 9000 systems of B = 3000 tracks x 3 modes costs
-0.4 / 2 / 3.4 ms here, more than the whole unrolled update.
+``torch.linalg.cholesky_ex`` and ``solve_triangular`` make one LAPACK call per 4x4
+system; for 3 modes x B tracks they alone took 0.10 / 2.5 ms at B = 120 / 3000 (one
+thread, the development machine), against 0.12 / 1.9 ms for the whole unrolled update.
 """
 from __future__ import annotations
 
@@ -134,8 +135,8 @@ def update_batch_last(
 
         y_k = a_k / sqrt(a_k[k]),   then   a_r <- a_r - y_k[r] y_k   for the rows r > k
 
-    so that ``Y = [L^T | -V | W | u]`` (module docstring). One outer product then gives
-    ``G = [-V | W | u]^T [-V | W | u]`` and ``x+ = [z; x_a] + G[:n, n]``,
+    so that the rows ``y_k`` form ``[L^T | -V | W | u]`` (module docstring). Their outer
+    products accumulate ``G = [-V | W | u]^T [-V | W | u]``, and ``x+ = [z; x_a] + G[:n, n]``,
     ``P+ = [[R, 0], [0, P_aa]] - G[:n, :n]``. A track without measurement gets the rows
     ``[I | 0]`` (so ``G = 0``) and keeps its prediction.
     """
@@ -152,22 +153,23 @@ def update_batch_last(
     ) + consts.R_aug  # [L, m, C, N]: [S | -R | P_za | nu], C = n + m + 1
     if mask is not None:
         rows = torch.where(mask, rows, consts.eye_aug)
-    ys = []
+    invs = []
+    G = None  # [L, n+1, n+1, N]: G = sum_k yw_k^T yw_k, yw_k = y_k[m:] = [-V | W | u][k]
     for k in range(m):  # the m pivots (a loop over measured components, not over data)
         row = rows.narrow(1, 0, 1)  # [L, 1, C, N]
-        y = row * torch.rsqrt(row.narrow(2, k, 1))
-        ys.append(y)
+        inv = torch.rsqrt(row.narrow(2, k, 1))  # [L, 1, 1, N]: 1 / L_kk
+        y = row * inv
+        yw = y.narrow(2, m, n + 1)
+        G = yw.transpose(1, 2) * yw if G is None else torch.addcmul(G, yw.transpose(1, 2), yw)
+        invs.append(inv)
         if k + 1 < m:
             rows = torch.addcmul(rows.narrow(1, 1, m - k - 1), y.narrow(2, k + 1, m - k - 1).transpose(1, 2), y, value=-1.0)
-    Y = torch.cat(ys, dim=1)  # [L, m, C, N]
-    Vw = Y.narrow(2, m, n + 1)  # [L, m, n+1, N]: [-V | W | u]
-    G = (Vw.unsqueeze(3) * Vw.unsqueeze(2)).sum(1)  # [L, n+1, n+1, N]
     Gx = G.select(1, n)  # [L, n+1, N]: [-u^T V | u^T W | u^T u]
     x_upd = torch.cat([z.expand(L_, m, N), x.narrow(1, m, n - m)], dim=1) + Gx.narrow(1, 0, n)
     sel = consts.measured if mask is None else consts.measured & mask
     P_upd = torch.where(sel, consts.R_pad, P) - G.narrow(1, 0, n).narrow(2, 0, n)
     # log N = -sum_k log L_kk - u^T u / 2 - m/2 log(2 pi)
-    log_lik = torch.sub(consts.log_norm, torch.diagonal(Y, dim1=1, dim2=2).log().sum(-1)) - 0.5 * Gx.select(1, n)
+    log_lik = torch.add(consts.log_norm, torch.cat(invs, dim=1).log().sum((1, 2))) - 0.5 * Gx.select(1, n)
     if mask is not None:
         log_lik = torch.where(mask, log_lik, consts.zero)
     return x_upd, P_upd, log_lik

@@ -43,7 +43,9 @@ STATE = ("s", "d", "v_s", "v_d", "a_s", "a_d")
 OBS = ("s", "d", "v_s", "v_d")
 N_STATE = 6
 N_OBS = 4
-N_MODES = 3
+#: the modes, in order (``settings.MODES`` must agree)
+MODES = ("LK", "LCL", "LCR")
+N_MODES = len(MODES)
 
 # indices into the state
 _S, _D, _VS, _VD, _AS, _AD = range(6)
@@ -199,26 +201,43 @@ class MotionModels:
     def from_constants(
         cls,
         *,
-        dt: float = settings.DT,
-        tau_longitudinal: float = settings.TAU_LONGITUDINAL,
-        sigma_jerk_longitudinal: float = settings.SIGMA_JERK_LONGITUDINAL,
-        tau_lateral: float = settings.TAU_LATERAL,
-        omega_lk: float = settings.OMEGA_LK,
-        omega_lc: float = settings.OMEGA_LC,
-        damping_lateral: float = settings.DAMPING_LATERAL,
-        sigma_jerk_lateral_lk: float = settings.SIGMA_JERK_LATERAL_LK,
-        sigma_jerk_lateral_lc: float = settings.SIGMA_JERK_LATERAL_LC,
-        sigma_obs: tuple[float, float, float, float] = (
-            settings.SIGMA_S, settings.SIGMA_D, settings.SIGMA_VS, settings.SIGMA_VD
-        ),
-        pi_lk_to_lc: float = settings.PI_BASE_LK_TO_LC,
-        pi_lc_to_lk: float = settings.PI_BASE_LC_TO_LK,
-        pi_lc_to_lc: float = settings.PI_BASE_LC_TO_LC,
-        mu_initial: tuple[float, ...] = settings.MU_INITIAL,
+        dt: float | None = None,
+        tau_longitudinal: float | None = None,
+        sigma_jerk_longitudinal: float | None = None,
+        tau_lateral: float | None = None,
+        omega_lk: float | None = None,
+        omega_lc: float | None = None,
+        damping_lateral: float | None = None,
+        sigma_jerk_lateral_lk: float | None = None,
+        sigma_jerk_lateral_lc: float | None = None,
+        sigma_obs: tuple[float, float, float, float] | None = None,
+        pi_lk_to_lc: float | None = None,
+        pi_lc_to_lk: float | None = None,
+        pi_lc_to_lc: float | None = None,
+        mu_initial: tuple[float, ...] | None = None,
         dtype: torch.dtype = torch.float32,
         device: torch.device | str | None = None,
     ) -> "MotionModels":
-        """Build the LK / LCL / LCR bank from physical constants (defaults: settings)."""
+        """Build the LK / LCL / LCR bank from physical constants; each one left None is
+        read from ``settings`` (at call time): DT, TAU_LONGITUDINAL, ..., MU_INITIAL."""
+        if tuple(settings.MODES) != MODES:
+            raise ValueError(f"settings.MODES is {settings.MODES}; the models are built for {MODES}")
+        S = settings
+        dt = S.DT if dt is None else dt
+        tau_longitudinal = S.TAU_LONGITUDINAL if tau_longitudinal is None else tau_longitudinal
+        sigma_jerk_longitudinal = S.SIGMA_JERK_LONGITUDINAL if sigma_jerk_longitudinal is None else sigma_jerk_longitudinal
+        tau_lateral = S.TAU_LATERAL if tau_lateral is None else tau_lateral
+        omega_lk = S.OMEGA_LK if omega_lk is None else omega_lk
+        omega_lc = S.OMEGA_LC if omega_lc is None else omega_lc
+        damping_lateral = S.DAMPING_LATERAL if damping_lateral is None else damping_lateral
+        sigma_jerk_lateral_lk = S.SIGMA_JERK_LATERAL_LK if sigma_jerk_lateral_lk is None else sigma_jerk_lateral_lk
+        sigma_jerk_lateral_lc = S.SIGMA_JERK_LATERAL_LC if sigma_jerk_lateral_lc is None else sigma_jerk_lateral_lc
+        if sigma_obs is None:
+            sigma_obs = (S.SIGMA_S, S.SIGMA_D, S.SIGMA_VS, S.SIGMA_VD)
+        pi_lk_to_lc = S.PI_BASE_LK_TO_LC if pi_lk_to_lc is None else pi_lk_to_lc
+        pi_lc_to_lk = S.PI_BASE_LC_TO_LK if pi_lc_to_lk is None else pi_lc_to_lk
+        pi_lc_to_lc = S.PI_BASE_LC_TO_LC if pi_lc_to_lc is None else pi_lc_to_lc
+        mu_initial = S.MU_INITIAL if mu_initial is None else mu_initial
         per_mode = (
             (omega_lk, sigma_jerk_lateral_lk),  # LK
             (omega_lc, sigma_jerk_lateral_lc),  # LCL
@@ -248,7 +267,7 @@ class MotionModels:
 
     @classmethod
     def from_settings(
-        cls, dt: float = settings.DT, dtype: torch.dtype = torch.float32,
+        cls, dt: float | None = None, dtype: torch.dtype = torch.float32,
         device: torch.device | str | None = None,
     ) -> "MotionModels":
         """The bank defined by ``settings`` (section "IMM motion models")."""
