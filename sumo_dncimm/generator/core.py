@@ -111,9 +111,13 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     write_rows(out / RECORDING_META_FILE.format(rid=rid), RECORDING_META_COLUMNS,
                [_recording_meta_row(rid, layout, tables.tracks_meta, tables.frames, meta_rng)])
     seconds = time.perf_counter() - t0
+    info = {"seconds": seconds, "nudged_rows": tables.nudged_rows,
+            "overlap_rows": tables.overlap_rows, "drawn": len(run.fleet),
+            "departed": run.departed, "mean_depart_delay": run.mean_depart_delay,
+            "collisions": run.collisions}
     if not stats:
-        return {"seconds": seconds, "nudged_rows": tables.nudged_rows}
-    return recording_stats(out, rid, layout_name, seconds=seconds, nudged_rows=tables.nudged_rows)
+        return info
+    return recording_stats(out, rid, layout_name, **info)
 
 
 def _worker_command(job: tuple) -> list[str]:
@@ -188,8 +192,7 @@ def _run_workers(jobs: list[tuple], n_workers: int, progress) -> list[RecordingS
                 raise RuntimeError(f"recording {job[1]:02d} failed (exit {proc.returncode}): "
                                    f"{stderr.strip()[-2000:]}")
             info = json.loads(stdout.strip().splitlines()[-1])
-            st = recording_stats(Path(job[0]), f"{job[1]:02d}", job[2], seconds=info["seconds"],
-                                 nudged_rows=info["nudged_rows"])
+            st = recording_stats(Path(job[0]), f"{job[1]:02d}", job[2], **info)
             results.append(st)
             if progress is not None:
                 progress(st.line())

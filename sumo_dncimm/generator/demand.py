@@ -28,7 +28,7 @@ TRUCK_WIDTH = (2.5, 0.04, 2.4, 2.6)  # [m]
 # Desired speeds: a car's is speedFactor x lane speed; a truck's is its maxSpeed
 # (German trucks are limited to 80 km/h and mostly drive 85-90 km/h).
 CAR_SPEED_FACTOR = (1.05, 0.13, 0.75, 1.45)  # [-] of the lane speed
-TRUCK_MAX_SPEED = (24.3, 0.9, 22.0, 26.5)  # [m/s]
+TRUCK_MAX_SPEED = (24.8, 0.9, 22.5, 27.0)  # [m/s]
 CAR_MAX_SPEED = 70.0  # [m/s] technical limit, never binding
 
 # Car following (IDM: smooth accelerations, no per-step dawdling noise).
@@ -126,9 +126,11 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
     keep_right = np.where(truck, _lognormal(rng, TRUCK_KEEP_RIGHT, n), _lognormal(rng, CAR_KEEP_RIGHT, n))
     assertive = _lognormal(rng, CAR_ASSERTIVE, n)
 
-    # Every vehicle enters on the lane with the most room: a fixed lane is often
-    # blocked, and SUMO then holds back every later vehicle of that edge. Trucks
-    # move to the outer lane within the lead-in (their lcKeepRight is high).
+    # Every vehicle enters on the lane with the most room, at the speed of the last
+    # vehicle there: a fixed lane, or entering at the highest safe speed, is often
+    # refused, and SUMO then holds back every later vehicle of that edge (a
+    # backlog that drops vehicles). The lead-in sorts speeds and lanes out;
+    # trucks move to the outer lane within it (their lcKeepRight is high).
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<routes>",
              '    <route id="r1" edges="d1"/>', '    <route id="r2" edges="d2"/>']
     for i in range(n):  # writing XML is inherently per vehicle
@@ -145,7 +147,7 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
             f'latAlignment="center"/>')
         lines.append(
             f'    <vehicle id="{i}" type="t{i}" route="r{direction[i]}" depart="{depart[i]:.2f}" '
-            f'departLane="free" departSpeed="max" departPosLat="center" '
+            f'departLane="free" departSpeed="last" departPosLat="center" '
             f'speedFactor="{speed_factor[i]:.4f}"/>')
     lines.append("</routes>")
     Path(route_file).write_text("\n".join(lines) + "\n")

@@ -21,6 +21,7 @@ LAT_MOTION_THRESHOLD = 0.1  # [m/s] lateral speed that counts as lateral motion
 HORIZONS = (1, 2, 3)  # [s] before the crossing
 HISTORY_SHORT = 1.0  # [s] history the project's protocol needs before a sample
 HISTORY_LONG = 2.0  # [s] longer history asked for by downstream feature windows
+INSERTED_WARN = 0.97  # [-] warn when fewer of the drawn vehicles could enter
 
 
 def lane_change_events(tracks: pd.DataFrame) -> pd.DataFrame:
@@ -97,7 +98,12 @@ class RecordingStats:
     lc_vehicle_share: float  # [-] tracks with at least one laneId change
     lane_changes: int
     seconds: float = 0.0  # [s] wall time to simulate and write
-    nudged_rows: int = 0
+    nudged_rows: int = 0  # rows moved <= 1 mm off a marking into SUMO's lane
+    overlap_rows: int = 0  # rows whose preceding vehicle overlaps them (dhw 0)
+    drawn: int = 0  # vehicles in the demand (warm-up included)
+    departed: int = 0  # vehicles SUMO could insert (fewer: demand above capacity)
+    mean_depart_delay: float = 0.0  # [s]
+    collisions: int = 0
     events: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
 
     def line(self) -> str:
@@ -107,7 +113,15 @@ class RecordingStats:
                 f"{self.trucks} trucks), {self.rows} rows; mean speed cars {self.car_speed:.1f} "
                 f"/ trucks {self.truck_speed:.1f} m/s; {100 * self.lc_vehicle_share:.1f}% change "
                 f"lanes ({self.lane_changes} changes); " + format_lane_change_summary(e)
-                + f"; {self.seconds:.1f} s")
+                + f"; {self.seconds:.1f} s" + self._warnings())
+
+    def _warnings(self) -> str:
+        notes = []
+        if self.drawn and self.departed < INSERTED_WARN * self.drawn:
+            notes.append(f"only {self.departed} of {self.drawn} vehicles could enter: demand above capacity")
+        if self.collisions:
+            notes.append(f"{self.collisions} collisions")
+        return "".join(f"; WARNING {n}" for n in notes)
 
 
 def lane_change_summary(events: pd.DataFrame) -> dict:
@@ -143,9 +157,9 @@ def format_lane_change_summary(s: dict) -> str:
             f"history in track: {100 * s['history1s']:.0f}/{100 * s['history2s']:.0f}%")
 
 
-def recording_stats(out_dir: Path, rid: str, layout: str, seconds: float = 0.0,
-                    nudged_rows: int = 0) -> RecordingStats:
-    """Read recording ``rid`` back from ``out_dir`` and compute its figures."""
+def recording_stats(out_dir: Path, rid: str, layout: str, **diagnostics) -> RecordingStats:
+    """Read recording ``rid`` back from ``out_dir`` and compute its figures;
+    ``diagnostics`` (wall time, insertion counts, ...) are passed through."""
     tracks = pd.read_csv(Path(out_dir) / TRACKS_FILE.format(rid=rid))
     meta = pd.read_csv(Path(out_dir) / TRACKS_META_FILE.format(rid=rid))
     speed = tracks["xVelocity"].abs().groupby(tracks["id"]).mean()
@@ -160,7 +174,7 @@ def recording_stats(out_dir: Path, rid: str, layout: str, seconds: float = 0.0,
         cars=int((meta["class"] == "Car").sum()), trucks=int((meta["class"] == "Truck").sum()),
         car_speed=float(speed[cls == "Car"].mean()), truck_speed=float(speed[cls == "Truck"].mean()),
         lc_vehicle_share=float((changes > 0).mean()), lane_changes=int(changes.sum()),
-        seconds=seconds, nudged_rows=nudged_rows, events=events)
+        events=events, **diagnostics)
 
 
 def format_stats(stats: list[RecordingStats]) -> str:

@@ -43,6 +43,7 @@ class Tables:
     truth: dict[str, np.ndarray]
     nudged_rows: int
     frames: int
+    overlap_rows: int  # rows whose preceding vehicle overlaps them (dhw written as 0)
 
 
 def lane_geometry(layout: dict):
@@ -208,8 +209,11 @@ def build_tables(run: RawRun, layout: dict) -> Tables:
     # Gaps and headways from the written values (they round-trip).
     p = np.where(has_prec, preceding_row, 0)
     speed_w = np.abs(vx_w)
-    dhw = np.where(has_prec, (s[p] - half[p]) - (s + half), 0.0)
-    dhw = _round(np.where(has_prec, np.maximum(dhw, 0.0), 0.0), POS_DECIMALS)
+    gap = np.where(has_prec, (s[p] - half[p]) - (s + half), 0.0)
+    # Only when two vehicles share a lane side by side (one straddling a marking)
+    # can the gap be negative; highD has no negative dhw, so it is written as 0.
+    overlap_rows = int(np.count_nonzero(has_prec & (gap < 0)))
+    dhw = _round(np.where(has_prec, np.maximum(gap, 0.0), 0.0), POS_DECIMALS)
     prec_vx = np.where(has_prec, vx_w[p], 0.0)
     closing = speed_w - np.abs(prec_vx)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -240,7 +244,7 @@ def build_tables(run: RawRun, layout: dict) -> Tables:
     direction_of_track = fleet.direction[vehicles[rank]]
     meta = _tracks_meta(tracks, truck_of_track, direction_of_track)
     truth = _truth(run, tracks, track_of_vehicle)
-    return Tables(tracks, meta, truth, nudged, run.frames)
+    return Tables(tracks, meta, truth, nudged, run.frames, overlap_rows)
 
 
 def _tracks_meta(t: dict, truck: np.ndarray, direction: np.ndarray) -> dict:
