@@ -59,7 +59,7 @@ def build_network(road: RoadGeometry, folder: Path, name: str, speed_limit: floa
     net = folder / f"{name}.net.xml"
     cmd = [sumo_binary("netconvert"), "--node-files", str(nod), "--edge-files", str(edg),
            "--output-file", str(net), "--offset.disable-normalization", "true",
-           "--no-turnarounds", "true", "--no-warnings", "false"]
+           "--no-turnarounds", "true", "--precision", "4"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0 or not net.exists():
         raise RuntimeError(f"netconvert failed for {edg}:\n{proc.stderr.strip()}")

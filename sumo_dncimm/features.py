@@ -12,9 +12,12 @@ One code path for both sources. Per vehicle and frame:
 4. the prediction-horizon indicator (3, one-hot), added by the model per horizon.
 
 Windows reach back only to frames at or before t (never after) and never before the
-vehicle's first frame. Offline, windows are gathered from a recording's rows
-(:func:`recording_features`); online, from a ring buffer (:class:`FeatureHistory`).
-Both call the same window functions, so they give the same numbers.
+vehicle's first frame. The 1 s statistics come from the window's sufficient sums
+(count, sum, sum of squares, time-weighted sum) through one function,
+:func:`stats_from_sums`: offline the sums are differences of per-track cumulative sums
+over a recording's rows (:class:`RecordingContext`), online they are running sums that
+add the newest frame and drop the oldest (:class:`FeatureHistory`), O(channels) per
+vehicle and step. Both give the same numbers up to float rounding (~1e-9).
 """
 from __future__ import annotations
 
@@ -153,26 +156,30 @@ def window_slope(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT)
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
 
 
-def window_stats(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
-    """Mean, standard deviation and least-squares slope of every channel.
+def stats_from_sums(n: np.ndarray, s1: np.ndarray, s2: np.ndarray, stx: np.ndarray,
+                    dt: float = settings.DT) -> np.ndarray:
+    """Mean, standard deviation and least-squares slope of windows from their sums.
 
-    values [N, T, C] (oldest first), valid [N, T] -> [N, 3C] laid out as all means,
-    all standard deviations, all slopes.
+    n [N] frames in each window (positions t = 0..n-1, oldest first), s1 = sum x,
+    s2 = sum x^2, stx = sum t x, each [N, C]. Returns [N, 3C]: all means, all standard
+    deviations, all slopes (per second). A window of one frame has slope 0.
     """
-    n_rows, n_t, n_c = values.shape
-    t = np.arange(n_t, dtype=np.float64) * dt
-    w = valid.astype(np.float64)[:, :, None]
-    n = np.maximum(w.sum(axis=1), 1.0)  # [N, 1]
-    x = np.where(valid[:, :, None], values, 0.0)
-    mean = (w * x).sum(axis=1) / n
-    dev = (x - mean[:, None, :]) * w
-    std = np.sqrt((dev * dev).sum(axis=1) / n)
-    t_bar = (w[:, :, 0] * t).sum(axis=1, keepdims=True) / n  # [N, 1]
-    tc = (t[None, :] - t_bar) * w[:, :, 0]  # [N, T]
-    den = (tc * tc).sum(axis=1, keepdims=True)  # [N, 1]
-    num = np.einsum("nt,ntc->nc", tc, dev)
-    slope = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    n = n.astype(np.float64)[:, None]
+    mean = s1 / n
+    std = np.sqrt(np.maximum(s2 / n - mean * mean, 0.0))
+    st = n * (n - 1) / 2
+    den = (n - 1) * n * (2 * n - 1) / 6 - st * st / n
+    slope = np.where(den > 0, (stx - st * mean) / np.where(den > 0, den, 1.0), 0.0) / dt
     return np.concatenate([mean, std, slope], axis=1)
+
+
+def window_stats(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
+    """Reference: the statistics of explicit windows (values [N,T,C] oldest first, the
+    valid frames being the last ones of each row). Used by tests, not per step."""
+    n = valid.sum(axis=1)
+    t = np.arange(values.shape[1])[None, :] - (values.shape[1] - n)[:, None]  # 0 at the oldest valid
+    x = np.where(valid[:, :, None], values.astype(np.float64), 0.0)
+    return stats_from_sums(n, x.sum(1), (x * x).sum(1), (np.where(valid, t, 0)[:, :, None] * x).sum(1), dt)
 
 
 # --- instant features --------------------------------------------------------------
@@ -283,31 +290,83 @@ class RecordingContext:
 
     Built once per recording from a recording-wide snapshot (rows sorted by track then
     frame, ``group`` = frame x carriageway): derived kinematics, neighbours, the instant
-    features (float32) and the history channels. ``features(rows)`` then gives the
-    :class:`RowFeatures` of any subset of rows, so memory scales with the subset.
+    features (float32) and the cumulative sums of the history channels. ``features(rows)``
+    then gives the :class:`RowFeatures` of any subset of rows, so memory scales with it.
     """
 
     def __init__(self, snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray):
         self.snap, self.track_start, self.s_ref = snap, track_start, s_ref
         self.kin = derive_kinematics_rows(snap.d, snap.v_s, track_start)
         self.instants = instant_features(snap, self.kin, find_neighbours(snap)).astype(np.float32)
-        self.chan = self.instants[:, CHANNEL_INDEX]
+        # Window sums are differences of cumulative sums. Values are taken relative to
+        # the track's first frame (a constant channel sums to exactly 0, as online), and
+        # the sums restart every CUMSUM_BLOCK rows so their magnitude, and hence their
+        # rounding, stays small.
+        x = self.instants[:, CHANNEL_INDEX].astype(np.float64)
+        self._x_ref = x[track_start]
+        x -= self._x_ref
+        local = (np.arange(len(snap)) - track_start).astype(np.float64)[:, None]
+        self._block_start = _blocks(track_start)
+        self._c1 = _blocked_cumsum(x, self._block_start)
+        self._c2 = _blocked_cumsum(x * x, self._block_start)
+        self._cj = _blocked_cumsum(local * x, self._block_start)
 
     def __len__(self) -> int:
         return len(self.snap)
 
-    def features(self, rows: np.ndarray | None = None, chunk: int = 20000) -> RowFeatures:
+    def history(self, rows: np.ndarray) -> np.ndarray:
+        """[len(rows), 111] statistics of each row's last HISTORY_FRAMES frames."""
+        n = np.minimum(rows - self.track_start[rows] + 1, HISTORY_FRAMES)
+        lo = rows + 1 - n  # first row of the window
+        # Cumulative sum just before `lo`: zero at the start of a block (tracks never span blocks).
+        at_block_start = lo == self._block_start[lo]
+        prev = np.maximum(lo - 1, 0)
+
+        def window_sum(c):
+            before = np.where(at_block_start[:, None], 0.0, c[prev])
+            return c[rows] - before
+
+        s1, s2 = window_sum(self._c1), window_sum(self._c2)
+        j0 = (lo - self.track_start[rows]).astype(np.float64)[:, None]  # local index of the oldest
+        stx = window_sum(self._cj) - j0 * s1
+        stats = stats_from_sums(n, s1, s2, stx)
+        stats[:, :s1.shape[1]] += self._x_ref[rows]  # the mean back in absolute terms
+        return stats
+
+    def features(self, rows: np.ndarray | None = None, chunk: int = 8192) -> RowFeatures:
         rows = np.arange(len(self.snap)) if rows is None else np.asarray(rows, np.int64)
         base = np.empty((len(rows), N_BASE), np.float32)
-        for a in range(0, len(rows), chunk):
-            r = rows[a:a + chunk]
-            idx, valid = _lag_windows(self.track_start, r, HISTORY_FRAMES)
-            base[a:a + chunk, :len(INSTANT)] = self.instants[r]
-            base[a:a + chunk, len(INSTANT):] = window_stats(self.chan[idx], valid)
+        base[:, :len(INSTANT)] = self.instants[rows]
+        for a in range(0, len(rows), chunk):  # chunks keep the temporaries in cache
+            base[a:a + chunk, len(INSTANT):] = self.history(rows[a:a + chunk])
         sub = self.snap.take(rows)
         z = np.stack([sub.s - self.s_ref[rows], sub.d, sub.v_s, self.kin.v_d[rows]], axis=1)
         lanes_valid = np.stack([np.ones(len(rows), bool), sub.has_left, sub.has_right], axis=1)
         return RowFeatures(base, z, sub.lateral_targets(), lanes_valid)
+
+
+CUMSUM_BLOCK = 1 << 16  # [rows] cumulative sums restart at the first track starting after this
+
+
+def _blocks(track_start: np.ndarray) -> np.ndarray:
+    """[N] first row of each row's block; blocks hold whole tracks."""
+    n = len(track_start)
+    starts = np.unique(track_start)
+    chosen, nxt = [], 0
+    for st in starts:  # a loop over tracks, once per recording
+        if st >= nxt:
+            chosen.append(st)
+            nxt = st + CUMSUM_BLOCK
+    chosen = np.array(chosen, np.int64)
+    return chosen[np.searchsorted(chosen, np.arange(n), side="right") - 1]
+
+
+def _blocked_cumsum(x: np.ndarray, block_start: np.ndarray) -> np.ndarray:
+    out = np.empty_like(x)
+    edges = np.r_[np.flatnonzero(np.r_[True, block_start[1:] != block_start[:-1]]), len(x)]
+    for a, b in zip(edges[:-1], edges[1:]):
+        np.cumsum(x[a:b], axis=0, out=out[a:b])
+    return out
 
 
 def recording_features(snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray,
@@ -318,27 +377,36 @@ def recording_features(snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarra
 
 # --- online: one step at a time ----------------------------------------------------
 class FeatureHistory:
-    """Per-vehicle ring buffer of the last 1 s, for the step-by-step path.
+    """Per-vehicle state of the last 1 s, for the step-by-step path.
 
-    Vehicles live in slots that the caller assigns (a slot is reset when a new vehicle
-    takes it over); ``step`` takes the current snapshot and the slot of each of its
-    vehicles and returns the same :class:`RowFeatures` as :class:`RecordingContext`
-    gives for the same rows: the windows hold the same values in the same order.
+    Vehicles live in slots that the caller assigns; :meth:`reset` frees a slot for a new
+    vehicle. Per slot it keeps a ring of the last HISTORY_FRAMES channel values and their
+    running sums, and the last KIN_FRAMES positions and speeds. ``step`` returns the same
+    :class:`RowFeatures` as :class:`RecordingContext` for the same rows.
     """
 
     def __init__(self, capacity: int = 256):
         self.capacity = 0
-        self.chan = np.zeros((0, HISTORY_FRAMES, len(CHANNEL_INDEX)), np.float32)
-        self.kin = np.zeros((0, KIN_FRAMES, 3))  # d, v_s, v_d of the last frames (float64)
+        C = len(CHANNEL_INDEX)
+        self.ring = np.zeros((0, HISTORY_FRAMES, C))
+        self.head = np.zeros(0, np.int64)  # ring position the next frame is written to
+        self.n = np.zeros(0, np.int64)  # frames in the window (<= HISTORY_FRAMES)
+        self.s1 = np.zeros((0, C))
+        self.s2 = np.zeros((0, C))
+        self.stx = np.zeros((0, C))
+        self.x_ref = np.zeros((0, C))  # channel values at the vehicle's first frame
+        self.kin = np.zeros((0, KIN_FRAMES, 3))  # d, v_s, v_d of the last frames, oldest first
         self.age = np.zeros(0, np.int64)  # frames seen, including the current one
         self.s_ref = np.zeros(0)
         self._grow(capacity)
+
+    _ARRAYS = ("ring", "head", "n", "s1", "s2", "stx", "x_ref", "kin", "age", "s_ref")
 
     def _grow(self, capacity: int) -> None:
         if capacity <= self.capacity:
             return
         capacity = max(capacity, 2 * self.capacity)
-        for name in ("chan", "kin", "age", "s_ref"):
+        for name in self._ARRAYS:
             old = getattr(self, name)
             new = np.zeros((capacity,) + old.shape[1:], old.dtype)
             new[:self.capacity] = old
@@ -347,16 +415,21 @@ class FeatureHistory:
 
     def reset(self, slots: np.ndarray) -> None:
         """Forget the slots' history: a new vehicle takes them over."""
-        self.age[slots] = 0
+        slots = np.asarray(slots, np.int64)
+        slots = slots[slots < self.capacity]
+        for name in ("head", "n", "age"):
+            getattr(self, name)[slots] = 0
+        for name in ("s1", "s2", "stx"):
+            getattr(self, name)[slots] = 0.0
 
-    def step(self, snap: Snapshot, slots: np.ndarray) -> RowFeatures:
+    def step(self, snap: Snapshot, slots: np.ndarray, neighbours: Neighbours | None = None) -> RowFeatures:
         slots = np.asarray(slots, np.int64)
         self._grow(int(slots.max()) + 1 if len(slots) else 0)
         entering = self.age[slots] == 0
         self.s_ref[slots[entering]] = snap.s[entering]
         self.age[slots] += 1
         age = self.age[slots][:, None]
-        # Windows oldest first, now last: shift the vehicles' rows by one frame.
+        # Derived kinematics from the last KIN_FRAMES frames (oldest first, now last).
         kin = np.roll(self.kin[slots], -1, axis=1)
         kvalid = np.arange(KIN_FRAMES)[None, :] >= KIN_FRAMES - age
         kin[:, -1, 0] = snap.d
@@ -366,14 +439,32 @@ class FeatureHistory:
         kin[:, -1, 2] = v_d
         a_d = window_slope(kin[:, :, 2], kvalid)
         self.kin[slots] = kin
-        inst = instant_features(snap, Kinematics(v_d, a_s, a_d), find_neighbours(snap)).astype(np.float32)
-        win = np.roll(self.chan[slots], -1, axis=1)
-        win[:, -1, :] = inst[:, CHANNEL_INDEX]
-        self.chan[slots] = win
-        valid = np.arange(HISTORY_FRAMES)[None, :] >= HISTORY_FRAMES - age
+        nb = neighbours if neighbours is not None else find_neighbours(snap)
+        inst = instant_features(snap, Kinematics(v_d, a_s, a_d), nb).astype(np.float32)
+        # Running sums of the history window: drop the oldest frame when full, add the newest.
+        x = inst[:, CHANNEL_INDEX].astype(np.float64)
+        self.x_ref[slots[entering]] = x[entering]
+        x -= self.x_ref[slots]  # relative to the first frame, as offline
+        n, head = self.n[slots], self.head[slots]
+        s1, s2, stx = self.s1[slots], self.s2[slots], self.stx[slots]
+        full = n == HISTORY_FRAMES
+        if full.any():
+            old = self.ring[slots[full], head[full]]
+            s1[full] -= old
+            s2[full] -= old * old
+            stx[full] -= s1[full]  # the remaining frames move one position back
+        n_new = np.minimum(n + 1, HISTORY_FRAMES)
+        stx += (n_new - 1)[:, None] * x
+        s1 += x
+        s2 += x * x
+        self.ring[slots, head] = x
+        self.head[slots] = (head + 1) % HISTORY_FRAMES
+        self.n[slots], self.s1[slots], self.s2[slots], self.stx[slots] = n_new, s1, s2, stx
         base = np.empty((len(snap), N_BASE), np.float32)
         base[:, :len(INSTANT)] = inst
-        base[:, len(INSTANT):] = window_stats(win, valid)
+        stats = stats_from_sums(n_new, s1, s2, stx)
+        stats[:, :x.shape[1]] += self.x_ref[slots]  # the mean back in absolute terms
+        base[:, len(INSTANT):] = stats
         z = np.stack([snap.s - self.s_ref[slots], snap.d, snap.v_s, v_d], axis=1)
         lanes_valid = np.stack([np.ones(len(snap), bool), snap.has_left, snap.has_right], axis=1)
         return RowFeatures(base, z, snap.lateral_targets(), lanes_valid)

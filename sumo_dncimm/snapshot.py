@@ -153,12 +153,16 @@ def find_neighbours(snap: Snapshot) -> Neighbours:
         # preceding one; overlapping ones on the way are alongside.
         for step in range(_OVERLAP_SEARCH):
             ego, j = _live(start + step, valid_lane & (pre < 0), skey, target)
+            if len(ego) == 0:
+                break
             overlap = (ss[j] - shalf[j]) < front[ego]
             pre[ego[~overlap]] = order[j[~overlap]]
             _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
                           np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
         for step in range(1, _OVERLAP_SEARCH + 1):
             ego, j = _live(start - step, valid_lane & (fol < 0), skey, target)
+            if len(ego) == 0:
+                break
             overlap = (ss[j] + shalf[j]) > rear[ego]
             fol[ego[~overlap]] = order[j[~overlap]]
             _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],

@@ -36,6 +36,19 @@ def test_window_statistics_of_a_ramp():
     np.testing.assert_allclose(window_slope(vals, valid2), [3.0, 0.0], atol=1e-9)
 
 
+def test_history_statistics_match_explicit_windows(recording):
+    """The cumulative-sum statistics equal the statistics of explicitly gathered windows."""
+    snap, start, s_ref = recording.snapshot()
+    ctx = RecordingContext(snap, start, s_ref)
+    rows = np.r_[start[:50], np.arange(0, len(snap), 97)]
+    lags = np.arange(F.HISTORY_FRAMES - 1, -1, -1)
+    idx = rows[:, None] - lags[None, :]
+    valid = idx >= start[rows][:, None]
+    values = ctx.instants[:, F.CHANNEL_INDEX][np.where(valid, idx, rows[:, None])]
+    # std near 0 is sqrt of a cancellation: allow 1e-3 absolute (m, m/s) there
+    np.testing.assert_allclose(ctx.history(rows), window_stats(values, valid), rtol=1e-5, atol=1e-3)
+
+
 def _one_lane_snapshot(s, lane, lengths, group=None):
     s = np.asarray(s, float)
     n = len(s)
@@ -84,7 +97,8 @@ def test_offline_and_online_features_are_identical(recording):
         rows = order[a:b]
         out = hist.step(snap.take(rows), np.array([slot_of[k] for k in ids[rows]]))
         online[rows], z[rows] = out.base, out.z
-    assert np.array_equal(online, offline.base)
+    # Running sums online, cumulative sums offline: equal up to float rounding.
+    np.testing.assert_allclose(online, offline.base, rtol=1e-5, atol=1e-3)
     assert np.array_equal(z, offline.z)
 
 
@@ -98,7 +112,7 @@ def test_features_at_t_use_nothing_after_t(recording):
                           recording.events, recording.road, recording.frame_rate)
     snap2, start2, s_ref2 = trunc.snapshot()
     part = RecordingContext(snap2, start2, s_ref2).features().base
-    assert np.array_equal(part, full[keep])
+    np.testing.assert_allclose(part, full[keep], rtol=1e-5, atol=1e-3)
     # and the future does change later features (the test could fail)
     assert not np.array_equal(full[frames > cut][:10], full[frames > cut][:10] * 0)
 

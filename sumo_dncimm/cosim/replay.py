@@ -1,0 +1,171 @@
+"""Replay: an imported highD-format recording driven through SUMO, with the hook on.
+
+Each track enters at its first frame (from the route file ``import`` wrote: its own
+vType, its highD id, its first recorded position and speed) and from then on is placed
+exactly on its recorded trajectory every step (``moveToXY`` with keepRoute=2, heading
+along the lane, the recorded speed set with ``setSpeed``); it is removed after its last
+frame. SUMO's own control of these vehicles is off (speed mode 0, lane-change mode 0).
+After the run the log is scored against the recording's ``events.csv``.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from highd_import.errors import InputError
+from highd_import.sumo_home import sumo_binary
+
+from .. import settings
+from ..data import RecordingData, load_imported
+from ..progress import Progress, say
+from .hook import DNCIMMListener
+from .log import read_log
+
+FCD_PARAMS = ("dncimm.pLK", "dncimm.pLCL", "dncimm.pLCR", "dncimm.intention")
+
+
+def _connection(gui: bool):
+    if gui:
+        import traci
+
+        return traci
+    import libsumo
+
+    return libsumo
+
+
+class ReplayPlan:
+    """Per frame: which vehicles to move where, and which to remove after the step."""
+
+    def __init__(self, rec: RecordingData):
+        t = rec.table
+        ids = t["id"].to_numpy()
+        frames = t["frame"].to_numpy()
+        first = np.r_[True, ids[1:] != ids[:-1]]
+        last = np.r_[ids[1:] != ids[:-1], True]
+        direction = t["direction"].to_numpy()
+        half = 0.5 * t["length"].to_numpy().astype(np.float64)
+        forward = direction == 2
+        # SUMO places the front bumper; highD gives the centre. SUMO y = -image y.
+        self.x = np.where(forward, t["x"].to_numpy() + half, t["x"].to_numpy() - half)
+        self.y = -t["y"].to_numpy()
+        self.angle = np.where(forward, 90.0, 270.0)
+        self.speed = np.maximum(t["v_s"].to_numpy(), 0.0)
+        self.edge = np.where(forward, rec.road.lower.edge_id, rec.road.upper.edge_id)
+        self.vid = ids.astype(str)
+        order = np.argsort(frames, kind="stable")
+        self.frame_sorted = frames[order]
+        self.order = order
+        self.first = first
+        self.last = last
+        self.frames = int(frames.max())
+        self.bounds = np.searchsorted(self.frame_sorted, np.arange(1, self.frames + 2))
+
+    def rows(self, frame: int) -> np.ndarray:
+        return self.order[self.bounds[frame - 1]:self.bounds[frame]]
+
+
+def sumo_command(rec: RecordingData, gui: bool, out: Path, fcd: bool, extra: list[str] | None) -> list[str]:
+    cfg = rec.folder / f"{rec.rid}.sumocfg"
+    if not cfg.exists():
+        raise InputError("no SUMO configuration", file=cfg, expected="a folder written by 'sumo-dncimm import'")
+    cmd = [sumo_binary("sumo-gui" if gui else "sumo"), "-c", str(cfg), "--no-step-log", "true",
+           "--duration-log.disable", "true"]
+    if gui:
+        cmd += ["--start", "true", "--quit-on-end", "true", "--delay", "0"]
+    if fcd:
+        cmd += ["--fcd-output", str(out / "fcd.xml"), "--fcd-output.params", ",".join(FCD_PARAMS)]
+    return cmd + (extra or [])
+
+
+def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: str = "parquet",
+           gui: bool = False, fcd: bool = False, neighbours: str = "geometry",
+           sumo_args: list[str] | None = None, progress: bool = True) -> dict:
+    """Replay the imported recording in ``folder`` with the hook; returns the run summary
+    (timings, faults) with the metrics under ``metrics``."""
+    folder, out = Path(folder), Path(out)
+    rec = load_imported(folder)
+    plan = ReplayPlan(rec)
+    out.mkdir(parents=True, exist_ok=True)
+    conn = _connection(gui)
+    cmd = sumo_command(rec, gui, out, fcd, sumo_args)
+    conn.start(cmd)
+    hook = DNCIMMListener(model, out, conn, neighbours=neighbours, log_format=log_format,
+                          colour=gui, meta={"mode": "replay", "recording": rec.rid,
+                                            "source": str(folder.resolve()), "command": cmd})
+    conn.addStepListener(hook)
+    v = conn.vehicle
+    exc_type = conn.TraCIException if hasattr(conn, "TraCIException") else Exception
+    bar = Progress(plan.frames, f"replay {rec.rid}", "frames") if progress else None
+    t0 = time.perf_counter()
+    sumo_seconds = 0.0
+    removed: set[str] = set()  # by us: SUMO then lists them as arrived
+    try:
+        for frame in range(1, plan.frames + 1):
+            rows = plan.rows(frame)
+            move = rows[~plan.first[rows]]
+            now = (frame - 1) * settings.DT
+            for r in move.tolist():
+                vid = plan.vid[r]
+                try:
+                    v.moveToXY(vid, plan.edge[r], -1, plan.x[r], plan.y[r], plan.angle[r], 2)
+                    v.setSpeed(vid, plan.speed[r])
+                except exc_type as err:  # e.g. removed by SUMO: logged, the run goes on
+                    hook.faults.add(now, vid, "moveToXY refused", str(err))
+            ts = time.perf_counter()
+            conn.simulationStep()  # the hook runs at the end of it
+            sumo_seconds += time.perf_counter() - ts
+            for vid in conn.simulation.getDepartedIDList():
+                v.setSpeedMode(vid, 0)
+                v.setLaneChangeMode(vid, 0)
+            for vid in conn.simulation.getArrivedIDList():
+                if vid in removed:
+                    removed.discard(vid)
+                else:
+                    hook.faults.add(frame * settings.DT, vid, "removed by SUMO")
+            for r in rows[plan.last[rows]].tolist():
+                try:
+                    v.remove(plan.vid[r])
+                    removed.add(plan.vid[r])
+                except exc_type as err:
+                    hook.faults.add(frame * settings.DT, plan.vid[r], "remove failed", str(err))
+            if bar:
+                bar.update()
+    finally:
+        wall = time.perf_counter() - t0
+        if bar:
+            bar.close()
+        hook.add_meta(wall_seconds=wall, simulated_seconds=plan.frames * settings.DT,
+                      real_time_factor=plan.frames * settings.DT / wall if wall > 0 else None,
+                      step_seconds_incl_hook=sumo_seconds)
+        summary = hook.close()
+        try:
+            conn.close()
+        except Exception:
+            pass
+    summary.update(wall_seconds=wall, real_time_factor=plan.frames * settings.DT / wall)
+    return summary
+
+
+def replay_log_posteriors(rec: RecordingData, run: Path, horizons=settings.HORIZONS_S) -> np.ndarray:
+    """log_mu [N_rows, H, 3] of the recording's rows from a replay's prediction log."""
+    log = read_log(run, ["frame", "vehicle", "horizon", "pLK", "pLCL", "pLCR"])
+    t = rec.table
+    ids = t["id"].to_numpy()
+    first_row = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    track_ids = ids[first_row]
+    first_frame = t["frame"].to_numpy()[first_row]
+    vid = log["vehicle"].astype(np.int64).to_numpy()
+    k = np.searchsorted(track_ids, vid)
+    k = np.minimum(k, len(track_ids) - 1)
+    ok = track_ids[k] == vid
+    row = first_row[k] + log["frame"].to_numpy() - first_frame[k]
+    n_rows = np.r_[first_row[1:], len(ids)] - first_row
+    ok &= (row >= first_row[k]) & (row < first_row[k] + n_rows[k])
+    h = np.searchsorted(np.asarray(horizons), log["horizon"].to_numpy())
+    out = np.full((len(t), len(horizons), 3), np.log(1 / 3), np.float32)
+    p = log[["pLK", "pLCL", "pLCR"]].to_numpy(np.float64)[ok]
+    out[row[ok], h[ok]] = np.log(np.maximum(p, 1e-30))
+    return out

@@ -1,0 +1,164 @@
+"""The world as SUMO has it: every vehicle's road-frame state, read through libsumo.
+
+This is the co-simulation source of :class:`~sumo_dncimm.snapshot.Snapshot`. Per
+vehicle and step it reads the lane, the front bumper's position along and across the
+lane, the speed and SUMO's lateral speed; length, width and class once. From these:
+
+* ``d`` = right boundary of the vehicle's lane (from the edge's right edge) + half its
+  width + the lateral offset, corrected from the front bumper to the centre with the
+  heading implied by the lateral speed (0 under moveToXY, so replay places the centre
+  exactly where the recording has it);
+* ``s`` = the centre's position along its edge.
+
+Neighbours come by geometry (the same function the offline path uses: exact on the
+straight highways of ``networks/`` and of imported recordings, where one edge carries
+a carriageway) or, for arbitrary networks, from SUMO's getLeader / getFollower /
+getNeighbors (``neighbours="sumo"``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..snapshot import Neighbours, Snapshot, lane_geometry
+
+TRUCK_CLASSES = ("truck", "trailer", "bus", "coach", "delivery")
+SEARCH_RANGE = 150.0  # [m] how far SUMO looks for leaders/followers (sumo neighbour mode)
+
+
+class SumoWorld:
+    """Reads all vehicles of a running SUMO (``conn`` = the libsumo or traci module)."""
+
+    def __init__(self, conn, neighbours: str = "geometry"):
+        if neighbours not in ("geometry", "sumo"):
+            raise ValueError("neighbours must be 'geometry' or 'sumo'")
+        self.conn = conn
+        self.neighbour_mode = neighbours
+        self._key_of: dict[str, int] = {}
+        self._next_key = 1
+        self._static: dict[str, tuple[float, float, bool, float]] = {}  # length, width, truck, minGap
+        self._edges: dict[str, tuple[int, np.ndarray]] = {}  # edge -> (group, lane boundaries)
+
+    # --- caches ---------------------------------------------------------------------
+    def key(self, vid: str) -> int:
+        k = self._key_of.get(vid)
+        if k is None:
+            k = self._key_of[vid] = self._next_key
+            self._next_key += 1
+        return k
+
+    def forget(self, vids) -> None:
+        """Drop cached data of vehicles that left (their keys are never reused)."""
+        for v in vids:
+            self._key_of.pop(v, None)
+            self._static.pop(v, None)
+
+    def _edge(self, edge: str) -> tuple[int, np.ndarray]:
+        geo = self._edges.get(edge)
+        if geo is None:
+            c = self.conn
+            n = c.edge.getLaneNumber(edge)
+            widths = np.array([c.lane.getWidth(f"{edge}_{k}") for k in range(n)])
+            geo = self._edges[edge] = (len(self._edges), np.r_[0.0, np.cumsum(widths)])
+        return geo
+
+    def _static_of(self, vid: str) -> tuple[float, float, bool, float]:
+        st = self._static.get(vid)
+        if st is None:
+            v = self.conn.vehicle
+            st = self._static[vid] = (v.getLength(vid), v.getWidth(vid),
+                                      v.getVehicleClass(vid) in TRUCK_CLASSES, v.getMinGap(vid))
+        return st
+
+    # --- one step ---------------------------------------------------------------------
+    def read(self) -> tuple[list[str], Snapshot, Neighbours | None]:
+        """(vehicle ids, snapshot, neighbours or None for geometry) of the current step."""
+        v = self.conn.vehicle
+        ids = list(v.getIDList())
+        n = len(ids)
+        lane_pos = np.empty(n)
+        pos_lat = np.empty(n)
+        speed = np.empty(n)
+        speed_lat = np.empty(n)
+        lane_index = np.empty(n, np.int64)
+        length = np.empty(n)
+        width = np.empty(n)
+        truck = np.empty(n, bool)
+        edges: list[str] = []
+        for i, vid in enumerate(ids):  # libsumo has no batched getters: one call per value
+            lane_id = v.getLaneID(vid)
+            edge, _, idx = lane_id.rpartition("_")
+            edges.append(edge)
+            lane_index[i] = int(idx) if idx.isdigit() else 0
+            lane_pos[i] = v.getLanePosition(vid)
+            pos_lat[i] = v.getLateralLanePosition(vid)
+            speed[i] = v.getSpeed(vid)
+            speed_lat[i] = v.getLateralSpeed(vid)
+            length[i], width[i], truck[i], _ = self._static_of(vid)
+        keys = np.fromiter((self.key(x) for x in ids), np.int64, n)
+        group = np.empty(n, np.int64)
+        d_front = np.empty(n)
+        geo_fields: dict[str, np.ndarray] = {}
+        by_edge: dict[str, list[int]] = {}
+        for i, e in enumerate(edges):
+            by_edge.setdefault(e, []).append(i)
+        heading = np.arctan2(speed_lat, np.maximum(speed, 0.1))
+        half = 0.5 * length
+        for e, members in by_edge.items():
+            m = np.asarray(members)
+            g, bounds = self._edge(e)
+            group[m] = g
+            k = np.clip(lane_index[m], 0, len(bounds) - 2)
+            d_front[m] = 0.5 * (bounds[k] + bounds[k + 1]) + pos_lat[m]
+        d = d_front - half * np.sin(heading)
+        for e, members in by_edge.items():
+            m = np.asarray(members)
+            geo = lane_geometry(d[m], self._edge(e)[1])
+            for name, val in geo.items():
+                if name not in geo_fields:
+                    geo_fields[name] = np.empty(n, val.dtype)
+                geo_fields[name][m] = val
+        if n == 0:
+            geo_fields = lane_geometry(np.empty(0), np.array([0.0, 1.0]))
+        snap = Snapshot(key=keys, group=group, s=lane_pos - half * np.cos(heading), d=d,
+                        v_s=speed, length=length, width=width, truck=truck, **geo_fields)
+        nb = self._sumo_neighbours(ids, snap) if self.neighbour_mode == "sumo" else None
+        return ids, snap, nb
+
+    def _sumo_neighbours(self, ids: list[str], snap: Snapshot) -> Neighbours:
+        """Neighbours from SUMO's own search (any network). SUMO's gaps exclude the
+        follower's minGap; it is added back so gaps are bumper to bumper."""
+        v = self.conn.vehicle
+        pos = {vid: i for i, vid in enumerate(ids)}
+        n = len(ids)
+        index = np.full((n, 6), -1, np.int64)
+        gap = np.full((n, 6), np.nan)
+        alongside = np.full((n, 2), -1, np.int64)
+        # getNeighbors modes: bit 1 right, bit 2 leaders -> (slot, mode)
+        side = ((2, 2), (3, 0), (4, 3), (5, 1))
+        for i, vid in enumerate(ids):
+            min_gap = self._static_of(vid)[3]
+            lead = v.getLeader(vid, SEARCH_RANGE)
+            if lead and lead[0] in pos:
+                index[i, 0], gap[i, 0] = pos[lead[0]], lead[1] + min_gap
+            fol = v.getFollower(vid, SEARCH_RANGE)
+            if fol and fol[0] in pos:
+                index[i, 1], gap[i, 1] = pos[fol[0]], fol[1] + self._static_of(fol[0])[3]
+            for slot, mode in side:
+                found = [(o, g) for o, g in v.getNeighbors(vid, mode) if o in pos]
+                if not found:
+                    continue
+                o, g = min(found, key=lambda t: abs(t[1]))
+                g += min_gap if mode & 2 else self._static_of(o)[3]
+                if g < 0:  # overlapping: alongside, not ahead or behind
+                    alongside[i, 0 if slot < 4 else 1] = pos[o]
+                else:
+                    index[i, slot], gap[i, slot] = pos[o], g
+        return Neighbours(index, gap, alongside)
+
+
+def lane_angle_deg(conn, lane_id: str) -> float:
+    """SUMO angle (degrees, 0 = north, clockwise) of a straight lane's direction."""
+    (x0, y0), (x1, y1) = conn.lane.getShape(lane_id)[:2]
+    return (90.0 - math.degrees(math.atan2(y1 - y0, x1 - x0))) % 360.0
