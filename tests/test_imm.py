@@ -301,6 +301,19 @@ def test_no_nan_for_huge_residuals_and_near_singular_covariances(dtype):
         torch.testing.assert_close(res.log_mu.exp().sum(-1), torch.ones(B, dtype=dtype))
 
 
+def test_float32_follows_float64_on_a_long_drive(m64, m32):
+    """Two minutes at 30 m/s (s up to ~4 km, where a float32 ulp is ~0.2-0.5 mm)."""
+    T = 3000
+    z, d = lane_change(T, direction=1.0, t_cross=60.0, seed=3)
+    targets = lane_targets(np.where(d > LANE / 2, LANE, 0.0))
+    mu64 = torch.stack([r.log_mu[0].exp() for r in run(z[:, None], targets[:, None], m64)])
+    out32 = run(z[:, None], targets[:, None], m32, dtype=torch.float32)
+    mu32 = torch.stack([r.log_mu[0].exp() for r in out32]).double()
+    assert (mu32 - mu64).abs().max() < 1e-4
+    # the modes share the longitudinal model, and keep the same position estimate
+    assert torch.equal(out32[-1].state.x[0, :, 0], out32[-1].state.x[0, :1, 0].expand(3))
+
+
 def test_gradcheck_through_imm_step_wrt_delta_r_and_z(m64):
     B = 2
     z, targets, _, _, _ = _random_problem(B, 8, torch.float64, seed=4, with_mask=False)

@@ -198,8 +198,14 @@ def imm_step(
     e_sum = e.sum(0)
     log_mu_pred = torch.log(e_sum) + a_max  # [j,B]: log sum_i Pi_ij mu_i
     w = (e / e_sum).unsqueeze(2)  # [i,j,1,B]: mixing weights, sum_i w_ij = 1
-    x0 = (w * x.unsqueeze(1)).sum(0)  # [j,n,B]
-    dx = x.unsqueeze(1) - x0  # [i,j,n,B]
+    # means relative to mode 0's: in float32 a position s of km has an ulp of ~0.2 mm, and
+    # sum_i w_ij x_i would give modes that agree on s different values (differing
+    # likelihoods) where x_ref + sum_i w_ij (x_i - x_ref) keeps them equal
+    x_ref = x.narrow(0, 0, 1)  # [1,n,B]
+    xr = (x - x_ref).unsqueeze(1)  # [i,1,n,B]
+    x0r = (w * xr).sum(0)  # [j,n,B]
+    dx = xr - x0r  # [i,j,n,B]: x_i - x0_j
+    x0 = x0r + x_ref
     P0 = torch.addcmul(w.unsqueeze(2) * P.unsqueeze(1), (w * dx).unsqueeze(3), dx.unsqueeze(2)).sum(0)
 
     # --- prediction: one GEMM per mode for all tracks ------------------------------------
