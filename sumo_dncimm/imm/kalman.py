@@ -188,7 +188,8 @@ def kalman_update(
     (computed through the Cholesky factor only; see the module docstring.)
 
     Args:
-        pred: ``x [..., n]``, ``P [..., n, n]`` (symmetric), ``n > m``.
+        pred: ``x [..., n]``, ``P [..., n, n]`` (symmetric, as :func:`kalman_predict` returns
+            it; ``P+`` is then bit-symmetric), ``n > m``.
         z: ``[..., m]``, broadcastable against ``x[..., :m]``.
         R: ``[m, m]``.
         mask: bool, broadcastable to the batch shape; False = no measurement (then the
