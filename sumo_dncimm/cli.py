@@ -64,6 +64,41 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demands(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of numbers") from None
+    if not values or any(v <= 0 for v in values):
+        raise argparse.ArgumentTypeError("demands must be positive numbers, e.g. 1000,2000,3000")
+    return values
+
+
+def cmd_cosim(args: argparse.Namespace) -> int:
+    from .cosim.run import cosim_free, cosim_replay
+
+    if args.free:
+        if args.recording is not None:
+            raise InputError("give either a recording folder or --free, not both", column="--free",
+                             expected="cosim WORK/XX ... or cosim --free --network NAME ...")
+        cosim_free(args.network, args.demand, args.minutes, args.model, args.out, args.seed,
+                   not args.no_sublane, args.log_format, args.gui, args.fcd)
+    else:
+        if args.recording is None:
+            raise InputError("no recording folder given", column="WORK/XX",
+                             expected="an imported recording folder, or --free for free traffic")
+        cosim_replay(args.recording, args.model, args.out, args.log_format, args.gui, args.fcd,
+                     args.compare_offline, args.neighbours)
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .cosim.run import sweep
+
+    sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane)
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -163,6 +198,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val", metavar="LIST")
     p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO)
     p.set_defaults(func=cmd_ablate)
+
+    p = sub.add_parser("cosim", help="run DNC-IMM inside SUMO: replay a recording or free traffic",
+                       description="Replay an imported recording exactly (each track on its recorded "
+                       "trajectory) or run SUMO's own drivers (--free), with the DNC-IMM step hook on "
+                       "every vehicle every 40 ms; writes the prediction log, run.json, faults.csv and "
+                       "metrics.json (scored against events.csv or the crossings observed).")
+    p.add_argument("recording", nargs="?", type=Path, metavar="WORK/XX", help="an imported recording folder")
+    p.add_argument("--model", type=Path, help="model file (default: the shipped model)")
+    p.add_argument("--out", type=Path, required=True, metavar="RUN")
+    p.add_argument("--free", action="store_true", help="free traffic instead of a replay")
+    p.add_argument("--network", default="highway3x3", help="free mode: a network of networks/ (name or path)")
+    p.add_argument("--demand", type=_positive_float, default=3000.0, metavar="VEH_PER_H",
+                   help="free mode: vehicles per hour per carriageway")
+    p.add_argument("--minutes", type=_positive_float, default=5.0, help="free mode: minutes after warm-up")
+    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--no-sublane", action="store_true", help="free mode: SUMO's plain lane-change model")
+    p.add_argument("--log-format", choices=("parquet", "csv"), default="parquet")
+    p.add_argument("--gui", action="store_true", help="watch in sumo-gui (TraCI), vehicles coloured by intention")
+    p.add_argument("--fcd", action="store_true", help="also write SUMO's FCD output with the dncimm.* parameters")
+    p.add_argument("--compare-offline", action="store_true",
+                   help="replay: also evaluate offline and report the differences")
+    p.add_argument("--neighbours", choices=("geometry", "sumo"), default="geometry",
+                   help="neighbour search: by geometry (exact on straight highways) or SUMO's getLeader/getNeighbors")
+    p.set_defaults(func=cmd_cosim)
+
+    p = sub.add_parser("sweep", help="free traffic at several demands: table and plot against density",
+                       description="One free co-simulation per demand; writes sweep.csv, sweep.md and sweep.png.")
+    p.add_argument("--demands", type=_demands, default=[1000.0, 2000.0, 3000.0, 4000.0], metavar="LIST")
+    p.add_argument("--network", default="highway3x3")
+    p.add_argument("--minutes", type=_positive_float, default=5.0)
+    p.add_argument("--model", type=Path)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--no-sublane", action="store_true")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

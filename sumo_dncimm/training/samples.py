@@ -11,6 +11,8 @@
 """
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pandas as pd
 
@@ -100,7 +102,7 @@ def lk_samples(rec: RecordingData, counts: dict[int, int], seed: int,
         n = counts.get(hi, 0)
         if n == 0 or len(cand) == 0:
             continue
-        rng = np.random.default_rng([seed, int(rec.rid), hi])
+        rng = np.random.default_rng([seed, zlib.crc32(str(rec.rid).encode()), hi])
         perm = rng.permutation(cand)
         # One row per track first (a random one), then more rows if needed.
         _, first_of_track = np.unique(ids[perm], return_index=True)

@@ -1,0 +1,142 @@
+"""Free traffic: SUMO's own drivers on a shipped highway at a chosen demand, hook on.
+
+The drivers are the generator's (one vType each: sizes, desired speeds, car following
+and sublane lane-change behaviour drawn per vehicle), so free mode and the generated
+recordings are the same traffic. After a warm-up the hook is attached; ground truth
+comes from the lane crossings observed in the run (the lane of the vehicle centre
+changes), and SUMO's own lane-change wish (``getLaneChangeState``) is logged and
+scored beside the model's.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from highd_import.errors import InputError
+from highd_import.events import lane_change_class
+from highd_import.roadframe import RoadGeometry
+from highd_import.sumo_home import sumo_binary
+
+from .. import settings
+from ..data import RecordingData
+from ..generator.demand import draw_fleet_and_write_routes
+from ..generator.networks import NETWORKS_DIR, load_layout
+from ..progress import Progress
+from .hook import DNCIMMListener
+from .log import read_log
+
+WARMUP_S = 120.0  # [s] SUMO alone before the hook starts: the road fills
+LATERAL_RESOLUTION = 0.25  # [m] sublane width (divides the shipped lane widths)
+
+
+def resolve_network(name: str | Path) -> tuple[str, dict]:
+    """A shipped network by name (``highway3x3``) or path (``networks/highway3x3``)."""
+    path = Path(name)
+    folder = path if (path / "layout.json").exists() else NETWORKS_DIR / path.name
+    if not (folder / "layout.json").exists():
+        shipped = sorted(p.name for p in NETWORKS_DIR.iterdir() if (p / "layout.json").exists())
+        raise InputError(f"unknown network '{name}'", column="--network",
+                         expected="one of " + ", ".join(shipped))
+    return folder.name, load_layout(folder.name, folder.parent)
+
+
+def free_command(layout: dict, routes: Path, seed: int, end: float, sublane: bool, gui: bool,
+                 out: Path, fcd: bool) -> list[str]:
+    cmd = [sumo_binary("sumo-gui" if gui else "sumo"), "-n", layout["netPath"], "-r", str(routes),
+           "--step-length", f"{settings.DT}", "--seed", str(seed), "--end", f"{end:.2f}",
+           "--collision.action", "warn", "--time-to-teleport", "-1", "--no-step-log", "true",
+           "--duration-log.disable", "true", "--no-warnings", "true"]
+    if sublane:
+        cmd += ["--lateral-resolution", f"{LATERAL_RESOLUTION}"]
+    if gui:
+        cmd += ["--start", "true", "--quit-on-end", "true", "--delay", "0"]
+    if fcd:
+        cmd += ["--fcd-output", str(out / "fcd.xml"),
+                "--fcd-output.params", "dncimm.pLK,dncimm.pLCL,dncimm.pLCR,dncimm.intention"]
+    return cmd
+
+
+def free(network: str, demand: float, minutes: float, model=None, out: str | Path = "run",
+         seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
+         gui: bool = False, fcd: bool = False, warmup: float = WARMUP_S, progress: bool = True) -> dict:
+    """Run free traffic with the hook; returns the run summary (see :func:`score_free`)."""
+    name, layout = resolve_network(network)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+    end = warmup + minutes * 60.0
+    routes = out / "routes.rou.xml"
+    fleet = draw_fleet_and_write_routes(rng, demand, end, routes)
+    if gui:
+        import traci as conn
+    else:
+        import libsumo as conn
+    cmd = free_command(layout, routes, seed, end + settings.DT, sublane, gui, out, fcd)
+    conn.start(cmd)
+    warm_steps = int(round(warmup / settings.DT))
+    steps = int(round(minutes * 60.0 / settings.DT))
+    t0 = time.perf_counter()
+    try:
+        for _ in range(warm_steps):
+            conn.simulationStep()
+        hook = DNCIMMListener(model, out, conn, log_format=log_format, colour=gui, sumo_intention=True,
+                              meta={"mode": "free", "network": name, "demand_veh_per_h": demand,
+                                    "minutes": minutes, "seed": seed, "sublane": sublane,
+                                    "warmup_s": warmup, "vehicles_drawn": len(fleet), "command": cmd})
+        conn.addStepListener(hook)
+        bar = Progress(steps, f"free {name} {demand:g} veh/h", "steps") if progress else None
+        for _ in range(steps):
+            conn.simulationStep()
+            if bar:
+                bar.update()
+        if bar:
+            bar.close()
+    finally:
+        wall = time.perf_counter() - t0
+        summary = hook.close() if "hook" in locals() else {}
+        try:
+            conn.close()
+        except Exception:
+            pass
+    road_km = 2 * layout_length_km(layout)
+    lanes = sum(len(w) for w in layout["laneWidths"].values())
+    mean_vehicles = summary.get("vehicle_steps", 0) / max(summary.get("steps", 1), 1)
+    summary.update(wall_seconds=wall, network=name, demand=demand, mean_vehicles=mean_vehicles,
+                   density_veh_per_km_lane=mean_vehicles / (road_km * lanes / 2))
+    return summary
+
+
+def layout_length_km(layout: dict) -> float:
+    x0, x1 = layout["sectionX"]
+    return (layout["leadIn"] + (x1 - x0) + layout["leadOut"]) / 1000.0
+
+
+def run_as_recording(run: Path, horizons=settings.HORIZONS_S) -> tuple[RecordingData, np.ndarray, np.ndarray]:
+    """The free run's log as a recording (tracks = vehicles, laneId = lane from the right),
+    its posteriors log_mu [N, H, 3] and SUMO's own wish [N] (0 LK, 1 LCL, 2 LCR)."""
+    log = read_log(run)
+    if len(log) == 0:
+        raise InputError("the run logged no vehicles", file=run, expected="a longer or busier run")
+    log = log.sort_values(["vehicle", "frame", "horizon"], kind="stable")
+    codes, uniques = pd.factorize(log["vehicle"], sort=True)
+    log["id"] = codes + 1
+    H = len(horizons)
+    first_h = log[log["horizon"] == horizons[0]].reset_index(drop=True)
+    table = pd.DataFrame({"id": first_h["id"].to_numpy(np.int64), "frame": first_h["frame"].to_numpy(np.int64),
+                          "laneId": first_h["lane"].to_numpy(np.int64), "d": first_h["d"].to_numpy()})
+    p = log[["pLK", "pLCL", "pLCR"]].to_numpy(np.float64).reshape(len(table), H, 3)
+    log_mu = np.log(np.maximum(p, 1e-30)).astype(np.float32)
+    wish = first_h["sumo_intention"].map({"LK": 0, "LCL": 1, "LCR": 2}).to_numpy() \
+        if "sumo_intention" in first_h else np.zeros(len(table), np.int64)
+    ids, lane, frame = table["id"].to_numpy(), table["laneId"].to_numpy(), table["frame"].to_numpy()
+    change = np.flatnonzero((ids[1:] == ids[:-1]) & (lane[1:] != lane[:-1])) + 1
+    events = pd.DataFrame({"id": ids[change], "crossFrame": frame[change], "fromLane": lane[change - 1],
+                           "toLane": lane[change],
+                           # lane index counts from the right: up is left, as laneId on direction 1
+                           "cls": lane_change_class(np.ones(len(change)), lane[change - 1], lane[change])})
+    road = RoadGeometry.from_markings([0.0, 1.0], [2.0, 3.0])  # unused by scoring
+    return RecordingData(rid=run.name, table=table, events=events, road=road,
+                         frame_rate=settings.FRAME_RATE, folder=run), log_mu, wish
