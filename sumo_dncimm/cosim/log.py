@@ -23,7 +23,7 @@ from .. import settings
 MODES = settings.MODES
 DELTA_COLUMNS = [f"delta_{a}_{b}" for a in MODES for b in MODES]
 R_COLUMNS = [f"r_{m}" for m in MODES]
-CHUNK_ROWS = 200_000  # rows kept in memory before a chunk is written
+CHUNK_ROWS = int(os.environ.get("SUMO_DNCIMM_LOG_CHUNK", 200_000))  # rows kept in memory before a chunk is written
 
 
 class PredictionLog:

@@ -1,0 +1,218 @@
+"""The DNC-IMM model, its file, the bank, samples, metrics, and training end to end."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from highd_import.errors import InputError
+from sumo_dncimm import settings
+from sumo_dncimm.cli import main
+from sumo_dncimm.data import open_recordings
+from sumo_dncimm.evaluation.metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
+from sumo_dncimm.features import N_FEATURES, RecordingContext, RowFeatures, horizon_onehot
+from sumo_dncimm.model.bank import IntentionBank
+from sumo_dncimm.model.dncimm import DNCIMM
+from sumo_dncimm.model.modelfile import load_model, save_model
+from sumo_dncimm.training.samples import lk_candidates, recording_samples, split_recordings
+
+
+def _random_model(variant="full", seed=0):
+    torch.manual_seed(seed)
+    m = DNCIMM(variant=variant)
+    for p in m.net.parameters():  # the heads start at 0: make them matter
+        torch.nn.init.normal_(p, std=0.2)
+    m.set_normalisation(torch.randn(N_FEATURES), torch.rand(N_FEATURES) + 0.5)
+    return m.eval()
+
+
+def _windows(B=6, T=10, seed=1):
+    g = torch.Generator().manual_seed(seed)
+    t = torch.arange(T, dtype=torch.float32) * settings.DT
+    z = torch.stack([30 * t.expand(B, T), 1.875 + 0.3 * t.expand(B, T) * torch.rand(B, 1, generator=g),
+                     torch.full((B, T), 30.0), 0.3 * torch.ones(B, T)], dim=2)
+    targets = torch.tensor([1.875, 5.625, -1.875]).expand(B, T, 3)
+    feats = torch.randn(B, T, N_FEATURES, generator=g)
+    return z, feats, targets
+
+
+def test_model_file_loads_with_weights_only_and_gives_the_same_posteriors(tmp_path):
+    m = _random_model()
+    path = save_model(tmp_path / "m.pt", m, {"note": "test"})
+    raw = torch.load(path, weights_only=True)  # no arbitrary unpickling
+    assert raw["feature_schema_version"] == 1 and raw["format"] == "sumo-dncimm-model"
+    loaded, info = load_model(path)
+    assert info["note"] == "test" and len(info["file_sha256"]) == 64
+    z, g, targets = _windows()
+    with torch.no_grad():
+        a, _ = m.unroll(z, g, targets)
+        b, _ = loaded.unroll(z, g, targets)
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
+def test_a_model_of_another_schema_is_refused(tmp_path, capsys):
+    path = save_model(tmp_path / "m.pt", _random_model(), {})
+    raw = torch.load(path, weights_only=True)
+    raw["feature_schema_version"] = 99
+    torch.save(raw, tmp_path / "old.pt")
+    with pytest.raises(InputError, match="feature schema 99"):
+        load_model(tmp_path / "old.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a model")
+    with pytest.raises(InputError, match="not a sumo-dncimm model file"):
+        load_model(tmp_path / "junk.pt")
+    rc = main(["evaluate", str(tmp_path), "--model", str(tmp_path / "old.pt")])
+    assert rc == 2 and "feature schema 99" in capsys.readouterr().err
+
+
+def test_untrained_network_is_the_base_imm_and_variants_switch_corrections_off():
+    z, g, targets = _windows()
+    base = DNCIMM(variant="no-neural")
+    fresh = DNCIMM(variant="full")  # zero heads: Delta = 0, r = 0
+    with torch.no_grad():
+        a, _ = base.unroll(z, g, targets)
+        b, _ = fresh.unroll(z, g, targets)
+    torch.testing.assert_close(a, b)
+    lik, tr = _random_model("likelihood-only"), _random_model("transition-only")
+    gn = lik.normalise(g[:, 0])
+    assert torch.all(lik.calibrate(gn).delta == 0) and lik.calibrate(gn).correction is not None
+    assert torch.all(tr.calibrate(gn).r_centred == 0) and tr.calibrate(gn).correction is None
+    full = _random_model("full")
+    cal = full.calibrate(full.normalise(g[:, 0]))
+    torch.testing.assert_close(cal.log_Pi.exp().sum(-1), torch.ones(g.shape[0], 3))
+    assert cal.correction.abs().max() <= settings.LIKELIHOOD_CLIP + 1e-6
+    with torch.no_grad():
+        post, _ = full.unroll(z, g, targets)
+    torch.testing.assert_close(post.exp().sum(-1), torch.ones(g.shape[0]))
+
+
+def test_bank_equals_the_training_unroll_and_handles_vehicles_coming_and_going():
+    """The per-vehicle bank (co-simulation, evaluation) and the window unroll (training)
+    are two drivers of the same model: they must agree."""
+    m = _random_model()
+    z, g, targets = _windows(B=4, T=12)
+    H = len(settings.HORIZONS_S)
+    bank = IntentionBank(m, settings.HORIZONS_S, dtype=torch.float32)
+    keys = np.arange(10, 14)
+    for t in range(12):
+        present = keys if t < 8 else keys[:3]  # vehicle 13 leaves after step 7
+        k = len(present)
+        feats = RowFeatures(g[:k, t, :-3].numpy(), z[:k, t].numpy().astype(np.float64),
+                            targets[:k, t].numpy(), np.ones((k, 3), bool))
+        out = bank.step(present, feats)
+        if t == 0:
+            np.testing.assert_allclose(np.exp(out.log_mu[0, 0]), settings.MU_INITIAL, rtol=1e-5)
+    assert len(bank) == 3
+    for hi in range(H):
+        gh = g.clone()
+        gh[:, :, -3:] = torch.from_numpy(horizon_onehot(np.full(1, hi)))
+        with torch.no_grad():
+            expect, _ = m.unroll(z[:3], gh[:3], targets[:3])
+        np.testing.assert_allclose(out.log_mu[:, hi], expect.numpy(), atol=2e-4)
+    # a vehicle coming back under a known key after leaving starts afresh
+    feats = RowFeatures(g[:1, 0, :-3].numpy(), z[:1, 0].numpy().astype(np.float64),
+                        targets[:1, 0].numpy(), np.ones((1, 3), bool))
+    out = bank.step(np.array([13]), feats)
+    np.testing.assert_allclose(np.exp(out.log_mu[0]), np.tile(settings.MU_INITIAL, (H, 1)), rtol=1e-5)
+
+
+# --- samples, splits, metrics ---------------------------------------------------------
+def test_split_is_the_papers_on_60_recordings():
+    ids = [f"{i:02d}" for i in range(1, 61)]
+    tr, va, te = split_recordings(ids)
+    assert (len(tr), len(va), len(te)) == (43, 5, 12)
+    assert not set(tr) & set(va) and not set(tr) & set(te) and sorted(tr + va + te) == ids
+    assert split_recordings(ids, seed=3) != split_recordings(ids, seed=4)
+
+
+def test_samples_follow_the_labelling_rules(imported):
+    rec = open_recordings(imported)[0]
+    s = recording_samples(rec)
+    t = rec.table
+    assert set(s["label"]) == {0, 1, 2}
+    ids, frames, lane = t["id"].to_numpy(), t["frame"].to_numpy(), t["laneId"].to_numpy()
+    lc = s[s["label"] > 0]
+    for row in lc.itertuples():
+        lead = settings.HORIZONS_S[row.horizon] * 25
+        assert row.frame == row.crossFrame - lead and frames[row.row] == row.frame and ids[row.row] == row.id
+        window = np.arange(row.row - 25, row.row + lead)  # 1 s history to the frame before the crossing
+        assert (ids[window] == row.id).all() and (lane[window] == lane[row.row]).all()
+    # LK samples: never within 5 s before a crossing, 1 s of history, and about (LCL+LCR)/2
+    first_cross = rec.events.groupby("id")["crossFrame"].min()
+    for row in s[s["label"] == 0].itertuples():
+        if row.id in first_cross.index:
+            assert row.frame <= first_cross[row.id] - 125
+        assert frames[row.row - 25] == row.frame - 25 and ids[row.row - 25] == row.id
+    for h in range(3):
+        n_lc = ((s["horizon"] == h) & (s["label"] > 0)).sum()
+        assert (s[(s["horizon"] == h)]["label"] == 0).sum() == round(0.5 * n_lc)
+    assert lk_candidates(rec).sum() > 0
+
+
+def test_metrics_on_known_cases():
+    y = np.array([0, 0, 1, 1, 2, 2])
+    m = f1_scores(y, np.array([0, 0, 1, 0, 2, 2]))
+    assert m["confusion"] == [[2, 0, 0], [1, 1, 0], [0, 0, 2]]
+    np.testing.assert_allclose(m["f1"]["LK"], 0.8)
+    np.testing.assert_allclose(m["f1"]["LCL"], 2 / 3)
+    np.testing.assert_allclose(m["macro_f1"], (0.8 + 2 / 3 + 1) / 3)
+    pred = np.array([[1, 1, 1, 0, 1], [2, 1, 2, 2, 2]])  # nearest the crossing first
+    rpt = robust_prediction_time(pred, np.ones_like(pred, bool), np.array([1, 2]), dt=0.04)
+    np.testing.assert_allclose(rpt, [0.12, 0.04])
+    fa, n, hours = false_alarms_per_hour(np.array([0, 1, 1, 0, 1, 0]), np.ones(6, bool),
+                                         np.array([1, 1, 1, 1, 2, 2]), dt=600.0)
+    assert n == 2 and hours == 1.0 and fa == 2.0
+
+
+# --- end to end ---------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def trained(imported, tmp_path_factory):
+    out = tmp_path_factory.mktemp("model") / "model.pt"
+    rc = main(["train", str(imported), "--out", str(out), "--epochs", "2", "--recordings", "01,02",
+               "--val", "03", "--seed", "5"])
+    assert rc == 0
+    return out
+
+
+def test_train_then_evaluate_end_to_end(imported, trained, tmp_path, capsys):
+    model, info = load_model(trained)
+    assert info["split"] == {"train": ["01", "02"], "val": ["03"], "test": ["04"]}
+    assert len(info["history"]) == 2 and info["config"]["epochs"] == 2
+    metrics_path = tmp_path / "metrics.json"
+    assert main(["evaluate", str(imported), "--model", str(trained), "--out", str(metrics_path)]) == 0
+    printed = capsys.readouterr().out
+    assert "| DNC-IMM (this run) |" in printed and "(paper, real highD)" in printed
+    m = json.loads(metrics_path.read_text())
+    assert m["recordings"] == ["04"]
+    for h in ("1", "2", "3"):
+        hm = m["horizons"][h]
+        assert set(hm["f1"]) == {"LK", "LCL", "LCR"} and 0 <= hm["macro_f1"] <= 1
+        assert np.array(hm["confusion"]).shape == (3, 3)
+        assert sum(hm["support"].values()) == np.array(hm["confusion"]).sum() > 0
+    np.testing.assert_allclose(m["mean_macro_f1"], np.mean([m["horizons"][h]["macro_f1"] for h in "123"]))
+    np.testing.assert_allclose(m["macro_f1_2_3s"], (m["horizons"]["2"]["macro_f1"] + m["horizons"]["3"]["macro_f1"]) / 2)
+
+
+def test_training_is_reproducible_for_a_seed(imported, trained, tmp_path):
+    again = tmp_path / "again.pt"
+    assert main(["train", str(imported), "--out", str(again), "--epochs", "2", "--recordings", "01,02",
+                 "--val", "03", "--seed", "5"]) == 0
+    a, _ = load_model(trained)
+    b, _ = load_model(again)
+    for (ka, va), (kb, vb) in zip(a.net.state_dict().items(), b.net.state_dict().items()):
+        assert ka == kb and torch.equal(va, vb), ka
+
+
+def test_training_beats_the_base_imm(imported, trained):
+    """Two epochs already move the posterior toward the truth at the samples."""
+    from sumo_dncimm.evaluation.evaluate import score
+    from sumo_dncimm.evaluation.offline import run_recording
+
+    recs = open_recordings(imported, "01,02")
+    model, _ = load_model(trained)
+    base = DNCIMM(variant="no-neural")
+    m_trained = score(recs, [run_recording(model, r).log_mu for r in recs])
+    m_base = score(recs, [run_recording(base, r).log_mu for r in recs])
+    assert m_trained["mean_macro_f1"] > m_base["mean_macro_f1"] + 0.1
