@@ -26,10 +26,19 @@ target held constant is::
                                                   ->   F_j = E22^T,  Q_j = F_j E12
 
 computed in float64 with ``torch.linalg.matrix_exp`` and then cast.
+
+What the default constants mean (settings, section "IMM motion models"): the LK mode
+pulls back to the lane centre with a 1/OMEGA_LK = 3.3 s time constant; an LC mode,
+critically damped at OMEGA_LC = 0.7 rad/s, moves a vehicle 3.5 m to the next lane
+centre with a peak lateral speed of 3.5 OMEGA_LC / e = 0.9 m/s about 1.4 s (1/omega)
+after the start and is half-way after 2.4 s (ignoring the TAU_LATERAL lag); the lateral jerk noise of LC (1.0) is
+larger than LK's (0.3). The base transition keeps a vehicle in LK with 0.98 per step
+(40 ms) and makes an LC mode last 1 / 0.022 steps ~ 1.8 s on average; its stationary
+distribution is (0.5, 0.25, 0.25), which only the likelihoods and the calibration move.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
