@@ -18,7 +18,7 @@ from sumo_dncimm.generator import (TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, format_
 from sumo_dncimm.generator.networks import LAYOUTS, NETWORKS_DIR, load_layout
 
 SEED = 7
-ARGS = dict(recordings=2, minutes=1.0, lanes="mixed", demand=2500.0, seed=SEED)
+ARGS = dict(recordings=2, minutes=1.0, lanes="mixed", demand={"2": 2000.0, "3": 2500.0}, seed=SEED)
 SECTION = 420.0  # [m]
 FRAME_RATE = 25  # [Hz]
 RIDS = ("01", "02")
@@ -308,7 +308,8 @@ def test_networks_match_layout(name):
 
 
 def test_bad_arguments_are_refused(tmp_path):
-    for kwargs in ({"recordings": 0}, {"lanes": "4"}, {"demand": -1.0}, {"minutes": 0.0}, {"seed": -3}):
+    for kwargs in ({"recordings": 0}, {"lanes": "4"}, {"demand": -1.0}, {"minutes": 0.0}, {"seed": -3},
+                   {"demand": {"4": 100.0}}, {"lanes": "2", "demand": {"3": 2000.0}}):
         with pytest.raises(ValueError):
             generate(tmp_path, **kwargs)
     assert not list(tmp_path.iterdir())

@@ -20,13 +20,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed")
     p.add_argument("--demand", type=float, default=3000.0,
                    help="vehicles per hour per carriageway (default 3000)")
+    p.add_argument("--demand-2lane", type=float, default=None, metavar="VEH_PER_H",
+                   help="demand of 2+2 recordings when it should differ from --demand")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: CPUs)")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     try:
+        demand = args.demand if args.demand_2lane is None else {"2": args.demand_2lane, "3": args.demand}
         stats = generate(args.out, recordings=args.recordings, minutes=args.minutes, lanes=args.lanes,
-                         demand=args.demand, seed=args.seed, workers=args.workers,
+                         demand=demand, seed=args.seed, workers=args.workers,
                          progress=lambda line: print(line, file=sys.stderr, flush=True))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

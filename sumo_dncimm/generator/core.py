@@ -14,7 +14,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -203,8 +203,30 @@ def _run_workers(jobs: list[tuple], n_workers: int, progress) -> list[RecordingS
     return results
 
 
+def _demand_per_layout(demand) -> dict[str, float]:
+    """Demand [veh/h per carriageway] by layout name, checked."""
+    if isinstance(demand, Mapping):
+        unknown = set(map(str, demand)) - set(LANES_TO_LAYOUT)
+        if unknown or not demand:
+            raise ValueError(f"demand keys must be lanes per direction {sorted(LANES_TO_LAYOUT)}, "
+                             f"got {sorted(map(str, demand))}")
+        values = {str(k): v for k, v in demand.items()}
+    else:
+        values = {lanes: demand for lanes in LANES_TO_LAYOUT}
+    out = {}
+    for lanes, v in values.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                or not 0 < v <= MAX_DEMAND:
+            raise ValueError(f"demand must be in (0, {MAX_DEMAND:.0f}] vehicles/h per carriageway, "
+                             f"got {v!r}")
+        out[LANES_TO_LAYOUT[lanes]] = float(v)
+    for lanes, name in LANES_TO_LAYOUT.items():
+        out.setdefault(name, float("nan"))  # a layout without a demand is refused below
+    return out
+
+
 def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
-             lanes: str = "mixed", demand: float = 3000.0, seed: int = 0,
+             lanes: str = "mixed", demand: float | Mapping[str, float] = 3000.0, seed: int = 0,
              progress: Callable[[str], None] | None = None,
              workers: int | None = None) -> list[RecordingStats]:
     """Generate ``recordings`` highD-format recordings into ``out_dir``.
@@ -216,7 +238,10 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
 
     minutes: recorded minutes per recording (after a warm-up that is not recorded).
     lanes: ``"2"`` (2+2 road), ``"3"`` (3+3) or ``"mixed"`` (alternating, the first
-    drawn from the seed). demand: vehicles per hour *per carriageway*.
+    drawn from the seed). demand: vehicles per hour *per carriageway* (each
+    direction gets that flow), or a mapping ``{"2": ..., "3": ...}`` by lanes per
+    direction. A 2+2 road of this model is near capacity at 3000: its cars slow
+    to ~24 m/s; ~2000 gives free traffic like highD's 2-lane roads.
     seed: the same arguments give byte-identical files. progress: called with one
     line per finished recording. workers: parallel processes (default: CPU count).
     Returns the per-recording figures, computed from the written files.
@@ -227,16 +252,18 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
         raise ValueError(f"minutes must be positive, got {minutes!r}")
     if lanes not in ("2", "3", "mixed"):
         raise ValueError(f"lanes must be '2', '3' or 'mixed', got {lanes!r}")
-    if not 0 < demand <= MAX_DEMAND:
-        raise ValueError(f"demand must be in (0, {MAX_DEMAND:.0f}] vehicles/h per carriageway, got {demand!r}")
+    per_layout = _demand_per_layout(demand)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative whole number, got {seed!r}")
     if minutes * 60.0 / STEP_LENGTH < 1:
         raise ValueError(f"minutes={minutes!r} is shorter than one frame")
+    names = layouts_for(int(recordings), lanes, int(seed))
+    missing = sorted({n for n in names if per_layout[n] != per_layout[n]})
+    if missing:
+        raise ValueError(f"no demand given for {missing}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = layouts_for(int(recordings), lanes, int(seed))
-    jobs = [(str(out), i + 1, names[i], float(minutes), float(demand), int(seed))
+    jobs = [(str(out), i + 1, names[i], float(minutes), per_layout[names[i]], int(seed))
             for i in range(recordings)]
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     results = _run_workers(jobs, n_workers, progress)

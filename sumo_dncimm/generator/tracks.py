@@ -8,7 +8,10 @@ centre is the footprint's centre: along the road ``front - length/2`` in the
 direction of travel (the road's heading), across it the lane centre plus
 ``pos_lat``. highD's axis-aligned box (x, y = upper-left corner, width = length,
 height = width) is then exactly SUMO's footprint, and highD's laneId (the lane of
-the centre between the markings) is SUMO's lane index.
+the centre between the markings) is SUMO's lane index. (Measured: a centre taken
+with SUMO's tilted angle, front - length/2 * heading, lies up to 0.37 m off the
+footprint's and would cross the marking a median 2 frames (cars) and 8 frames
+(trucks), at most 11, after SUMO changed the lane.)
 
 SUMO keeps a vehicle *on* a border (``|pos_lat| == width/2``) when it stops its
 lateral motion there; such rows, and rows that rounding would put within
