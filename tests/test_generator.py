@@ -313,3 +313,11 @@ def test_bad_arguments_are_refused(tmp_path):
         with pytest.raises(ValueError):
             generate(tmp_path, **kwargs)
     assert not list(tmp_path.iterdir())
+
+
+def test_command_line_refuses_bad_demand(tmp_path, capsys):
+    from sumo_dncimm.generator.__main__ import main
+
+    assert main([str(tmp_path / "out"), "--demand", "-5"]) == 2
+    assert "demand" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -151,7 +151,11 @@ def build_tables(run: RawRun, layout: dict) -> Tables:
     ay[1:] = (vy_o[1:] - vy_o[:-1]) / STEP_LENGTH
     ay[~prev_ok] = 0.0
 
-    keep = (frame >= 1) & (xc[order] >= SECTION_X_MIN) & (xc[order] <= SECTION_X_MAX)
+    # A row exists while the centre is in the section, judged on the written
+    # values exactly as a reader recomputes them (x + width/2).
+    x_all = _round(xc - 0.5 * length, POS_DECIMALS)
+    cx_all = x_all + 0.5 * length
+    keep = (frame >= 1) & (cx_all[order] >= SECTION_X_MIN) & (cx_all[order] <= SECTION_X_MAX)
     sel = order[keep]
     veh, frame, ay = veh[keep], frame[keep], ay[keep]
     length, width, dirn, sgn = length[sel], width[sel], dirn[sel], sgn[sel]
@@ -174,7 +178,7 @@ def build_tables(run: RawRun, layout: dict) -> Tables:
     # Written positions: rounded, with the centre kept strictly inside SUMO's lane.
     yc_in = np.clip(yc[sel], lo_y + LANE_EPS, hi_y - LANE_EPS)
     nudged = int(np.count_nonzero(yc_in != yc[sel]))
-    x_w = _round(xc[sel] - 0.5 * length, POS_DECIMALS)
+    x_w = x_all[sel]
     y_w = _round(yc_in - 0.5 * width, POS_DECIMALS)
     cy_w = y_w + 0.5 * width
     if np.any((cy_w <= lo_y) | (cy_w >= hi_y)):
