@@ -321,3 +321,12 @@ def test_command_line_refuses_bad_demand(tmp_path, capsys):
     assert main([str(tmp_path / "out"), "--demand", "-5"]) == 2
     assert "demand" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", sorted(LAYOUTS))
+def test_shipped_networks_are_reproducible(name, tmp_path):
+    from sumo_dncimm.generator.networks import build_network
+
+    folder = build_network(LAYOUTS[name], tmp_path / name)
+    for path in sorted((NETWORKS_DIR / name).iterdir()):
+        assert (folder / path.name).read_bytes() == path.read_bytes(), path.name
