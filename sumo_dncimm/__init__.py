@@ -1,2 +1,13 @@
-"""sumo-dncimm: early lane-change intention recognition (DNC-IMM) inside SUMO."""
+"""sumo-dncimm: early lane-change intention recognition (DNC-IMM) inside SUMO.
+
+``from sumo_dncimm import DNCIMMListener`` gives the step hook for your own SUMO script.
+"""
 __version__ = "0.1.0"
+
+
+def __getattr__(name):  # lazy: importing the package stays cheap (no torch, no libsumo)
+    if name == "DNCIMMListener":
+        from .cosim.hook import DNCIMMListener
+
+        return DNCIMMListener
+    raise AttributeError(name)

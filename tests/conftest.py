@@ -25,3 +25,14 @@ def imported(generated, tmp_path_factory) -> Path:
     work = tmp_path_factory.mktemp("work")
     import_recordings(generated, work)
     return work
+
+
+@pytest.fixture(scope="session")
+def trained(imported, tmp_path_factory) -> Path:
+    """A DNC-IMM trained for 2 epochs on recordings 01-02 (validation 03, test 04)."""
+    from sumo_dncimm.cli import main
+
+    out = tmp_path_factory.mktemp("model") / "model.pt"
+    assert main(["train", str(imported), "--out", str(out), "--epochs", "2", "--recordings", "01,02",
+                 "--val", "03", "--seed", "5"]) == 0
+    return out

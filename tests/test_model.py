@@ -167,15 +167,6 @@ def test_metrics_on_known_cases():
 
 
 # --- end to end ---------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def trained(imported, tmp_path_factory):
-    out = tmp_path_factory.mktemp("model") / "model.pt"
-    rc = main(["train", str(imported), "--out", str(out), "--epochs", "2", "--recordings", "01,02",
-               "--val", "03", "--seed", "5"])
-    assert rc == 0
-    return out
-
-
 def test_train_then_evaluate_end_to_end(imported, trained, tmp_path, capsys):
     model, info = load_model(trained)
     assert info["split"] == {"train": ["01", "02"], "val": ["03"], "test": ["04"]}

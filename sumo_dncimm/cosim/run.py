@@ -27,8 +27,8 @@ def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: 
                  neighbours: str = "geometry") -> dict:
     from .replay import replay, replay_log_posteriors
 
-    path, loaded, info = _model(model)
     rec = load_imported(folder)  # checks the folder before SUMO starts
+    path, loaded, info = _model(model)
     summary = replay(folder, path, out, log_format, gui, fcd, neighbours)
     lm = replay_log_posteriors(rec, out)
     samples = recording_samples(rec)
@@ -76,8 +76,9 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
                gui: bool = False, fcd: bool = False, quiet: bool = False) -> dict:
-    from .free import free, run_as_recording
+    from .free import free, resolve_network, run_as_recording
 
+    resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
                    progress=not quiet)

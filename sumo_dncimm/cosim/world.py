@@ -4,11 +4,13 @@ This is the co-simulation source of :class:`~sumo_dncimm.snapshot.Snapshot`. Per
 vehicle and step it reads the lane, the front bumper's position along and across the
 lane, the speed and SUMO's lateral speed; length, width and class once. From these:
 
-* ``d`` = right boundary of the vehicle's lane (from the edge's right edge) + half its
-  width + the lateral offset, corrected from the front bumper to the centre with the
-  heading implied by the lateral speed (0 under moveToXY, so replay places the centre
-  exactly where the recording has it);
-* ``s`` = the centre's position along its edge.
+* ``d`` = centre of the vehicle's lane (measured from the edge's right edge) + SUMO's
+  lateral offset of the vehicle;
+* ``s`` = the front bumper's position along its edge minus half the length.
+
+SUMO keeps a vehicle's footprint aligned with its lane (the angle it reports tilts with
+lateral speed only for drawing), so this is the centre, as the generator writes it and
+as replay places it.
 
 Neighbours come by geometry (the same function the offline path uses: exact on the
 straight highways of ``networks/`` and of imported recordings, where one edge carries
@@ -80,7 +82,6 @@ class SumoWorld:
         lane_pos = np.empty(n)
         pos_lat = np.empty(n)
         speed = np.empty(n)
-        speed_lat = np.empty(n)
         lane_index = np.empty(n, np.int64)
         length = np.empty(n)
         width = np.empty(n)
@@ -94,24 +95,21 @@ class SumoWorld:
             lane_pos[i] = v.getLanePosition(vid)
             pos_lat[i] = v.getLateralLanePosition(vid)
             speed[i] = v.getSpeed(vid)
-            speed_lat[i] = v.getLateralSpeed(vid)
             length[i], width[i], truck[i], _ = self._static_of(vid)
         keys = np.fromiter((self.key(x) for x in ids), np.int64, n)
         group = np.empty(n, np.int64)
-        d_front = np.empty(n)
+        d = np.empty(n)
         geo_fields: dict[str, np.ndarray] = {}
         by_edge: dict[str, list[int]] = {}
         for i, e in enumerate(edges):
             by_edge.setdefault(e, []).append(i)
-        heading = np.arctan2(speed_lat, np.maximum(speed, 0.1))
         half = 0.5 * length
         for e, members in by_edge.items():
             m = np.asarray(members)
             g, bounds = self._edge(e)
             group[m] = g
             k = np.clip(lane_index[m], 0, len(bounds) - 2)
-            d_front[m] = 0.5 * (bounds[k] + bounds[k + 1]) + pos_lat[m]
-        d = d_front - half * np.sin(heading)
+            d[m] = 0.5 * (bounds[k] + bounds[k + 1]) + pos_lat[m]
         for e, members in by_edge.items():
             m = np.asarray(members)
             geo = lane_geometry(d[m], self._edge(e)[1])
@@ -121,7 +119,7 @@ class SumoWorld:
                 geo_fields[name][m] = val
         if n == 0:
             geo_fields = lane_geometry(np.empty(0), np.array([0.0, 1.0]))
-        snap = Snapshot(key=keys, group=group, s=lane_pos - half * np.cos(heading), d=d,
+        snap = Snapshot(key=keys, group=group, s=lane_pos - half, d=d,
                         v_s=speed, length=length, width=width, truck=truck, **geo_fields)
         nb = self._sumo_neighbours(ids, snap) if self.neighbour_mode == "sumo" else None
         return ids, snap, nb

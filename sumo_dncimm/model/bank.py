@@ -120,7 +120,7 @@ class IntentionBank:
             cal = self._calibrate(torch.from_numpy(feats.base[ci]).to(self.dtype))
             cidx = torch.from_numpy(ci)
             res = imm_step(prev, expand(z[cidx]), None, expand(targets[cidx]), self.models,
-                           cal.log_Pi, cal.correction)
+                           cal.log_Pi, cal.correction, combine=False)
             parts_state.append(res.state)
             parts_delta.append(cal.delta)
             parts_r.append(cal.r_centred)

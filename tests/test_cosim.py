@@ -1,0 +1,135 @@
+"""Co-simulation: the hook in a user's script, replay consistency, free traffic,
+a log that survives a killed run, and bad arguments."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sumo_dncimm import settings
+from sumo_dncimm.cli import main
+from sumo_dncimm.cosim.log import read_log
+
+NET = Path(__file__).resolve().parents[1] / "networks" / "highway2x2" / "highway2x2.net.xml"
+
+
+def _routes(path: Path) -> Path:
+    path.write_text("""<routes>
+  <vType id="car" maxSpeedLat="0.8" lcAccelLat="0.4" speedFactor="1.2"/>
+  <vType id="slow" vClass="truck" maxSpeed="22" length="12"/>
+  <route id="r2" edges="d2"/><route id="r1" edges="d1"/>
+  <flow id="fast" type="car" route="r2" begin="0" end="60" vehsPerHour="1800" departLane="free" departSpeed="max"/>
+  <flow id="trucks" type="slow" route="r2" begin="0" end="60" vehsPerHour="600" departLane="0" departSpeed="max"/>
+  <flow id="up" type="car" route="r1" begin="0" end="60" vehsPerHour="900" departLane="free" departSpeed="max"/>
+</routes>""")
+    return path
+
+
+def test_hook_in_a_users_own_script(trained, tmp_path):
+    import libsumo
+
+    from sumo_dncimm import DNCIMMListener
+
+    libsumo.start(["sumo", "-n", str(NET), "-r", str(_routes(tmp_path / "r.rou.xml")),
+                   "--step-length", "0.04", "--lateral-resolution", "0.25", "--no-step-log", "true"])
+    hook = DNCIMMListener(trained, out=tmp_path / "run")
+    libsumo.addStepListener(hook)
+    try:
+        for _ in range(750):
+            libsumo.simulationStep()
+        ids = libsumo.vehicle.getIDList()
+        assert len(ids) > 5
+        for vid in ids:
+            p = [float(libsumo.vehicle.getParameter(vid, f"dncimm.p{m}")) for m in settings.MODES]
+            assert all(0 <= x <= 1 for x in p) and abs(sum(p) - 1) < 0.005
+            assert libsumo.vehicle.getParameter(vid, "dncimm.intention") == settings.MODES[int(np.argmax(p))]
+            for h in settings.HORIZONS_S:
+                ph = [float(libsumo.vehicle.getParameter(vid, f"dncimm.h{h}.p{m}")) for m in settings.MODES]
+                assert abs(sum(ph) - 1) < 0.005
+            headline = [float(libsumo.vehicle.getParameter(vid, f"dncimm.h{settings.HEADLINE_HORIZON_S}.p{m}"))
+                        for m in settings.MODES]
+            assert headline == p
+    finally:
+        summary = hook.close()
+        libsumo.close()
+    assert summary["steps"] == 750  # step() returned True every time: still registered
+    log = read_log(tmp_path / "run")
+    assert len(log) == 3 * summary["vehicle_steps"]
+    assert set(log["horizon"]) == set(settings.HORIZONS_S)
+    np.testing.assert_allclose(log[["pLK", "pLCL", "pLCR"]].sum(axis=1), 1.0, atol=1e-5)
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["finished"] and run["model"]["file_sha256"] and run["versions"]["interface"] == "libsumo"
+    assert run["sumo_version"].startswith("SUMO")
+
+
+def test_replay_agrees_with_offline_evaluation(imported, trained, tmp_path):
+    out = tmp_path / "run"
+    assert main(["cosim", str(imported / "04"), "--model", str(trained), "--out", str(out),
+                 "--compare-offline"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    c = m["consistency"]
+    for h, v in c["macro_f1"].items():
+        assert v["abs_diff"] <= 0.01, (h, v)
+    assert c["posterior_abs_diff_at_samples"]["max"] < 1e-3
+    assert m["run"]["faults"] == {}
+    faults = pd.read_csv(out / "faults.csv")
+    assert len(faults) == 0
+    # every recorded row was predicted: each vehicle from its first to its last frame
+    log = read_log(out, ["frame", "vehicle", "horizon"])
+    table = pd.read_parquet(imported / "04" / "tracks.parquet")
+    assert len(log) == 3 * len(table)
+
+
+def test_free_traffic_logs_sumos_own_wish(trained, tmp_path):
+    out = tmp_path / "free"
+    assert main(["cosim", "--free", "--network", "highway2x2", "--demand", "2000", "--minutes", "0.5",
+                 "--model", str(trained), "--out", str(out), "--seed", "3"]) == 0
+    log = read_log(out)
+    assert set(log["sumo_intention"]) <= {"LK", "LCL", "LCR"} and "LK" in set(log["sumo_intention"])
+    m = json.loads((out / "metrics.json").read_text())
+    assert "sumo_own_wish" in m and m["run"]["network"] == "highway2x2"
+    assert json.loads((out / "run.json").read_text())["mode"] == "free"
+
+
+def test_the_log_survives_a_killed_run(imported, trained, tmp_path):
+    out = tmp_path / "killed"
+    env = dict(os.environ, SUMO_DNCIMM_LOG_CHUNK="3000")
+    proc = subprocess.Popen([sys.executable, "-m", "sumo_dncimm.cli", "cosim", str(imported / "04"),
+                             "--model", str(trained), "--out", str(out)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "predictions").glob("part-*.parquet"))
+                                         if (out / "predictions").exists() else []) < 3:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    parts = sorted((out / "predictions").glob("part-*.parquet"))
+    assert len(parts) >= 3
+    log = read_log(out)
+    assert len(log) >= 3 * 3000
+    assert log["frame"].is_monotonic_increasing  # whole steps, in order
+    assert json.loads((out / "run.json").read_text())["finished"] is False
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["cosim", "{missing}", "--out", "{out}"], "missing from an imported recording"),
+    (["cosim", "--free", "--network", "nowhere", "--out", "{out}"], "unknown network 'nowhere'"),
+    (["cosim", "{rec}", "--model", "{bad_model}", "--out", "{out}"], "not a sumo-dncimm model file"),
+    (["cosim", "--out", "{out}"], "no recording folder given"),
+])
+def test_bad_arguments_exit_2_with_one_line(args, fragment, imported, tmp_path, capsys):
+    bad_model = tmp_path / "bad.pt"
+    bad_model.write_text("nope")
+    subst = {"missing": str(tmp_path / "nothing"), "out": str(tmp_path / "o"), "rec": str(imported / "04"),
+             "bad_model": str(bad_model)}
+    rc = main([a.format(**subst) for a in args])
+    err = capsys.readouterr().err
+    assert rc == 2 and fragment in err and err.count("\n") == 1 and "Traceback" not in err
