@@ -15,6 +15,8 @@ from highd_import.errors import EXIT_BAD_INPUT, InputError
 from . import settings
 
 PROG = "sumo-dncimm"
+# A 2+2 road at the demand that suits a 3+3 one is congested: by default it gets 2/3 of it.
+DEMAND_2LANE_SHARE = 2.0 / 3.0
 DEMO_DIR = Path("dncimm-demo")  # relative to the working directory
 
 
@@ -31,10 +33,16 @@ def cmd_import(args: argparse.Namespace) -> int:
 def cmd_generate(args: argparse.Namespace) -> int:
     from .generator import generate
 
-    stats = generate(Path(args.out), recordings=args.recordings, minutes=args.minutes,
-                     lanes=args.lanes, demand=args.demand, seed=args.seed)
-    for s in stats:
-        print(s.line() if hasattr(s, "line") else s)
+    from .generator import format_stats
+    from .progress import Progress
+
+    demand = {"3": args.demand, "2": args.demand_2lane if args.demand_2lane else
+              args.demand * DEMAND_2LANE_SHARE}
+    with Progress(args.recordings, "generate", "recordings") as bar:
+        stats = generate(Path(args.out), recordings=args.recordings, minutes=args.minutes,
+                         lanes=args.lanes, demand=demand, seed=args.seed,
+                         progress=lambda line: bar.update())
+    print(format_stats(stats))
     print(f"wrote {len(stats)} highD-format recording(s) to {Path(args.out).resolve()}")
     return 0
 
@@ -157,7 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="recorded minutes per recording")
     p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed")
     p.add_argument("--demand", type=_positive_float, default=3000.0, metavar="VEH_PER_H",
-                   help="vehicles per hour per carriageway")
+                   help="vehicles per hour per carriageway (of a 3+3 road)")
+    p.add_argument("--demand-2lane", type=_positive_float, metavar="VEH_PER_H",
+                   help="vehicles per hour per carriageway of a 2+2 road (default 2/3 of --demand)")
     p.add_argument("--seed", type=int, default=settings.SEED)
     p.set_defaults(func=cmd_generate)
 

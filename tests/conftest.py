@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-SMALL_SET = dict(recordings=4, minutes=2.0, lanes="mixed", demand=3000.0, seed=7)
+SMALL_SET = dict(recordings=4, minutes=2.0, lanes="mixed", demand={"3": 3000.0, "2": 2000.0}, seed=7)
 
 
 @pytest.fixture(scope="session")
