@@ -1,0 +1,294 @@
+"""Where a figure's posteriors come from: a co-simulation run's prediction log, or a
+model run offline over recordings.
+
+Either way a :class:`Source` holds, per recording, the recording (rows, labels) and the
+posteriors ``log_mu [N, H, 3]`` of its rows, with the calibration signals when known.
+Rows that were not computed hold NaN: offline, figures run the model only over the
+tracks they need (:func:`run_tracks`), which is exact because each vehicle's IMM depends
+only on its own measurements and features.
+"""
+from __future__ import annotations
+
+import json
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from highd_import.errors import InputError
+
+from .. import settings
+from ..data import RecordingData, load_imported, open_recordings
+from ..features import RecordingContext, RowFeatures
+
+H = len(settings.HORIZONS_S)
+
+
+@dataclass
+class Posteriors:
+    """One recording and the posteriors of its rows (NaN where not computed)."""
+
+    rec: RecordingData
+    log_mu: np.ndarray  # [N, H, 3]
+    delta: np.ndarray | None = None  # [N, H, 3, 3]
+    r_centred: np.ndarray | None = None  # [N, H, 3]
+    vehicle_names: np.ndarray | None = None  # track id -> name shown (free runs: SUMO ids)
+    _ctx: RecordingContext | None = field(default=None, repr=False)
+
+    def context(self) -> RecordingContext:
+        """Features of the recording (built once, on first use)."""
+        if self._ctx is None:
+            self._ctx = RecordingContext(*self.rec.snapshot())
+        return self._ctx
+
+    def vehicle_label(self, track_id: int) -> str:
+        if self.vehicle_names is not None:
+            return str(self.vehicle_names[int(track_id) - 1])
+        return str(int(track_id))
+
+    def track_rows(self, track_id: int) -> np.ndarray:
+        ids = self.rec.table["id"].to_numpy()
+        lo, hi = np.searchsorted(ids, track_id, "left"), np.searchsorted(ids, track_id, "right")
+        return np.arange(lo, hi)
+
+
+@dataclass
+class Source:
+    """Posteriors of one or more recordings, and what produced them."""
+
+    kind: str  # "replay" | "free" | "offline"
+    label: str  # for titles: what was run on what
+    items: list[Posteriors]
+    model_path: Path | None = None
+    model: object | None = None  # the DNC-IMM, when loaded
+    info: dict = field(default_factory=dict)
+    model_sha256: str | None = None
+
+    @property
+    def has_features(self) -> bool:
+        """Recording features (gaps) exist: not for free runs, whose log holds no neighbours."""
+        return self.kind != "free"
+
+
+# --- offline ------------------------------------------------------------------------------
+@contextmanager
+def one_thread():
+    """Torch on one thread for the duration: a few tracks make tiny tensors, and on a busy
+    machine waking intra-op threads costs ~100x the work (3 ms vs 17 us per op measured)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def run_tracks(model, item: Posteriors, track_ids, keep_signals: bool = True,
+               horizons=settings.HORIZONS_S) -> None:
+    """Run ``model`` over the given tracks of ``item.rec`` and fill their rows in ``item``.
+
+    The same bank and features as :func:`sumo_dncimm.evaluation.offline.run_recording`,
+    over a subset of tracks: tracks are stepped side by side from their own first frame.
+    """
+    from ..model.bank import IntentionBank
+
+    rec = item.rec
+    ids = rec.table["id"].to_numpy()
+    wanted = np.unique(np.asarray(list(track_ids), np.int64))
+    if len(wanted) == 0:
+        return
+    first = np.searchsorted(ids, wanted, "left")
+    lengths = np.searchsorted(ids, wanted, "right") - first
+    keep = lengths > 0
+    wanted, first, lengths = wanted[keep], first[keep], lengths[keep]
+    order = np.argsort(-lengths, kind="stable")  # longest first: the alive tracks are a prefix
+    wanted, first, lengths = wanted[order], first[order], lengths[order]
+    rows_all = np.concatenate([np.arange(f, f + n) for f, n in zip(first, lengths)])
+    feats = item.context().features(rows_all)
+    offset = np.r_[0, np.cumsum(lengths)[:-1]]
+    if keep_signals and item.delta is None:
+        item.delta = np.full((len(ids), H, 3, 3), np.nan, np.float32)
+        item.r_centred = np.full((len(ids), H, 3), np.nan, np.float32)
+    bank = IntentionBank(model, horizons)
+    with one_thread():
+        for t in range(int(lengths.max())):
+            alive = np.flatnonzero(lengths > t)
+            local = offset[alive] + t
+            out = bank.step(wanted[alive], RowFeatures(feats.base[local], feats.z[local],
+                                                        feats.targets[local], feats.lanes_valid[local]))
+            rows = rows_all[local]
+            item.log_mu[rows] = out.log_mu
+            if keep_signals:
+                item.delta[rows] = out.delta
+                item.r_centred[rows] = out.r_centred
+
+
+def empty_posteriors(rec: RecordingData) -> Posteriors:
+    return Posteriors(rec, np.full((len(rec.table), H, 3), np.nan, np.float32))
+
+
+def lane_change_tracks(rec: RecordingData) -> np.ndarray:
+    return np.unique(rec.events["id"].to_numpy()) if len(rec.events) else np.empty(0, np.int64)
+
+
+def load_model_file(path: Path):
+    from ..model.dncimm import DNCIMM
+    from ..model.modelfile import load_model
+
+    model, info = load_model(path)
+    if not isinstance(model, DNCIMM):
+        raise InputError("a direct classifier has no IMM posterior or calibration to draw", file=path,
+                         expected="a DNC-IMM model file (variant full, likelihood-only, transition-only "
+                         "or no-neural)")
+    return model, info
+
+
+def from_data(data: Path, model_path: Path, recordings: str | None = None, model=None, info=None
+              ) -> Source:
+    """Recordings of ``data`` (raw highD or imported) and a model; nothing run yet
+    (figures call :func:`run_tracks` for what they need). Default recordings: the
+    model's test split."""
+    from ..evaluation.run import test_recordings
+
+    if model is None:
+        model, info = load_model_file(Path(model_path))
+    selection = test_recordings(Path(data), info, recordings)
+    recs = open_recordings(data, selection)
+    label = f"offline, recording{'s' if len(recs) > 1 else ''} {', '.join(r.rid for r in recs)}"
+    return Source("offline", label, [empty_posteriors(r) for r in recs], Path(model_path) if model_path else None,
+                  model, info or {}, (info or {}).get("file_sha256"))
+
+
+# --- co-simulation runs --------------------------------------------------------------------
+def _log_signals(log: pd.DataFrame, n: int, row: np.ndarray, h: np.ndarray, ok: np.ndarray):
+    from ..cosim.log import DELTA_COLUMNS, R_COLUMNS
+
+    log_mu = np.full((n, H, 3), np.nan, np.float32)
+    p = log[["pLK", "pLCL", "pLCR"]].to_numpy(np.float64)[ok]
+    log_mu[row[ok], h[ok]] = np.log(np.maximum(p, 1e-30))
+    delta = r = None
+    if all(c in log for c in DELTA_COLUMNS + R_COLUMNS):
+        delta = np.full((n, H, 3, 3), np.nan, np.float32)
+        delta[row[ok], h[ok]] = log[DELTA_COLUMNS].to_numpy(np.float32)[ok].reshape(-1, 3, 3)
+        r = np.full((n, H, 3), np.nan, np.float32)
+        r[row[ok], h[ok]] = log[R_COLUMNS].to_numpy(np.float32)[ok]
+    return log_mu, delta, r
+
+
+def _replay_posteriors(rec: RecordingData, log: pd.DataFrame) -> Posteriors:
+    """Log rows -> recording rows (vehicle id = track id, frame = recording frame)."""
+    t = rec.table
+    ids = t["id"].to_numpy()
+    first_row = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    track_ids = ids[first_row]
+    first_frame = t["frame"].to_numpy()[first_row]
+    n_rows = np.r_[first_row[1:], len(ids)] - first_row
+    vid = pd.to_numeric(log["vehicle"], errors="coerce").fillna(-1).astype(np.int64).to_numpy()
+    k = np.minimum(np.searchsorted(track_ids, vid), len(track_ids) - 1)
+    ok = track_ids[k] == vid
+    row = first_row[k] + log["frame"].to_numpy() - first_frame[k]
+    ok &= (row >= first_row[k]) & (row < first_row[k] + n_rows[k])
+    h = np.searchsorted(np.asarray(settings.HORIZONS_S), log["horizon"].to_numpy())
+    row = np.where(ok, row, 0)
+    return Posteriors(rec, *_log_signals(log, len(t), row, h, ok))
+
+
+def _free_posteriors(run: Path) -> Posteriors:
+    from ..cosim.free import run_as_recording
+    from ..cosim.log import read_log
+
+    rec, _, _ = run_as_recording(run)
+    log = read_log(run)
+    # run_as_recording numbers vehicles 1.. in sorted order of their SUMO ids; its rows
+    # are (vehicle, frame) sorted: the same sort gives every log row its table row.
+    codes, names = pd.factorize(log["vehicle"], sort=True)
+    log = log.assign(_id=codes + 1).sort_values(["_id", "frame", "horizon"], kind="stable")
+    t = rec.table
+    key_t = t["id"].to_numpy(np.int64) * (1 << 32) + t["frame"].to_numpy(np.int64)
+    key_l = log["_id"].to_numpy(np.int64) * (1 << 32) + log["frame"].to_numpy(np.int64)
+    row = np.searchsorted(key_t, key_l)
+    ok = (row < len(t)) & (key_t[np.minimum(row, len(t) - 1)] == key_l)
+    h = np.searchsorted(np.asarray(settings.HORIZONS_S), log["horizon"].to_numpy())
+    post = Posteriors(rec, *_log_signals(log, len(t), np.where(ok, row, 0), h, ok))
+    post.vehicle_names = np.asarray(names)
+    return post
+
+
+def is_run(path: Path) -> bool:
+    return (Path(path) / "run.json").exists()
+
+
+def read_run_json(run: Path) -> dict:
+    path = Path(run) / "run.json"
+    if not path.exists():
+        raise InputError("not a co-simulation run folder", file=path,
+                         expected="a folder written by 'sumo-dncimm cosim' (with run.json)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON ({exc.msg})", file=path, row=exc.lineno,
+                         expected="run.json as written by 'sumo-dncimm cosim'") from None
+
+
+def run_model_path(run: Path) -> Path | None:
+    """The model file a run used (from its metrics.json), when still there."""
+    m = Path(run) / "metrics.json"
+    if m.exists():
+        f = json.loads(m.read_text()).get("model", {}).get("file")
+        if f and Path(f).exists():
+            return Path(f)
+    return None
+
+
+def from_run(run: Path, model_path: Path | None = None, recording: Path | None = None) -> Source:
+    """The posteriors a co-simulation run logged. For replays the recording comes from
+    run.json (``recording`` overrides it, e.g. after moving the folders). The model file
+    (needed for the base transition matrix) is ``model_path`` or the one the run used."""
+    from ..cosim.log import read_log
+
+    run = Path(run)
+    meta = read_run_json(run)
+    mode = meta.get("mode")
+    if mode == "replay":
+        folder = Path(recording) if recording else Path(meta.get("source", ""))
+        if not (folder / "tracks.parquet").exists():
+            raise InputError("the replayed recording is not where the run says", file=folder,
+                             expected="the imported recording folder (give it with --recording)")
+        rec = load_imported(folder)
+        item = _replay_posteriors(rec, read_log(run))
+        label = f"replay of recording {rec.rid} in SUMO ({run.name})"
+    elif mode == "free":
+        item = _free_posteriors(run)
+        label = (f"free SUMO traffic, {meta.get('network', '?')} at {meta.get('demand_veh_per_h', 0):g} "
+                 f"veh/h ({run.name})")
+    else:
+        raise InputError(f"unknown run mode {mode!r}", file=run / "run.json", column="mode",
+                         expected="replay or free")
+    sha = meta.get("model", {}).get("file_sha256")
+    path = Path(model_path) if model_path else run_model_path(run)
+    model = info = None
+    if path is not None:
+        model, info = load_model_file(path)
+        if sha and info.get("file_sha256") != sha:
+            from ..progress import say
+
+            say(f"warning: {path} is not the model this run used (sha256 {sha[:12]}...): "
+                "the base transition matrix shown may differ")
+    return Source(mode, label, [item], path, model, info or {}, sha)
+
+
+def open_source(path: Path, model_path: Path | None = None, recordings: str | None = None) -> Source:
+    """A run folder (has run.json) or DATA (with ``model_path``)."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError("not found", file=path, expected="a co-simulation run folder or recordings (DATA)")
+    if is_run(path):
+        return from_run(path, model_path)
+    if model_path is None:
+        raise InputError("recordings need a model to run", file=path, column="--model",
+                         expected="--model MODEL.pt (or give a co-simulation run folder)")
+    return from_data(path, model_path, recordings)

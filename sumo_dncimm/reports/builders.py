@@ -1,0 +1,282 @@
+"""The reports of ``evaluate``, ``ablate``, ``cosim`` and ``sweep``.
+
+Each writes ``report.md`` and ``report.html`` beside the command's outputs, with its
+figures in ``report-figures/``: the metrics of this run, the paper's real-highD rows in
+a table of their own, the figures, and the settings that produced them (model file and
+hash, recordings, seeds, versions, command line). A figure that cannot be drawn (say,
+no lane change of a class in a short run) is noted in the report instead; the
+command's own outputs are already written by then and stay valid.
+"""
+from __future__ import annotations
+
+import json
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .. import settings
+from ..progress import say
+from .report import Report, command_line, fmt, versions
+
+FIGURES = "report-figures"
+METRIC_HEADER = ["Method (source)", "F1@1s", "F1@2s", "F1@3s", "2-3 s", "Mean"]
+
+
+def metric_row(name: str, metrics: dict) -> list:
+    h = metrics["horizons"]
+    return [name] + [fmt(h[str(k)]["macro_f1"]) if str(k) in h else "-" for k in settings.HORIZONS_S] + \
+        [fmt(metrics.get("macro_f1_2_3s")), fmt(metrics.get("mean_macro_f1"))]
+
+
+def horizon_rows(metrics: dict) -> list[list]:
+    rows = []
+    for h, m in metrics["horizons"].items():
+        sup, rpt = m["support"], m["robust_prediction_time_s"]
+        rows.append([f"{h} s", fmt(m["f1"]["LK"], 3), fmt(m["f1"]["LCL"], 3), fmt(m["f1"]["LCR"], 3),
+                     f"{sup['LK']}/{sup['LCL']}/{sup['LCR']}", fmt(rpt["median"], 2), fmt(rpt["mean"], 2),
+                     rpt["events"], fmt(m["false_alarms_per_hour"], 1), fmt(m.get("ece"), 3)])
+    return rows
+
+
+HORIZON_HEADER = ["horizon", "F1 LK", "F1 LCL", "F1 LCR", "samples LK/LCL/LCR", "robust pred. time median [s]",
+                  "mean [s]", "lane changes", "false alarms per h of LK", "ECE"]
+
+
+def _model_settings(path, info: dict, sha: str | None = None) -> dict:
+    cfg = info.get("config", {}) if info else {}
+    split = info.get("split", {}) if info else {}
+    return {
+        "model file": str(path) if path else None,
+        "model sha256": sha or (info or {}).get("file_sha256"),
+        "model variant": (info or {}).get("variant"),
+        "model trained on": (info or {}).get("data"),
+        "training split (train / val / test)": " / ".join(",".join(split.get(k, [])) or "-"
+                                                          for k in ("train", "val", "test")) if split else None,
+        "training seed, epochs": f"{cfg.get('seed')}, {cfg.get('epochs')}" if cfg else None,
+    }
+
+
+def _versions_settings() -> dict:
+    return {f"version {k}": v for k, v in versions().items()}
+
+
+def _draw(rep: Report, folder: Path, what: str, fn, *args, **kwargs):
+    """Draw one figure into the report; a failure becomes a note, not a lost run."""
+    from highd_import.errors import InputError
+
+    try:
+        fig = fn(*args, **kwargs)
+    except InputError as exc:
+        rep.note(f"{what} figure not drawn: {exc}")
+        say(f"report: {what} figure not drawn: {exc}")
+        return None
+    except Exception as exc:  # a plotting bug must not lose the run's results (already on disk)
+        rep.note(f"{what} figure not drawn ({type(exc).__name__}: {exc})")
+        say(f"report: {what} figure failed: {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+        return None
+    rep.figure(fig, folder)
+    return fig
+
+
+def _finish(rep: Report, folder: Path) -> Path:
+    path = rep.write(folder)
+    say(f"report: {path} and {path.with_suffix('.html').name}")
+    return path
+
+
+# --- evaluate -----------------------------------------------------------------------------------
+def evaluation_report(out_json: Path, metrics: dict, recs, log_mus, model, model_path, info: dict,
+                      data: Path, name: str) -> Path:
+    """``report.md`` / ``.html`` beside the metrics JSON of ``evaluate``."""
+    from ..plots.calibration import plot_calibration
+    from ..plots.confusion import plot_confusion
+    from ..plots.modes import plot_modes
+    from ..plots.sources import Posteriors, Source
+
+    folder = Path(out_json).parent
+    figs = folder / FIGURES
+    rids = ", ".join(r.rid for r in recs)
+    rep = Report(f"Offline evaluation of {name} on recordings {rids}")
+    rep.section("Macro F1 (this run)")
+    rep.table(METRIC_HEADER, [metric_row(f"{name} (this run)", metrics)])
+    rep.paper_reference()
+    rep.section("Per horizon (this run)")
+    rep.table(HORIZON_HEADER, horizon_rows(metrics))
+    rep.section("Figures")
+    source = Source("offline", f"offline evaluation, recording{'s' if len(recs) > 1 else ''} {rids}",
+                    [Posteriors(r, lm) for r, lm in zip(recs, log_mus)], Path(model_path) if model_path else None,
+                    model, info, info.get("file_sha256"))
+    _draw(rep, folder, "confusion", plot_confusion, metrics, figs, "confusion")
+    if hasattr(model, "models"):  # a DNC-IMM, not the direct classifier: posteriors of an IMM
+        _draw(rep, folder, "mode probability", plot_modes, source, figs)
+        _draw(rep, folder, "calibration", plot_calibration, source, figs)
+    rep.settings({**_model_settings(model_path, info), "evaluated on": str(Path(data).resolve()),
+                  "recordings": rids, "scored samples": metrics.get("n_samples"),
+                  "LK samples per LC sample (scoring)": settings.LK_RATIO,
+                  "sampling seed (scoring)": settings.SEED, "metrics file": Path(out_json).name,
+                  "seconds": fmt(metrics.get("seconds"), 1), "command": command_line(),
+                  **_versions_settings()})
+    return _finish(rep, folder)
+
+
+# --- ablate -------------------------------------------------------------------------------------
+def ablation_report(out: Path, results: dict, split: dict, data: Path, label: str, epochs: int, seed: int,
+                    lk_ratio: float) -> Path:
+    """``report.md`` / ``.html`` in the ``ablate`` output folder."""
+    from ..evaluation.run import VARIANT_NAMES
+    from ..plots.ablation import plot_ablation, variant_models
+    from ..plots.confusion import plot_confusion
+
+    out = Path(out)
+    figs = out / FIGURES
+    rep = Report(f"Component ablation on {label}")
+    rep.text(f"Test recordings: {', '.join(split['test'])}; trained on {', '.join(split['train'])}, "
+             f"validated on {', '.join(split['val'])}.")
+    rep.section("Macro F1 (this run)")
+    rep.table(METRIC_HEADER, [metric_row(f"{VARIANT_NAMES[v]} (this run)", r["metrics"]) for v, r in results.items()])
+    rep.paper_reference()
+    rep.section("Training and lead time (this run)")
+    rows = []
+    for v, r in results.items():
+        m2 = r["metrics"]["horizons"].get(str(settings.HEADLINE_HORIZON_S), {})
+        rows.append([VARIANT_NAMES[v], fmt(r["train_seconds"], 1), r["best_epoch"],
+                     fmt(m2.get("robust_prediction_time_s", {}).get("median"), 2),
+                     fmt(m2.get("false_alarms_per_hour"), 1), r["metrics"].get("model", {}).get("sha256", "")[:12]])
+    rep.table(["Method", "train time [s]", "best epoch", f"robust pred. time @{settings.HEADLINE_HORIZON_S} s "
+               "(median) [s]", f"false alarms/h @{settings.HEADLINE_HORIZON_S} s", "model sha256"], rows)
+    rep.section("Figures")
+    files = [Path(r["model"]) for v, r in results.items() if v != "direct"]
+    try:
+        models = variant_models(files)
+    except Exception as exc:
+        rep.note(f"ablation figure not drawn: {exc}")
+        models = None
+    if models:
+        _draw(rep, out, "ablation", plot_ablation, data, models, figs, "LCR", ",".join(split["test"]))
+    if "full" in results:
+        _draw(rep, out, "confusion", plot_confusion, results["full"]["metrics"], figs, "confusion-full",
+              f"DNC-IMM (full), recordings {', '.join(split['test'])}")
+    entries = {"data": str(Path(data).resolve()), "split train": ",".join(split["train"]),
+               "split validation": ",".join(split["val"]), "split test": ",".join(split["test"]),
+               "epochs": epochs, "seed": seed, "LK samples per LC sample": lk_ratio}
+    for v, r in results.items():
+        entries[f"model {v}"] = f"{Path(r['model']).name} (sha256 {r['metrics'].get('model', {}).get('sha256')})"
+    rep.settings({**entries, "command": command_line(), **_versions_settings()})
+    return _finish(rep, out)
+
+
+# --- cosim ---------------------------------------------------------------------------------------
+def _run_settings(run: Path, metrics: dict) -> dict:
+    meta = json.loads((Path(run) / "run.json").read_text()) if (Path(run) / "run.json").exists() else {}
+    s = meta.get("settings", {})
+    entries = {"mode": meta.get("mode"), "recording": meta.get("recording"), "source": meta.get("source"),
+               "network": meta.get("network"), "demand [veh/h per carriageway]": meta.get("demand_veh_per_h"),
+               "minutes after warm-up": meta.get("minutes"), "warm-up [s]": meta.get("warmup_s"),
+               "seed": meta.get("seed"), "sublane model": meta.get("sublane"),
+               "neighbours": s.get("neighbours"), "step length [s]": s.get("step_length_s"),
+               "headline horizon [s]": s.get("headline_horizon_s"), "SUMO": meta.get("sumo_version"),
+               "SUMO command": " ".join(map(str, meta.get("command", []))) or None,
+               "interface": meta.get("versions", {}).get("interface")}
+    model = metrics.get("model", {})
+    entries.update({"model file": model.get("file"), "model sha256": model.get("sha256"),
+                    "model variant": model.get("variant")})
+    return entries
+
+
+def cosim_report(run: Path, metrics: dict, model_path=None) -> Path:
+    """``report.md`` / ``.html`` in a co-simulation run folder."""
+    from ..plots.calibration import plot_calibration
+    from ..plots.confusion import plot_confusion
+    from ..plots.modes import plot_modes
+    from ..plots.sources import from_run
+
+    run = Path(run)
+    figs = run / FIGURES
+    summary = metrics.get("run", {})
+    meta = json.loads((run / "run.json").read_text()) if (run / "run.json").exists() else {}
+    free = meta.get("mode") == "free"
+    what = (f"free traffic on {meta.get('network')} at {meta.get('demand_veh_per_h', 0):g} veh/h" if free
+            else f"replay of recording {meta.get('recording')}")
+    rep = Report(f"DNC-IMM in SUMO: {what}")
+    rep.section("Macro F1 (this run)")
+    rows = [metric_row("DNC-IMM in SUMO (this run)", metrics)]
+    if "sumo_own_wish" in metrics:
+        rows.append(metric_row("SUMO's own lane-change wish (this run)", metrics["sumo_own_wish"]))
+    rep.table(METRIC_HEADER, rows)
+    if free:
+        rep.text("Free-traffic truth is the lane crossings observed in the run; SUMO's own wish "
+                 "(`getLaneChangeState`) is scored as a predictor beside the model.")
+    rep.paper_reference(["DNC-IMM"])
+    rep.section("Per horizon (this run)")
+    rep.table(HORIZON_HEADER, horizon_rows(metrics))
+    if "consistency" in metrics:
+        c = metrics["consistency"]
+        rep.section("Consistency with the offline evaluation")
+        rep.table(["horizon", "macro F1 in SUMO", "macro F1 offline", "|difference|"],
+                  [[f"{h} s", fmt(v["cosim"]), fmt(v["offline"]), fmt(v["abs_diff"], 6)]
+                   for h, v in c["macro_f1"].items()])
+        d = c["posterior_abs_diff_at_samples"]
+        rep.text(f"Posterior |difference| at the {d['samples']} scored samples: median {d['median']:.2e}, "
+                 f"max {d['max']:.2e}.")
+    rep.section("Run")
+    faults = summary.get("faults", {})
+    rep.table(["quantity", "value"], [row for row in [
+        ["steps", summary.get("steps")], ["vehicle-steps", summary.get("vehicle_steps")],
+        ["wall time [s]", fmt(summary.get("wall_seconds"), 1)],
+        ["real-time factor", fmt(summary.get("real_time_factor"), 2)],
+        ["hook time per vehicle-step [us]", fmt(summary.get("hook_us_per_vehicle_step"), 0)],
+        ["mean vehicles", fmt(summary.get("mean_vehicles"), 1)],
+        ["density [veh/km/lane]", fmt(summary.get("density_veh_per_km_lane"), 2)],
+        ["faults", ", ".join(f"{k} {v}" for k, v in faults.items()) or "none"]]
+        if row[1] not in (None, "-")])
+    rep.section("Figures")
+    _draw(rep, run, "confusion", plot_confusion, metrics, figs, "confusion", f"{what}, model "
+          f"{metrics.get('model', {}).get('variant', '?')} {str(metrics.get('model', {}).get('sha256'))[:12]}")
+    try:
+        source = from_run(run, model_path)
+    except Exception as exc:
+        rep.note(f"figures from the prediction log not drawn: {exc}")
+        source = None
+    if source is not None:
+        _draw(rep, run, "mode probability", plot_modes, source, figs)
+        if not free and source.model is not None:
+            _draw(rep, run, "calibration", plot_calibration, source, figs)
+    rep.settings({**_run_settings(run, metrics), "command": command_line(), **_versions_settings()})
+    return _finish(rep, run)
+
+
+# --- sweep -----------------------------------------------------------------------------------------
+def sweep_report(out: Path, table, network: str, minutes: float, model_path, seed: int, sublane: bool) -> Path:
+    """``report.md`` / ``.html`` in a sweep folder: the table, the figure, links to each run's report."""
+    from ..plots.sweep import plot_sweep
+
+    out = Path(out)
+    rep = Report(f"DNC-IMM in free SUMO traffic against density ({network})")
+    rep.section("Results per demand (this run)")
+    cols = ["demand_veh_per_h", "density_veh_per_km_lane", "mean_vehicles", "lane_changes"] + \
+        [f"macro_f1_{h}s" for h in settings.HORIZONS_S] + [f"robust_time_{h}s" for h in settings.HORIZONS_S] + \
+        [f"false_alarms_per_h_{h}s" for h in settings.HORIZONS_S]
+    cols = [c for c in cols if c in table]
+    rows = []
+    for _, r in table.iterrows():
+        run = f"demand-{r['demand_veh_per_h']:g}"
+        link = f"[report]({run}/report.html)" if (out / run / "report.html").exists() else "-"
+        rows.append([fmt(r[c], 3) if isinstance(r[c], (float, np.floating)) else r[c] for c in cols] + [link])
+    rep.table(cols + ["run"], rows)
+    rep.text("Columns: macro F1 of the scored samples, median robust prediction time [s] and false alarms per "
+             "hour of lane keeping, per horizon IMM. Each run's own report has its confusion matrices and "
+             "mode-probability figure.")
+    rep.paper_reference(["DNC-IMM"])
+    rep.section("Figures")
+    _draw(rep, out, "sweep", plot_sweep, out / "sweep.csv", out / FIGURES, "sweep-density")
+    sha = None
+    first = sorted(out.glob("demand-*/metrics.json"))
+    if first:
+        sha = json.loads(first[0].read_text()).get("model", {}).get("sha256")
+    rep.settings({"network": network, "demands [veh/h per carriageway]": ", ".join(f"{d:g}" for d in
+                                                                                   table["demand_veh_per_h"]),
+                  "minutes per demand after warm-up": minutes, "seed": seed, "sublane model": sublane,
+                  "model file": str(model_path) if model_path else "the shipped model", "model sha256": sha,
+                  "command": command_line(), **_versions_settings()})
+    return _finish(rep, out)
