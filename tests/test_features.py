@@ -130,3 +130,10 @@ def test_geometric_neighbours_agree_with_the_generators_highd_columns(generated,
         assert (mine == raw[f"{slot}Id"].to_numpy()).mean() > 0.999, slot
     has = (nb.index[:, 0] >= 0) & (nb.gap[:, 0] > 0)
     np.testing.assert_allclose(nb.gap[has, 0], raw["dhw"].to_numpy()[has], atol=0.02)
+
+
+def test_the_readme_lists_every_feature():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert F.feature_table_markdown() in readme
