@@ -148,12 +148,12 @@ def _draw(runs: dict[str, Posteriors], case: Case, cls: str, label: str):
             ax.plot(t[window], _true_class_posterior(post, rows[window], hi, cls), color=VARIANT_COLOURS[v],
                     ls=VARIANT_STYLES[v], lw=1.9 if v == "full" else 1.4)
     ax_bar.set_xticks(range(len(horizons)), [f"{h} s before the crossing\n({h} s IMM)" for h in horizons])
-    ax_bar.set_ylim(0, 1.12)
+    ax_bar.set_ylim(0, 1.1)
     ax_bar.set_ylabel(f"P({cls}) at the sample [-]")
     ax_bar.axhline(0.5, color="0.35", lw=0.9, ls=":")
     ax_bar.set_title("(a) posterior of the true class at each horizon's scored sample "
                      "(text: predicted class, red = wrong)", fontsize=10)
-    ax_bar.legend(loc="upper left", fontsize=8.5, ncol=len(variants), framealpha=0.9)
+    # No legend here: it would hide the class labels of bars near 1; the figure legend maps colours.
     ax_bar.grid(axis="y", alpha=0.25)
     for k, (ax, h) in enumerate(zip(time_axes, horizons)):
         threshold_and_crossing(ax)

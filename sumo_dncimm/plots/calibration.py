@@ -21,7 +21,7 @@ from ..features import INSTANT
 from .cases import choose_lane_change, ensure_lane_change_posteriors
 from .common import MODE_COLOURS, FigureFile, horizon_text, new_figure, save, short_hash
 from .modes import case_window
-from .sources import Source
+from .sources import Source, run_tracks
 
 BEFORE_S = 6.0  # [s] shown before the crossing
 AFTER_S = 2.0  # [s] shown after it
@@ -48,7 +48,7 @@ def plot_calibration(source: Source, out: Path, cls: str = "LCR", h: int = setti
     if source.model is None:
         raise InputError("the model file is needed for the base transition matrix", column="--model",
                          expected="--model MODEL.pt (the run's own model file is not where metrics.json says)")
-    ensure_lane_change_posteriors(source, keep_signals=True)
+    ensure_lane_change_posteriors(source)
     case = choose_lane_change(source, cls, h)
     asked = cls
     if case is None:
@@ -58,6 +58,8 @@ def plot_calibration(source: Source, out: Path, cls: str = "LCR", h: int = setti
         raise InputError("no scored lane change to show", column="SOURCE",
                          expected=f"recordings with lane changes of at least {h + 1} s in the lane being left")
     item = source.items[case.item]
+    if source.kind == "offline" and (item.delta is None or np.isnan(item.delta[item.track_rows(case.vehicle)]).any()):
+        run_tracks(source.model, item, [case.vehicle], keep_signals=True)  # the signals of this case only
     if item.delta is None:
         raise InputError("the prediction log holds no calibration signals", column="delta_*",
                          expected="a log written by this version of 'sumo-dncimm cosim'")

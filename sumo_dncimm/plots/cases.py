@@ -154,18 +154,17 @@ def choose_lane_keeping(source: Source, h: int) -> Case | None:
                 mean_p_lk=mean)
 
 
-def ensure_lane_change_posteriors(source: Source, keep_signals: bool = False) -> None:
+def ensure_lane_change_posteriors(source: Source) -> None:
     """Offline: run the model over every track that changes lanes (what the LC rule reads)."""
     from .sources import lane_change_tracks, run_tracks
 
     if source.kind != "offline":
         return
     for item in source.items:
-        tracks = lane_change_tracks(item.rec)
-        todo = [t for t in tracks.tolist() if np.isnan(item.log_mu[item.track_rows(t), 0, 0]).any()
-                or (keep_signals and (item.delta is None or np.isnan(item.delta[item.track_rows(t), 0, 0, 0]).any()))]
+        todo = [t for t in lane_change_tracks(item.rec).tolist()
+                if np.isnan(item.log_mu[item.track_rows(t), 0, 0]).any()]
         if todo:
-            run_tracks(source.model, item, todo, keep_signals=keep_signals)
+            run_tracks(source.model, item, todo, keep_signals=False)
 
 
 def ensure_all_posteriors(source: Source) -> None:
