@@ -22,10 +22,18 @@ DEMO_DIR = Path("dncimm-demo")  # relative to the working directory
 
 # --- handlers --------------------------------------------------------------------
 def cmd_import(args: argparse.Namespace) -> int:
-    from highd_import.importer import import_recordings
+    from highd_import.importer import discover_recordings, import_recordings, parse_selection
 
-    summaries = import_recordings(args.data, args.out, args.recordings,
-                                  progress=lambda line: print(line, flush=True))
+    from .progress import Progress
+
+    total = len(parse_selection(args.recordings, discover_recordings(args.data)))
+
+    def done(line: str) -> None:  # the recording's summary on stdout, the bar on stderr
+        bar.write(line, sys.stdout)
+        bar.update()
+
+    with Progress(total, "import", "recordings") as bar:
+        summaries = import_recordings(args.data, args.out, args.recordings, progress=done)
     print(f"imported {len(summaries)} recording(s) into {Path(args.out).resolve()}")
     return 0
 
@@ -107,10 +115,36 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    run_bench(args.out, args.cache, args.quick, tuple(args.skip or ()))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
     return run_demo(Path(args.out), quick=args.quick)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .plots.commands import plot_command
+
+    for fig in plot_command(args.kind, args.args):
+        print(f"wrote {fig.png} and {fig.svg.name}")
+    return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from .batch import run_batch
+
+    if args.workers is not None and args.scheduler:
+        raise InputError("give either --workers or --scheduler, not both", column="--workers",
+                         expected="--workers N (local processes) or --scheduler ADDRESS (a Dask cluster)")
+    result = run_batch(args.spec, args.workers, args.scheduler, args.out)
+    print(f"wrote {result.out / 'batch.csv'}, batch.md and report.html ({len(result.failed)} failed run(s))")
+    return 1 if result.failed else 0
 
 
 # --- argument types ----------------------------------------------------------------
@@ -243,6 +277,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=settings.SEED)
     p.add_argument("--no-sublane", action="store_true")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("bench", help="speed and memory benchmark, ratios measured in one run",
+                       description="SUMO alone vs with the hook (50/150/300 vehicles, sublane and plain), "
+                       "the bank per vehicle-step vs a FilterPy loop, import/evaluate/replay of a "
+                       "highD-size recording (time, peak memory, x real time), training time.")
+    p.add_argument("--out", type=Path, default=Path("dncimm-bench"), help="writes bench.json and bench.md")
+    p.add_argument("--cache", type=Path, help="where the generated highD-size recording is kept")
+    p.add_argument("--quick", action="store_true", help="tiny sizes, to check that it runs")
+    p.add_argument("--skip", nargs="*", choices=("sumo", "bank", "highd", "train"), help="parts to leave out")
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("plot", help="figures (PNG + SVG) from runs, evaluations, ablations and sweeps",
+                       description="Draw one figure kind: modes, ablation, calibration, confusion, sweep, or "
+                       "all (every figure of a demo output folder). 'sumo-dncimm plot KIND --help' lists a "
+                       "kind's arguments. Representative vehicles are chosen by the rules stated in each "
+                       "figure's caption (and its .json sidecar).")
+    p.add_argument("kind", metavar="KIND", help="modes | ablation | calibration | confusion | sweep | all")
+    p.add_argument("args", nargs=argparse.REMAINDER, metavar="...", help="the kind's arguments")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("batch", help="many replays / free runs from a TOML spec, local processes or a Dask cluster",
+                       description="Expand SPEC.toml (recordings x networks x demands x seeds x models; see "
+                       "docs/batch-example.toml) into co-simulation runs, each its own process; retry a failed "
+                       "run once; merge the results into batch.csv, batch.md and report.html. Exit code 1 if a "
+                       "run failed after its retries.")
+    p.add_argument("spec", type=Path, metavar="SPEC.toml")
+    p.add_argument("--workers", type=_positive_int, metavar="N",
+                   help="local processes at a time (default: the number of CPUs)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed cluster instead, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: the spec's [batch] out)")
+    p.set_defaults(func=cmd_batch)
     return parser
 
 

@@ -137,23 +137,31 @@ def feature_table_markdown() -> str:
 
 
 # --- window functions: the one code path of every statistic -------------------------
-def window_slope(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
+_SLOPE_WEIGHTS: dict[int, np.ndarray] = {}
+
+
+def _slope_weights(T: int, dt: float) -> np.ndarray:
+    """[T+1, T] least-squares slope weights for windows whose last n frames are valid."""
+    key = (T, dt)
+    w = _SLOPE_WEIGHTS.get(key)
+    if w is None:
+        w = np.zeros((T + 1, T))
+        for n in range(2, T + 1):
+            t = np.arange(n) * dt
+            tc = t - t.mean()
+            w[n, T - n:] = tc / (tc * tc).sum()
+        _SLOPE_WEIGHTS[key] = w
+    return w
+
+
+def window_slope(values: np.ndarray, n_valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
     """Least-squares slope over time of each row's window.
 
-    values [N, T] (oldest first, last = now), valid [N, T] bool. Rows with fewer than two
-    valid frames get 0. slope = sum w (t - t_bar)(x - x_bar) / sum w (t - t_bar)^2.
+    values [N, T] (oldest first, last = now) of which the last ``n_valid`` [N] frames are
+    valid; the slope is sum_k w_k x_k with weights that depend on n only (0 for n < 2).
     """
-    t = np.arange(values.shape[1], dtype=np.float64) * dt
-    w = valid.astype(np.float64)
-    n = w.sum(axis=1)
-    safe_n = np.maximum(n, 1.0)
-    t_bar = (w * t).sum(axis=1) / safe_n
-    x = np.where(valid, values, 0.0)
-    x_bar = (w * x).sum(axis=1) / safe_n
-    tc = (t[None, :] - t_bar[:, None]) * w
-    den = (tc * tc).sum(axis=1)
-    num = (tc * (x - x_bar[:, None])).sum(axis=1)
-    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    w = _slope_weights(values.shape[1], dt)[n_valid]
+    return np.einsum("nt,nt->n", np.where(w != 0, values, 0.0), w)
 
 
 def stats_from_sums(n: np.ndarray, s1: np.ndarray, s2: np.ndarray, stx: np.ndarray,
@@ -213,37 +221,37 @@ def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours) -> np.ndar
     for k, c in enumerate(cols):
         out[:, k] = c
     col = len(cols)
+    # The six neighbour slots at once: [N, 6] arrays.
+    j = nb.index
+    has = j >= 0
+    jj = np.where(has, j, 0)
     rng = settings.NEIGHBOUR_RANGE
-    for k, slot in enumerate(NEIGHBOURS):
-        j = nb.index[:, k]
-        has = j >= 0
-        jj = np.where(has, j, 0)
-        gap = np.where(has, np.clip(nb.gap[:, k], GAP_MIN, rng), rng)
-        v_nb = v_s[jj]
-        lead = slot.endswith("receding")
-        closing = (v_s - v_nb) if lead else (v_nb - v_s)
-        denom_speed = np.maximum(v_s if lead else v_nb, SPEED_MIN)
-        is_closing = has & (closing > 1e-2)
-        ttc = np.where(is_closing, np.maximum(gap, 0.0) / np.where(is_closing, closing, 1.0),
-                       settings.TTC_MAX)
-        out[:, col + 0] = has
-        out[:, col + 1] = gap
-        out[:, col + 2] = np.where(has, v_nb - v_s, 0.0)
-        out[:, col + 3] = np.where(has, snap.d[jj] - snap.d, 0.0)
-        out[:, col + 4] = np.where(has, v_d[jj] - v_d, 0.0)
-        out[:, col + 5] = np.where(has, np.minimum(np.maximum(gap, 0.0) / denom_speed, THW_MAX), THW_MAX)
-        out[:, col + 6] = np.minimum(ttc, settings.TTC_MAX)
-        col += 7
-    for k in range(len(ALONGSIDE)):
-        j = nb.alongside[:, k]
-        has = j >= 0
-        jj = np.where(has, j, 0)
-        out[:, col + 0] = has
-        out[:, col + 1] = np.where(has, v_s[jj] - v_s, 0.0)
-        out[:, col + 2] = np.where(has, snap.d[jj] - snap.d, 0.0)
-        out[:, col + 3] = np.where(has, v_d[jj] - v_d, 0.0)
-        col += 4
+    gap = np.where(has, np.clip(nb.gap, GAP_MIN, rng), rng)
+    v_nb = v_s[jj]
+    lead = _LEAD_SLOT  # preceding slots: the ego closes in; following slots: they close in
+    dv = v_nb - v_s[:, None]
+    closing = np.where(lead, -dv, dv)
+    denom_speed = np.maximum(np.where(lead, v_s[:, None], v_nb), SPEED_MIN)
+    is_closing = has & (closing > 1e-2)
+    gap_pos = np.maximum(gap, 0.0)
+    ttc = np.where(is_closing, gap_pos / np.where(is_closing, closing, 1.0), settings.TTC_MAX)
+    block = np.stack([has, gap, np.where(has, dv, 0.0), np.where(has, snap.d[jj] - snap.d[:, None], 0.0),
+                      np.where(has, v_d[jj] - v_d[:, None], 0.0),
+                      np.where(has, np.minimum(gap_pos / denom_speed, THW_MAX), THW_MAX),
+                      np.minimum(ttc, settings.TTC_MAX)], axis=2)  # [N, 6, 7]
+    out[:, col:col + 42] = block.reshape(n, 42)
+    col += 42
+    j = nb.alongside
+    has = j >= 0
+    jj = np.where(has, j, 0)
+    block = np.stack([has, np.where(has, v_s[jj] - v_s[:, None], 0.0),
+                      np.where(has, snap.d[jj] - snap.d[:, None], 0.0),
+                      np.where(has, v_d[jj] - v_d[:, None], 0.0)], axis=2)  # [N, 2, 4]
+    out[:, col:col + 8] = block.reshape(n, 8)
     return out
+
+
+_LEAD_SLOT = np.array([slot.endswith("receding") for slot in NEIGHBOURS])
 
 
 def horizon_onehot(horizon_index: np.ndarray) -> np.ndarray:
@@ -279,9 +287,10 @@ def derive_kinematics_rows(d: np.ndarray, v_s: np.ndarray, track_start: np.ndarr
     """Derived kinematics for all rows of a recording (sorted by track, then frame)."""
     rows = np.arange(len(track_start))
     idx, valid = _lag_windows(track_start, rows, KIN_FRAMES)
-    v_d = window_slope(d[idx], valid)
-    a_s = window_slope(v_s[idx], valid)
-    a_d = window_slope(v_d[idx], valid)
+    n = valid.sum(axis=1)
+    v_d = window_slope(d[idx], n)
+    a_s = window_slope(v_s[idx], n)
+    a_d = window_slope(v_d[idx], n)
     return Kinematics(v_d, a_s, a_d)
 
 
@@ -431,13 +440,13 @@ class FeatureHistory:
         age = self.age[slots][:, None]
         # Derived kinematics from the last KIN_FRAMES frames (oldest first, now last).
         kin = np.roll(self.kin[slots], -1, axis=1)
-        kvalid = np.arange(KIN_FRAMES)[None, :] >= KIN_FRAMES - age
+        kn = np.minimum(age[:, 0], KIN_FRAMES)
         kin[:, -1, 0] = snap.d
         kin[:, -1, 1] = snap.v_s
-        v_d = window_slope(kin[:, :, 0], kvalid)
-        a_s = window_slope(kin[:, :, 1], kvalid)
+        v_d = window_slope(kin[:, :, 0], kn)
+        a_s = window_slope(kin[:, :, 1], kn)
         kin[:, -1, 2] = v_d
-        a_d = window_slope(kin[:, :, 2], kvalid)
+        a_d = window_slope(kin[:, :, 2], kn)
         self.kin[slots] = kin
         nb = neighbours if neighbours is not None else find_neighbours(snap)
         inst = instant_features(snap, Kinematics(v_d, a_s, a_d), nb).astype(np.float32)

@@ -15,7 +15,8 @@ import numpy as np
 NEIGHBOURS = ("preceding", "following", "leftPreceding", "leftFollowing",
               "rightPreceding", "rightFollowing")
 ALONGSIDE = ("leftAlongside", "rightAlongside")
-_OVERLAP_SEARCH = 4  # [-] vehicles examined on each side in a neighbour lane
+_OVERLAP_SEARCH = 64  # [-] bound of the walk past overlapping vehicles (never reached in traffic)
+PAIRWISE_MAX = 80  # [vehicles] up to this many, neighbour lanes are searched with N x N arrays
 
 
 @dataclass
@@ -140,6 +141,53 @@ def find_neighbours(snap: Snapshot) -> Neighbours:
     ok[ok] = skey[behind[ok]] == lane_key[ok]
     index[ok, 1] = order[behind[ok]]
 
+    if n <= PAIRWISE_MAX:
+        _adjacent_pairwise(snap, lane, lane_key, pos, front, rear, half, index, alongside)
+    else:
+        _adjacent_walk(snap, lane, lane_key, order, skey, ss, shalf, front, rear, index, alongside)
+
+    # Net gaps along s: leaders' rear minus ego front, ego rear minus followers' front.
+    for k in range(6):
+        j = index[:, k]
+        has = j >= 0
+        if k in (0, 2, 4):
+            gap[has, k] = rear[j[has]] - front[has]
+        else:
+            gap[has, k] = rear[has] - front[j[has]]
+    return Neighbours(index, gap, alongside)
+
+
+def _adjacent_pairwise(snap, lane, lane_key, rank, front, rear, half, index, alongside) -> None:
+    """Neighbour lanes with N x N comparisons: for few vehicles far fewer numpy calls
+    than the walk, with the same result (the walk's order is the rank order)."""
+    n = len(lane)
+    s = snap.s
+    rank_j = np.broadcast_to(rank[None, :], (n, n))
+    big = n + 1
+    ahead_all = s[None, :] >= s[:, None]
+    dist = np.abs(s[None, :] - s[:, None])
+    for slot_pre, slot_fol, slot_along, dl in ((2, 3, 0, +1), (4, 5, 1, -1)):
+        valid_lane = (lane + dl >= 0) & (lane + dl < snap.n_lanes)
+        in_target = (lane_key[None, :] == (lane_key + dl)[:, None]) & valid_lane[:, None]
+        ahead = in_target & ahead_all
+        behind = in_target & ~ahead_all
+        ovl_ahead = ahead & ((s - half)[None, :] < front[:, None])
+        first_clear = np.where(ahead & ~ovl_ahead, rank_j, big).min(axis=1)
+        ovl_behind = behind & ((s + half)[None, :] > rear[:, None])
+        last_clear = np.where(behind & ~ovl_behind, rank_j, -1).max(axis=1)
+        pre = (rank_j == first_clear[:, None]) & in_target
+        fol = (rank_j == last_clear[:, None]) & in_target
+        index[:, slot_pre] = np.where(pre.any(axis=1), pre.argmax(axis=1), -1)
+        index[:, slot_fol] = np.where(fol.any(axis=1), fol.argmax(axis=1), -1)
+        cand = (ovl_ahead & (rank_j < first_clear[:, None])) | (ovl_behind & (rank_j > last_clear[:, None]))
+        d = np.where(cand, dist, np.inf)
+        best = d.argmin(axis=1)
+        alongside[:, slot_along] = np.where(np.isfinite(d[np.arange(n), best]), best, -1)
+
+
+def _adjacent_walk(snap, lane, lane_key, order, skey, ss, shalf, front, rear, index, alongside) -> None:
+    """Neighbour lanes by walking the (group, lane, s) order outwards from each ego."""
+    n = len(lane)
     # Adjacent lanes (left = lane + 1, right = lane - 1): walk outwards from the ego's s.
     for slot_pre, slot_fol, slot_along, dl in ((2, 3, 0, +1), (4, 5, 1, -1)):
         target = lane_key + dl
@@ -168,16 +216,6 @@ def find_neighbours(snap: Snapshot) -> Neighbours:
             _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
                           np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
         index[:, slot_pre], index[:, slot_fol], alongside[:, slot_along] = pre, fol, along
-
-    # Net gaps along s: leaders' rear minus ego front, ego rear minus followers' front.
-    for k in range(6):
-        j = index[:, k]
-        has = j >= 0
-        if k in (0, 2, 4):
-            gap[has, k] = rear[j[has]] - front[has]
-        else:
-            gap[has, k] = rear[has] - front[j[has]]
-    return Neighbours(index, gap, alongside)
 
 
 def _insertion_points(keys: np.ndarray, s: np.ndarray, q_keys: np.ndarray, q_s: np.ndarray) -> np.ndarray:

@@ -28,12 +28,10 @@ def test_window_statistics_of_a_ramp():
     np.testing.assert_allclose(mean, [2.0 + 3.0 * t.mean(), 1.0])
     assert std[1] == 0.0
     # only the last 2 frames valid: slope from them alone; one frame: 0
-    valid2 = np.zeros((2, 26), bool)
-    valid2[0, -2:] = True
-    valid2[1, -1:] = True
-    vals = np.broadcast_to(values[:, :, 0], (2, 26)).copy()
+    vals = np.broadcast_to(values[:, :, 0], (3, 26)).copy()
     vals[:, :-2] = 1e9  # invalid frames must not matter
-    np.testing.assert_allclose(window_slope(vals, valid2), [3.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(window_slope(vals, np.array([2, 1, 0])), [3.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(window_slope(values[:, :, 0], np.array([26])), [3.0], atol=1e-9)
 
 
 def test_history_statistics_match_explicit_windows(recording):

@@ -110,13 +110,17 @@ class DNCIMMListener(StepListener):
         colour: colour vehicles by intention (for sumo-gui).
         sumo_intention: log SUMO's own lane-change wish beside the model's (free traffic).
         meta: extra entries for ``run.json``.
+        threads: torch threads for the hook (default 1: the hook runs between SUMO's steps on
+            small batches, where more threads only wait on each other); None leaves torch as is.
     """
 
     def __init__(self, model=None, out: str | Path | None = None, conn=None,
                  headline: int = settings.HEADLINE_HORIZON_S, neighbours: str = "geometry",
                  log_format: str = "parquet", parameters: bool = True, colour: bool = False,
-                 sumo_intention: bool = False, meta: dict | None = None):
+                 sumo_intention: bool = False, meta: dict | None = None, threads: int | None = 1):
         super().__init__()
+        if threads is not None:
+            torch.set_num_threads(threads)
         from ..model.modelfile import load_model
         from ..pretrained import pretrained_path
 

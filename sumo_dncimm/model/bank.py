@@ -61,11 +61,18 @@ class IntentionBank:
             # The horizon columns of the normalised input, one row per horizon.
             hnorm = torch.clamp((onehot - mean[N_BASE:]) / std[N_BASE:], -model.feature_clip,
                                 model.feature_clip)
-            fc1 = model.net.encoder.fc1
+            net = model.net
+            fc1 = net.encoder.fc1
             self._w_base = fc1.weight[:, :N_BASE].T.contiguous().to(dtype)  # [183, hidden]
             self._pre_h = (hnorm @ fc1.weight[:, N_BASE:].T + fc1.bias).to(dtype)  # [H, hidden]
+            self._w2 = net.encoder.fc2.weight.T.contiguous().to(dtype)
+            self._b2 = net.encoder.fc2.bias.to(dtype)
+            # Both heads in one product: columns 0-8 Delta, 9-11 r.
+            self._w_heads = torch.cat([net.fc_tr.weight, net.fc_like.weight]).T.contiguous().to(dtype)
+            self._b_heads = torch.cat([net.fc_tr.bias, net.fc_like.bias]).to(dtype)
             self._mean = mean[:N_BASE].to(dtype)
-            self._std = std[:N_BASE].to(dtype)
+            self._inv_std = (1.0 / std[:N_BASE]).to(dtype)
+            self._log_pi_base = self.models.log_pi_base()
 
     def __len__(self) -> int:
         return len(self.keys)
@@ -75,16 +82,21 @@ class IntentionBank:
         self.state = None
 
     def _calibrate(self, base: torch.Tensor):
-        """Normalised base features [n, 183] -> Calibration for n*H rows (vehicle-major)."""
+        """Raw base features [n, 183] -> Calibration for n*H rows (vehicle-major)."""
+        from ..model.calibration import HEAD_SCALE
+
         m = self.model
         n = base.shape[0]
         if not m.neural:
             z = base.new_zeros
-            return m.calibration_from_signals(z(n * self.H, 3, 3), z(n * self.H, 3))
-        g = torch.clamp((base - self._mean) / self._std, -m.feature_clip, m.feature_clip)
-        pre = (g @ self._w_base).unsqueeze(1) + self._pre_h.unsqueeze(0)  # [n, H, hidden]
-        delta, r = m.net.heads(m.net.encoder.second(pre))
-        return m.calibration_from_signals(delta.reshape(n * self.H, 3, 3), r.reshape(n * self.H, 3))
+            return m.calibration_from_signals(z(n * self.H, 3, 3), z(n * self.H, 3),
+                                              self._log_pi_base)
+        g = torch.clamp((base - self._mean) * self._inv_std, -m.feature_clip, m.feature_clip)
+        pre = (g @ self._w_base).unsqueeze(1) + self._pre_h  # [n, H, hidden]
+        h = torch.relu(torch.addmm(self._b2, torch.relu(pre).reshape(n * self.H, -1), self._w2))
+        out = HEAD_SCALE * torch.tanh(torch.addmm(self._b_heads, h, self._w_heads))
+        return m.calibration_from_signals(out[:, :9].reshape(n * self.H, 3, 3), out[:, 9:],
+                                          self._log_pi_base)
 
     @torch.inference_mode()
     def step(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
@@ -99,48 +111,48 @@ class IntentionBank:
             self.reset()
             e = np.empty
             return BankOutput(keys, e((0, H, 3)), e((0, H, 3, 3)), e((0, H, 3)))
+        z = torch.from_numpy(np.repeat(feats.z, H, axis=0)).to(self.dtype)  # vehicle-major rows
+        targets = torch.from_numpy(np.repeat(feats.targets, H, axis=0)).to(self.dtype)
+        if self.state is not None and np.array_equal(keys, self.keys):
+            # The same vehicles in the same order as last step: no bookkeeping.
+            cal = self._calibrate(torch.from_numpy(feats.base).to(self.dtype))
+            res = imm_step(self.state, z, None, targets, self.models, cal.log_Pi, cal.correction,
+                           combine=False)
+            self.state = res.state
+            return BankOutput(keys, res.log_mu.reshape(N, H, 3).numpy(),
+                              cal.delta.reshape(N, H, 3, 3).numpy(), cal.r_centred.reshape(N, H, 3).numpy())
         # Which vehicles continue, and where their rows are in the current state.
         order = np.argsort(self.keys)
         sorted_keys = self.keys[order]
-        pos = np.searchsorted(sorted_keys, keys)
-        pos_c = np.minimum(pos, max(len(sorted_keys) - 1, 0))
-        cont = (len(sorted_keys) > 0) & (sorted_keys[pos_c] == keys) if len(sorted_keys) else \
-            np.zeros(N, bool)
+        pos_c = np.minimum(np.searchsorted(sorted_keys, keys), max(len(sorted_keys) - 1, 0))
+        cont = sorted_keys[pos_c] == keys if len(sorted_keys) else np.zeros(N, bool)
         ci, ei = np.flatnonzero(cont), np.flatnonzero(~cont)
-        old_rows = order[pos_c[ci]]
-
-        z = torch.from_numpy(feats.z).to(self.dtype)
-        targets = torch.from_numpy(feats.targets).to(self.dtype)
-        expand = lambda t: t.repeat_interleave(H, dim=0)  # noqa: E731  vehicle-major rows
-
-        parts_state, parts_log_mu, parts_delta, parts_r = [], [], [], []
+        hrows = lambda v: (v[:, None] * H + np.arange(H)[None, :]).ravel()  # noqa: E731
+        parts_state, parts_delta, parts_r = [], [], []
         if len(ci):
-            rows = torch.from_numpy((old_rows[:, None] * H + np.arange(H)[None, :]).ravel())
-            prev = self.state.index(rows)
+            prev = self.state.index(torch.from_numpy(hrows(order[pos_c[ci]])))
             cal = self._calibrate(torch.from_numpy(feats.base[ci]).to(self.dtype))
-            cidx = torch.from_numpy(ci)
-            res = imm_step(prev, expand(z[cidx]), None, expand(targets[cidx]), self.models,
-                           cal.log_Pi, cal.correction, combine=False)
+            crows = torch.from_numpy(hrows(ci))
+            res = imm_step(prev, z[crows], None, targets[crows], self.models, cal.log_Pi,
+                           cal.correction, combine=False)
             parts_state.append(res.state)
             parts_delta.append(cal.delta)
             parts_r.append(cal.r_centred)
         if len(ei):
-            eidx = torch.from_numpy(ei)
-            init = self.model.init_state(expand(z[eidx]))
-            parts_state.append(IMMState(init.x, init.P, init.log_mu))
+            init = self.model.init_state(z[torch.from_numpy(hrows(ei))])
+            parts_state.append(init)
             parts_delta.append(z.new_zeros(len(ei) * H, 3, 3))
             parts_r.append(z.new_zeros(len(ei) * H, 3))
-        if len(parts_state) == 1:
-            self.state = parts_state[0]
-        else:
-            self.state = IMMState(*(torch.cat([getattr(s, f) for s in parts_state])
-                                    for f in ("x", "P", "log_mu")))
+        state = parts_state[0] if len(parts_state) == 1 else IMMState(
+            *(torch.cat([getattr(st, f) for st in parts_state]) for f in ("x", "P", "log_mu")))
+        # Back into the caller's order, so that the next step with the same vehicles
+        # takes the fast path.
         internal = np.r_[ci, ei]
-        self.keys = keys[internal]
-        # Outputs back in the caller's order.
         inverse = np.empty(N, np.int64)
         inverse[internal] = np.arange(N)
-        log_mu = self.state.log_mu.reshape(len(internal), H, 3).numpy()[inverse]
-        delta = torch.cat(parts_delta).reshape(len(internal), H, 3, 3).numpy()[inverse]
-        r_c = torch.cat(parts_r).reshape(len(internal), H, 3).numpy()[inverse]
+        self.state = state.index(torch.from_numpy(hrows(inverse)))
+        self.keys = keys
+        log_mu = self.state.log_mu.reshape(N, H, 3).numpy()
+        delta = torch.cat(parts_delta).reshape(N, H, 3, 3).numpy()[inverse]
+        r_c = torch.cat(parts_r).reshape(N, H, 3).numpy()[inverse]
         return BankOutput(keys, log_mu, delta, r_c)

@@ -90,9 +90,11 @@ class DNCIMM(nn.Module):
         g = (g - self.norm_mean.to(g.dtype)) / self.norm_std.to(g.dtype)
         return torch.clamp(g, -self.feature_clip, self.feature_clip)
 
-    def calibration_from_signals(self, delta: Tensor, r: Tensor) -> Calibration:
+    def calibration_from_signals(self, delta: Tensor, r: Tensor,
+                                 log_pi_base: Tensor | None = None) -> Calibration:
         """Apply the variant's switches to raw head outputs delta [B,3,3], r [B,3]."""
-        log_pi_base = self.models_as(delta.dtype).log_pi_base()
+        if log_pi_base is None:
+            log_pi_base = self.models_as(delta.dtype).log_pi_base()
         if self.use_delta:
             log_Pi = calibrate_transition(log_pi_base, delta, self.beta)
         else:

@@ -1,0 +1,357 @@
+"""``sumo-dncimm bench``: speed and memory, measured in one run, printed as a table.
+
+What it measures (every ratio from timings taken in this same run):
+
+* SUMO step time alone vs with the DNC-IMM hook (parameters written, Parquet log on)
+  at about 50 / 150 / 300 vehicles, with SUMO's sublane model and without;
+* the bank (three calibrated IMMs per vehicle, network included) per vehicle-step at
+  100 and 1000 vehicles, and the whole per-step pipeline (features + bank);
+* the same IMM run as a per-vehicle loop of FilterPy's IMMEstimator (ratio);
+* import, offline evaluation and replay with the hook of a highD-size recording:
+  wall time, peak resident memory, replay speed as a multiple of real time;
+* training: seconds for the given epochs on 100k samples (windows of generated data,
+  tiled to 100k).
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import settings
+from .progress import say
+
+HIGHD_SIZE = dict(recordings=1, minutes=17.0, lanes="3", demand={"3": 3100.0, "2": 2000.0}, seed=17)
+BENCH_NETWORK = "highway3x3"
+
+
+def machine() -> str:
+    try:
+        model = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                     if line.startswith("model name"))
+    except (OSError, StopIteration):
+        model = platform.processor() or platform.machine()
+    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    return f"{model}, {os.cpu_count()} cores, {mem:.0f} GiB, Python {platform.python_version()}, torch {torch.__version__}"
+
+
+# --- SUMO alone vs SUMO + hook -------------------------------------------------------
+def _placed_routes(path: Path, n: int, seed: int) -> Path:
+    """n vehicles inserted at t=0, spread over both carriageways of the bench network."""
+    from .generator.networks import load_layout
+
+    layout = load_layout(BENCH_NETWORK)
+    length = layout["leadIn"] + layout["sectionX"][1] - layout["sectionX"][0] + layout["leadOut"]
+    rng = np.random.default_rng(seed)
+    lanes = len(layout["laneWidths"]["d1"])
+    per = int(np.ceil(n / (2 * lanes)))
+    spacing = (length - 400.0) / per
+    lines = ["<routes>",
+             '  <vType id="car" maxSpeedLat="0.9" lcAccelLat="0.4" speedFactor="normc(1.05,0.12,0.75,1.4)" '
+             'latAlignment="center" carFollowModel="IDM"/>',
+             '  <vType id="truck" vClass="truck" length="14" maxSpeed="24.5" maxSpeedLat="0.7" '
+             'lcAccelLat="0.3" carFollowModel="IDM"/>',
+             '  <route id="r1" edges="d1"/><route id="r2" edges="d2"/>']
+    k = 0
+    for edge, route in (("d1", "r1"), ("d2", "r2")):
+        for lane in range(lanes):
+            for i in range(per):
+                if k >= n:
+                    break
+                pos = 20.0 + i * spacing + rng.uniform(0, 0.3 * spacing)
+                vt = "truck" if (lane == 0 and rng.random() < 0.4) else "car"
+                lines.append(f'  <vehicle id="v{k}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
+                             f'departPos="{pos:.1f}" departSpeed="desired"/>')
+                k += 1
+    lines.append("</routes>")
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) -> dict:
+    """Seconds per step of ``steps`` steps (after a short settling) in a fresh SUMO."""
+    import libsumo
+
+    from .cosim.hook import DNCIMMListener
+    from .generator.networks import load_layout
+
+    layout = load_layout(BENCH_NETWORK)
+    routes = _placed_routes(work / f"bench-{n}.rou.xml", n, seed=n)
+    cmd = ["sumo", "-n", layout["netPath"], "-r", str(routes), "--step-length", f"{settings.DT}",
+           "--no-step-log", "true", "--no-warnings", "true", "--seed", "1",
+           "--collision.action", "warn", "--time-to-teleport", "-1", "--duration-log.disable", "true"]
+    if sublane:
+        cmd += ["--lateral-resolution", "0.25"]
+    libsumo.start(cmd)
+    listener_id = None
+    hook = None
+    try:
+        for _ in range(10):
+            libsumo.simulationStep()
+        if with_hook:
+            hook = DNCIMMListener(None, out=work / f"run-{n}-{sublane}")
+            listener_id = libsumo.addStepListener(hook)
+            for _ in range(25):  # every vehicle through its first 1 s of history
+                libsumo.simulationStep()
+        vehicles = 0
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            libsumo.simulationStep()
+            vehicles += libsumo.vehicle.getIDCount()
+        seconds = (time.perf_counter() - t0) / steps
+        hook_s = hook.seconds / max(hook.steps, 1) if hook else 0.0
+    finally:
+        if listener_id is not None:
+            libsumo.removeStepListener(listener_id)
+        if hook is not None:
+            hook.close()
+        libsumo.close()
+    return {"step_s": seconds, "vehicles": vehicles / steps, "hook_step_s": hook_s}
+
+
+def bench_sumo(counts=(50, 150, 300), steps: int = 250) -> list[dict]:
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:
+        work = Path(tmp)
+        for sublane in (True, False):
+            for n in counts:
+                alone = _sumo_run(n, sublane, steps, False, work)
+                hooked = _sumo_run(n, sublane, steps, True, work)
+                rows.append({"sublane": sublane, "vehicles": round(hooked["vehicles"]),
+                             "sumo_ms": alone["step_s"] * 1e3, "sumo_hook_ms": hooked["step_s"] * 1e3,
+                             "ratio": hooked["step_s"] / alone["step_s"],
+                             "hook_us_per_vehicle": hooked["hook_step_s"] * 1e6 / max(hooked["vehicles"], 1)})
+                say(f"  SUMO {'sublane' if sublane else 'plain'} {rows[-1]['vehicles']} vehicles: "
+                    f"{rows[-1]['sumo_ms']:.2f} ms alone, {rows[-1]['sumo_hook_ms']:.2f} ms with the hook "
+                    f"(x{rows[-1]['ratio']:.2f})")
+    return rows
+
+
+# --- the bank, the pipeline, FilterPy --------------------------------------------------
+def _frame_features(n: int, seed: int = 0):
+    """A steady frame of n vehicles with realistic features (from a generated-like snapshot)."""
+    from .features import FeatureHistory
+    from .snapshot import Snapshot, lane_geometry
+
+    rng = np.random.default_rng(seed)
+    bounds = np.array([0.0, 3.75, 7.5, 11.25])
+    lane = rng.integers(0, 3, n)
+    d = bounds[lane] + 1.875 + rng.normal(0, 0.2, n)
+    snap = Snapshot(key=np.arange(n), group=rng.integers(0, 2, n), s=rng.uniform(0, 2000, n), d=d,
+                    v_s=rng.normal(30, 4, n), length=np.full(n, 4.6), width=np.full(n, 1.85),
+                    truck=np.zeros(n, bool), **lane_geometry(d, bounds))
+    hist = FeatureHistory(n)
+    slots = np.arange(n)
+    for _ in range(30):
+        snap.s = snap.s + snap.v_s * settings.DT
+        feats = hist.step(snap, slots)
+    return snap, hist, feats
+
+
+def _time(fn, repeats: int) -> float:
+    for _ in range(3):
+        fn()
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    return (time.perf_counter() - t0) / repeats
+
+
+def bench_bank(counts=(100, 1000)) -> list[dict]:
+    from .model.bank import IntentionBank
+    from .model.dncimm import DNCIMM
+    from .model.modelfile import load_model
+    from .pretrained import pretrained_path
+
+    model, _ = load_model(pretrained_path())
+    rows = []
+    for n in counts:
+        snap, hist, feats = _frame_features(n)
+        bank = IntentionBank(model)
+        keys = np.arange(n)
+        bank.step(keys, feats)
+        reps = max(20, 20000 // n)
+        t_bank = _time(lambda: bank.step(keys, feats), reps)
+        base = IntentionBank(DNCIMM(variant="no-neural"))
+        base.step(keys, feats)
+        t_imm = _time(lambda: base.step(keys, feats), reps)
+        slots = np.arange(n)
+        t_feat = _time(lambda: hist.step(snap, slots), reps)
+        rows.append({"vehicles": n, "bank_us": t_bank / n * 1e6, "imm_only_us": t_imm / n * 1e6,
+                     "features_us": t_feat / n * 1e6, "pipeline_us": (t_bank + t_feat) / n * 1e6})
+        say(f"  bank at {n} vehicles: {rows[-1]['bank_us']:.2f} us per vehicle-step (3 horizons), "
+            f"features {rows[-1]['features_us']:.2f} us")
+    return rows
+
+
+def bench_filterpy(n: int = 50, steps: int = 20) -> dict:
+    """The same three IMMs per vehicle as a Python loop of FilterPy IMMEstimators."""
+    from filterpy.kalman import IMMEstimator, KalmanFilter
+
+    from .imm import MotionModels
+
+    m = MotionModels.from_settings(dtype=torch.float64)
+    F, Q, g, R = m.F.numpy(), m.Q.numpy(), m.g.numpy(), m.R.numpy()
+    H = m.H.numpy()
+    M = m.pi_base.numpy()
+    targets = np.array([1.875, 5.625, -1.875])
+    bank = []
+    for _ in range(n * len(settings.HORIZONS_S)):
+        filters = []
+        for j in range(3):
+            kf = KalmanFilter(dim_x=6, dim_z=4, dim_u=1)
+            kf.F, kf.Q, kf.H, kf.R = F[j].copy(), Q[j].copy(), H.copy(), R.copy()
+            kf.B = (g[j] * targets[j]).reshape(6, 1)
+            kf.x = np.array([0.0, 1.875, 30.0, 0.0, 0.0, 0.0]).reshape(6, 1)
+            kf.P = np.diag(m.P0_diag.numpy())
+            filters.append(kf)
+        bank.append(IMMEstimator(filters, m.mu0.numpy().copy(), M))
+    u = np.ones((1, 1))
+    z = np.array([[0.0], [1.875], [30.0], [0.0]])
+
+    def step():
+        z[0, 0] += 30.0 * settings.DT
+        for imm in bank:
+            imm.predict(u)
+            imm.update(z)
+
+    t = _time(step, steps)
+    return {"vehicles": n, "filterpy_us": t / n * 1e6}
+
+
+# --- a highD-size recording: import, evaluate, replay; memory -----------------------------
+def _child(code: str) -> dict:
+    """Run ``code`` in a fresh Python; it prints one JSON line; peak RSS is added."""
+    wrapper = (code + "\nimport json, resource\n"
+               "print('BENCH ' + json.dumps({**RESULT, 'peak_rss_mb': "
+               "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))\n")
+    proc = subprocess.run([sys.executable, "-c", wrapper], capture_output=True, text=True)
+    for line in proc.stdout.splitlines():
+        if line.startswith("BENCH "):
+            return json.loads(line[6:])
+    raise RuntimeError(f"benchmark child failed:\n{proc.stderr[-3000:]}")
+
+
+def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE) -> dict:
+    from .generator import generate
+
+    raw = cache / "highd-size"
+    if not (raw / "01_tracks.csv").exists():
+        say(f"  generating a highD-size recording ({spec['minutes']:g} min) into {raw} (once)")
+        generate(raw, **spec)
+    work = cache / "highd-size-work"
+    imp = _child(f"import time\nfrom highd_import.importer import import_recordings\nt=time.perf_counter()\n"
+                 f"s=import_recordings({str(raw)!r}, {str(work)!r})[0]\n"
+                 f"RESULT={{'seconds': time.perf_counter()-t, 'rows': s.rows, 'tracks': s.tracks, "
+                 f"'duration_s': s.duration_s}}")
+    say(f"  import: {imp['rows']} rows, {imp['tracks']} tracks in {imp['seconds']:.1f} s, "
+        f"peak {imp['peak_rss_mb']:.0f} MB")
+    ev = _child(f"import time, torch\nfrom sumo_dncimm.evaluation.run import evaluate_model\n"
+                f"from sumo_dncimm.pretrained import pretrained_path\nt=time.perf_counter()\n"
+                f"evaluate_model({str(work)!r}, pretrained_path(), None, '01', quiet=True)\n"
+                f"RESULT={{'seconds': time.perf_counter()-t}}")
+    say(f"  evaluate: {ev['seconds']:.1f} s, peak {ev['peak_rss_mb']:.0f} MB")
+    rp = _child(f"from sumo_dncimm.cosim.replay import replay\nimport tempfile\n"
+                f"d=tempfile.mkdtemp()\ns=replay({str(work / '01')!r}, None, d, progress=False)\n"
+                f"RESULT={{'seconds': s['wall_seconds'], 'real_time_factor': s['real_time_factor'], "
+                f"'hook_us_per_vehicle_step': s['hook_us_per_vehicle_step'], 'faults': s['faults']}}")
+    say(f"  replay with the hook: {rp['seconds']:.1f} s = {rp['real_time_factor']:.1f}x real time, "
+        f"peak {rp['peak_rss_mb']:.0f} MB")
+    return {"import": imp, "evaluate": ev, "replay": rp}
+
+
+# --- training ------------------------------------------------------------------------
+def bench_training(cache: Path, samples: int = 100_000, epochs: int = settings.EPOCHS) -> dict:
+    import pandas as pd
+
+    from .data import open_recordings
+    from .training.dataset import WindowSet, build_windows
+    from .training.samples import recording_samples
+    from .training.train import TrainConfig, train
+
+    work = cache / "highd-size-work"
+    recs = open_recordings(work)
+    ws = build_windows(recs, pd.concat([recording_samples(r, lk_ratio=2.0) for r in recs], ignore_index=True))
+    rep = np.resize(np.arange(len(ws)), samples)  # tile the real windows to the target count
+    tiled = WindowSet(ws.base, ws.z, ws.targets, ws.lanes_valid, ws.windows[rep], ws.horizon[rep],
+                      ws.label[rep], ws.samples.iloc[rep].reset_index(drop=True))
+    t0 = time.perf_counter()
+    train(tiled, ws, TrainConfig(epochs=epochs))
+    seconds = time.perf_counter() - t0
+    say(f"  training: {epochs} epochs on {samples} samples in {seconds:.0f} s")
+    return {"samples": samples, "epochs": epochs, "seconds": seconds, "threads": torch.get_num_threads()}
+
+
+# --- everything ----------------------------------------------------------------------
+def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: tuple = ()) -> dict:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cache = Path(cache) if cache else out / "cache"
+    cache.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)  # as in co-simulation: SUMO's process, one thread
+    result = {"machine": machine(), "quick": quick}
+    say(f"machine: {result['machine']}")
+    if "sumo" not in skip:
+        say("SUMO alone vs with the hook:")
+        result["sumo"] = bench_sumo((20,) if quick else (50, 150, 300), 40 if quick else 250)
+    if "bank" not in skip:
+        say("the bank:")
+        result["bank"] = bench_bank((50,) if quick else (100, 1000))
+        result["filterpy"] = bench_filterpy(5 if quick else 50, 3 if quick else 20)
+        say(f"  FilterPy IMMEstimator loop: {result['filterpy']['filterpy_us']:.0f} us per vehicle-step")
+    if "highd" not in skip and not quick:
+        say("a highD-size recording:")
+        result["highd_size"] = bench_highd_size(cache)
+    if "train" not in skip and not quick:
+        torch.set_num_threads(os.cpu_count() or 1)
+        say("training:")
+        result["training"] = bench_training(cache)
+    (out / "bench.json").write_text(json.dumps(result, indent=1))
+    md = format_bench(result)
+    (out / "bench.md").write_text(md)
+    print(md)
+    return result
+
+
+def format_bench(r: dict) -> str:
+    lines = [f"Machine: {r['machine']}", ""]
+    if "sumo" in r:
+        lines += ["| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | hook [us/vehicle-step] |",
+                  "|---|---|---|---|---|---|"]
+        for row in r["sumo"]:
+            lines.append(f"| {'sublane 0.25 m' if row['sublane'] else 'plain'} | {row['vehicles']} | "
+                         f"{row['sumo_ms']:.2f} | {row['sumo_hook_ms']:.2f} | {row['ratio']:.2f} | "
+                         f"{row['hook_us_per_vehicle']:.1f} |")
+        lines.append("")
+    if "bank" in r:
+        fp = r["filterpy"]["filterpy_us"]
+        lines += ["| vehicles | bank, 3 horizons [us/vehicle-step] | IMM only (no network) | features | features + bank | FilterPy loop | FilterPy / bank |",
+                  "|---|---|---|---|---|---|---|"]
+        for row in r["bank"]:
+            lines.append(f"| {row['vehicles']} | {row['bank_us']:.2f} | {row['imm_only_us']:.2f} | "
+                         f"{row['features_us']:.2f} | {row['pipeline_us']:.2f} | {fp:.0f} | "
+                         f"{fp / row['bank_us']:.0f}x |")
+        lines.append("")
+    if "highd_size" in r:
+        h = r["highd_size"]
+        lines += ["| highD-size recording | wall [s] | peak RSS [MB] | note |", "|---|---|---|---|",
+                  f"| import | {h['import']['seconds']:.1f} | {h['import']['peak_rss_mb']:.0f} | "
+                  f"{h['import']['rows']} rows, {h['import']['tracks']} tracks, {h['import']['duration_s'] / 60:.0f} min |",
+                  f"| evaluate (offline) | {h['evaluate']['seconds']:.1f} | {h['evaluate']['peak_rss_mb']:.0f} | shipped model, 3 horizons, every frame |",
+                  f"| replay with the hook | {h['replay']['seconds']:.1f} | {h['replay']['peak_rss_mb']:.0f} | "
+                  f"{h['replay']['real_time_factor']:.1f}x real time, hook {h['replay']['hook_us_per_vehicle_step']:.0f} us/vehicle-step |",
+                  ""]
+    if "training" in r:
+        t = r["training"]
+        lines.append(f"Training: {t['epochs']} epochs on {t['samples']} samples in {t['seconds']:.0f} s "
+                     f"({t['seconds'] / 60:.1f} min, {t['threads']} threads).")
+    return "\n".join(lines) + "\n"
