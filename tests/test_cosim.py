@@ -133,3 +133,81 @@ def test_bad_arguments_exit_2_with_one_line(args, fragment, imported, tmp_path, 
     rc = main([a.format(**subst) for a in args])
     err = capsys.readouterr().err
     assert rc == 2 and fragment in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_the_hook_runs_under_traci_too(trained, tmp_path):
+    """The same hook over a TraCI connection (what --gui uses), colouring vehicles."""
+    import traci
+
+    from highd_import.sumo_home import sumo_binary
+    from sumo_dncimm import DNCIMMListener
+
+    traci.start([sumo_binary("sumo"), "-n", str(NET), "-r", str(_routes(tmp_path / "r.rou.xml")),
+                 "--step-length", "0.04", "--no-step-log", "true"])
+    hook = DNCIMMListener(trained, conn=traci, colour=True, out=tmp_path / "run")
+    traci.addStepListener(hook)
+    try:
+        for _ in range(200):
+            traci.simulationStep()
+        vid = traci.vehicle.getIDList()[0]
+        intention = traci.vehicle.getParameter(vid, "dncimm.intention")
+        assert intention in settings.MODES
+        colour = traci.vehicle.getColor(vid)
+        from sumo_dncimm.cosim.hook import INTENTION_COLOURS
+        assert tuple(colour) == INTENTION_COLOURS[settings.MODES.index(intention)]
+    finally:
+        hook.close()
+        traci.close()
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["versions"]["interface"] == "traci"
+
+
+def test_the_readme_example_runs(trained, tmp_path, monkeypatch):
+    """The hook example of the README, as written (its file names provided here)."""
+    import re
+    import shutil
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme[readme.index("## Using the hook in your own SUMO script"):]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    _routes(tmp_path / "r.rou.xml")
+    (tmp_path / "my.sumocfg").write_text(
+        f'<configuration><input><net-file value="{NET}"/><route-files value="r.rou.xml"/></input>'
+        '<time><step-length value="0.04"/></time></configuration>')
+    shutil.copy(trained, tmp_path / "model.pt")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {})
+    log = read_log(tmp_path / "run")
+    assert len(log) > 0 and log["frame"].max() >= 2999
+
+
+def test_sumo_trouble_is_logged_and_the_run_goes_on(imported, trained, tmp_path):
+    """A vehicle SUMO never has (dropped from the routes) cannot be moved: logged, not fatal."""
+    import shutil
+
+    rec = tmp_path / "04"
+    shutil.copytree(imported / "04", rec)
+    routes = (rec / "04.rou.xml").read_text()
+    lines = routes.splitlines()
+    victim = next(ln for ln in lines if "<vehicle " in ln and 'depart="0.00"' not in ln)
+    vid = victim.split('id="')[1].split('"')[0]
+    (rec / "04.rou.xml").write_text("\n".join(ln for ln in lines if ln != victim))
+    out = tmp_path / "run"
+    assert main(["cosim", str(rec), "--model", str(trained), "--out", str(out)]) == 0
+    faults = pd.read_csv(out / "faults.csv", dtype={"vehicle": str})
+    assert set(faults["vehicle"]) == {vid}
+    assert {"moveToXY refused", "remove failed"} <= set(faults["kind"])
+    log = read_log(out, ["vehicle"])
+    table = pd.read_parquet(imported / "04" / "tracks.parquet")
+    n_victim = int((table["id"] == int(vid)).sum())
+    assert len(log) == 3 * (len(table) - n_victim)  # everyone else complete
+    assert json.loads((out / "run.json").read_text())["summary"]["faults"]["moveToXY refused"] == n_victim - 1
+
+
+def test_sweep_writes_table_and_plot(trained, tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--network", "highway2x2", "--demands", "800,2400", "--minutes", "0.3",
+                 "--model", str(trained), "--out", str(out)]) == 0
+    table = pd.read_csv(out / "sweep.csv")
+    assert list(table["demand_veh_per_h"]) == [800, 2400]
+    assert table["density_veh_per_km_lane"].is_monotonic_increasing
+    assert (out / "sweep.png").stat().st_size > 10_000 and (out / "sweep.md").exists()

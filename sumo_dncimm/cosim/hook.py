@@ -161,7 +161,10 @@ class DNCIMMListener(StepListener):
 
     # --- the step -----------------------------------------------------------------------
     def step(self, t=0) -> bool:
-        """Called by SUMO after every simulation step; must return True to stay registered."""
+        """Called by SUMO after every simulation step; must return True to stay registered
+        (a closed hook returns False, and SUMO drops it)."""
+        if self._closed:
+            return False
         self.update()
         return True
 
@@ -281,6 +284,11 @@ class DNCIMMListener(StepListener):
         if self._closed:
             return self.summary()
         self._closed = True
+        # Unregister: libsumo keeps listeners across close() and start().
+        try:
+            self.conn.removeStepListener(self.getID())
+        except Exception:  # never registered, or already removed
+            pass
         if self.out:
             self.log.close()
             self.faults.write(self.out / "faults.csv")
