@@ -44,6 +44,13 @@ class Progress:
             self._last = now
             self._line(now)
 
+    def write(self, line: str, file=None) -> None:
+        """A message line (to ``file``, default the bar's stream) that does not tear the bar."""
+        if self._bar is not None:
+            self._bar.write(line, file=file or self.stream)
+        else:
+            print(line, file=file or self.stream, flush=True)
+
     def set_postfix(self, text: str) -> None:
         self.postfix = text
         if self._bar is not None:

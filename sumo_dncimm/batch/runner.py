@@ -192,9 +192,9 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
                 final[job["name"]] = res
                 say(f"[{len(final)}/{len(jobs)}] {job['name']}: FAILED after {attempt} attempt(s): {res['error']} "
                     f"(log: {log})")
-            bar.update()
             n_ok = sum(r["ok"] for r in final.values())
             bar.set_postfix(f"ok {n_ok}, failed {len(final) - n_ok}")
+            bar.update()
     except KeyboardInterrupt:
         executor.close(cancel=True)
         raise

@@ -39,8 +39,15 @@ def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: 
         metrics["consistency"] = consistency(rec, loaded, lm, samples, metrics)
     write_json(out / "metrics.json", metrics)
     print(format_report("DNC-IMM in SUMO (this run)", metrics))
+    _report(out, metrics, path)
     _where(out, rec.folder / f"{rec.rid}.sumocfg", summary)
     return metrics
+
+
+def _report(out: Path, metrics: dict, model_path: Path) -> None:
+    from ..reports.builders import cosim_report
+
+    cosim_report(Path(out), metrics, model_path)
 
 
 def consistency(rec, model, lm_cosim: np.ndarray, samples: pd.DataFrame, metrics_cosim: dict) -> dict:
@@ -90,6 +97,7 @@ def cosim_free(network: str, demand: float, minutes: float, model=None, out: Pat
     metrics["model"] = {"file": str(path), "variant": loaded.variant, "sha256": info.get("file_sha256")}
     metrics["run"] = summary
     write_json(Path(out) / "metrics.json", metrics)
+    _report(Path(out), metrics, path)
     if not quiet:
         print(format_report(f"DNC-IMM, free traffic {demand:g} veh/h (this run)", metrics))
         h = metrics["sumo_own_wish"]["horizons"]
@@ -124,6 +132,9 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
     plot_sweep(table, out / "sweep.png")
     print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     say(f"wrote {out / 'sweep.csv'}, sweep.md and sweep.png")
+    from ..reports.builders import sweep_report
+
+    sweep_report(out, table, network, minutes, model, seed, sublane)
     return table
 
 

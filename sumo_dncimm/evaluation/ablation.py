@@ -49,7 +49,7 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
         path, res, info = train_model(data, out / f"{variant}.pt", variant, epochs, seed,
                                       split=split, sets=sets, lk_ratio=lk_ratio)
         metrics = evaluate_model(data, path, out / f"{variant}.metrics.json",
-                                 ",".join(split["test"]), quiet=True)
+                                 ",".join(split["test"]), quiet=True, report=False)
         results[variant] = {"metrics": metrics, "train_seconds": res.seconds,
                             "best_epoch": res.best_epoch, "model": str(path)}
     label = data_label or f"the recordings in {Path(data).resolve()}"
@@ -59,4 +59,7 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
     md = ablation_markdown(results, split, label)
     (out / "ablation.md").write_text(md)
     print(md)
+    from ..reports.builders import ablation_report
+
+    ablation_report(out, results, split, data, label, epochs, seed, lk_ratio)
     return results

@@ -44,7 +44,9 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: str | None = None,
-                   model=None, info=None, quiet: bool = False) -> dict:
+                   model=None, info=None, quiet: bool = False, report: bool = True) -> dict:
+    """Score the model on the recordings; with ``out`` write the metrics JSON and (unless
+    ``report`` is False) report.md / report.html with figures beside it."""
     if model is None:
         model, info = load_model(model_path)
     selection = test_recordings(data, info, recordings)
@@ -62,4 +64,9 @@ def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: s
         write_json(out, metrics)
     if not quiet:
         print(format_report(f"{VARIANT_NAMES.get(variant, variant)} (this run)", metrics))
+    if out is not None and report:
+        from ..reports.builders import evaluation_report
+
+        evaluation_report(out, metrics, recs, [run.log_mu for run in runs], model, model_path, info, data,
+                          VARIANT_NAMES.get(variant, variant))
     return metrics
