@@ -46,6 +46,8 @@ def kind_parser(kind: str) -> argparse.ArgumentParser:
         p.add_argument("source", type=Path, metavar="SOURCE")
         p.add_argument("--model", type=Path, metavar="MODEL")
         p.add_argument("--recordings", metavar="LIST", help="DATA: which recordings (default: the model's test split)")
+        p.add_argument("--recording", type=Path, metavar="WORK/XX",
+                       help="a replay run: the replayed recording's folder, if it moved since the run")
         p.add_argument("--horizon", **horizon)
     elif kind == "calibration":
         p.description = ("Context, calibration signals, base vs calibrated LK->LCx transition and posterior of "
@@ -53,7 +55,9 @@ def kind_parser(kind: str) -> argparse.ArgumentParser:
         p.add_argument("source", type=Path, metavar="SOURCE")
         p.add_argument("--model", type=Path, metavar="MODEL",
                        help="the model (a run: default the one it used)")
-        p.add_argument("--recordings", metavar="LIST")
+        p.add_argument("--recordings", metavar="LIST", help="DATA: which recordings (default: the model's test split)")
+        p.add_argument("--recording", type=Path, metavar="WORK/XX",
+                       help="a replay run: the replayed recording's folder, if it moved since the run")
         p.add_argument("--class", dest="cls", choices=("LCL", "LCR"), default="LCR")
         p.add_argument("--horizon", **horizon)
     elif kind == "ablation":
@@ -105,12 +109,12 @@ def plot_command(kind: str, argv: list[str]) -> list[FigureFile]:
     if kind == "modes":
         from .modes import plot_modes
 
-        figs = [plot_modes(open_source(args.source, args.model, args.recordings),
+        figs = [plot_modes(open_source(args.source, args.model, args.recordings, args.recording),
                            _default_out(args.source, args.out), args.horizon)]
     elif kind == "calibration":
         from .calibration import plot_calibration
 
-        figs = [plot_calibration(open_source(args.source, args.model, args.recordings),
+        figs = [plot_calibration(open_source(args.source, args.model, args.recordings, args.recording),
                                  _default_out(args.source, args.out), args.cls, args.horizon)]
     elif kind == "ablation":
         from .ablation import default_variant_paths, plot_ablation, variant_models

@@ -24,6 +24,7 @@ from ..data import RecordingData, load_imported, open_recordings
 from ..features import RecordingContext, RowFeatures
 
 H = len(settings.HORIZONS_S)
+POSTERIOR_COLUMNS = ["frame", "vehicle", "horizon", "pLK", "pLCL", "pLCR"]  # what figures read of a log
 
 
 @dataclass
@@ -202,7 +203,7 @@ def _free_posteriors(run: Path) -> Posteriors:
     from ..cosim.log import read_log
 
     rec, _, _ = run_as_recording(run)
-    log = read_log(run)
+    log = read_log(run, POSTERIOR_COLUMNS)  # no neighbour features in a free log: no calibration figure
     # run_as_recording numbers vehicles 1.. in sorted order of their SUMO ids; its rows
     # are (vehicle, frame) sorted: the same sort gives every log row its table row.
     codes, names = pd.factorize(log["vehicle"], sort=True)
@@ -259,7 +260,9 @@ def from_run(run: Path, model_path: Path | None = None, recording: Path | None =
             raise InputError("the replayed recording is not where the run says", file=folder,
                              expected="the imported recording folder (give it with --recording)")
         rec = load_imported(folder)
-        item = _replay_posteriors(rec, read_log(run))
+        from ..cosim.log import DELTA_COLUMNS, R_COLUMNS
+
+        item = _replay_posteriors(rec, read_log(run, POSTERIOR_COLUMNS + DELTA_COLUMNS + R_COLUMNS))
         label = f"replay of recording {rec.rid} in SUMO ({run.name})"
     elif mode == "free":
         item = _free_posteriors(run)
@@ -281,13 +284,15 @@ def from_run(run: Path, model_path: Path | None = None, recording: Path | None =
     return Source(mode, label, [item], path, model, info or {}, sha)
 
 
-def open_source(path: Path, model_path: Path | None = None, recordings: str | None = None) -> Source:
-    """A run folder (has run.json) or DATA (with ``model_path``)."""
+def open_source(path: Path, model_path: Path | None = None, recordings: str | None = None,
+                recording: Path | None = None) -> Source:
+    """A run folder (has run.json; ``recording`` overrides where a replay's recording
+    is) or DATA (with ``model_path``)."""
     path = Path(path)
     if not path.exists():
         raise InputError("not found", file=path, expected="a co-simulation run folder or recordings (DATA)")
     if is_run(path):
-        return from_run(path, model_path)
+        return from_run(path, model_path, recording)
     if model_path is None:
         raise InputError("recordings need a model to run", file=path, column="--model",
                          expected="--model MODEL.pt (or give a co-simulation run folder)")
