@@ -188,3 +188,28 @@ def test_bad_plot_input_is_one_line_and_exit_2(demo, tmp_path, capsys):
     assert main(["plot", "confusion", str(tmp_path / "bad.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert "horizons.1.confusion" in err and len(err.splitlines()) == 1
+
+
+def test_ablation_report_from_variant_models(demo, tmp_path):
+    """The ablate command's report, fed with the shipped variants scored on the demo data
+    (training them here would cost minutes; ablate's own run is tested elsewhere)."""
+    from sumo_dncimm.evaluation.run import evaluate_model
+    from sumo_dncimm.plots.ablation import default_variant_paths, variant_models
+    from sumo_dncimm.plots.sources import one_thread
+    from sumo_dncimm.reports.builders import ablation_report
+
+    work = demo / "work"
+    rid = next(p.name for p in work.iterdir() if (p / "road.json").exists())
+    results = {}
+    with one_thread():
+        for variant, (path, _, _) in variant_models(default_variant_paths()).items():
+            m = evaluate_model(work, path, tmp_path / f"{variant}.metrics.json", rid, quiet=True, report=False)
+            results[variant] = {"metrics": m, "train_seconds": 0.0, "best_epoch": 0, "model": str(path)}
+    assert not (tmp_path / "report.md").exists()  # report=False: ablate writes its own
+    md = ablation_report(tmp_path, results, {"train": ["-"], "val": ["-"], "test": [rid]}, work, "the demo data",
+                         1, 0, 0.5).read_text()
+    ours, _, paper = md.partition("Reference only: the paper's results on real highD")
+    assert ours.count("(this run) |") == 4 and "paper" not in ours.split("## Macro F1")[1]
+    assert paper.count("(paper, real highD)") == 4
+    check_figure(tmp_path / "report-figures", "ablation-LCR")
+    assert _linked_files_exist(tmp_path / "report.md") >= 4

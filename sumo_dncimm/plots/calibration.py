@@ -84,6 +84,9 @@ def plot_calibration(source: Source, out: Path, cls: str = "LCR", h: int = setti
     ax = axes[0]
     # A gap of NEIGHBOUR_RANGE means "no vehicle in range": not drawn, so no fake ramps to it.
     ax.plot(t, np.where(gap >= settings.NEIGHBOUR_RANGE - 1e-3, np.nan, gap), color="#2c7fb8", lw=1.6)
+    if not (gap < settings.NEIGHBOUR_RANGE - 1e-3).any():
+        ax.text(0.02, 0.5, f"no vehicle ahead in the {side} lane within {settings.NEIGHBOUR_RANGE:g} m",
+                transform=ax.transAxes, color="#2c7fb8", va="center", fontsize=9)
     ax.set_ylabel(f"{side} front gap [m]", color="#2c7fb8")
     ax.tick_params(axis="y", colors="#2c7fb8")
     ax.set_ylim(min(0.0, float(np.nanmin(gap)) if len(gap) else 0.0), settings.NEIGHBOUR_RANGE * 1.05)

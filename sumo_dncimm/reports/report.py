@@ -19,8 +19,9 @@ from .markdown import to_html
 PACKAGES = ("sumo-dncimm", "eclipse-sumo", "libsumo", "torch", "numpy", "pandas", "pyarrow", "matplotlib",
             "dask", "distributed")
 PAPER_NOTE = ("These are Byun & Kong's published figures on the **real highD** dataset (43/5/12 recordings), "
-              "copied from the paper for reference. They were not produced by this run and are not comparable "
-              "one to one: the rows above are measured on the data named in this report.")
+              "copied from the paper for reference (the 2-3 s and Mean columns computed from its per-horizon "
+              "values). They were not produced by this run and are not comparable one to one: the rows above "
+              "are measured on the data named in this report.")
 
 
 def md_escape(value) -> str:
