@@ -69,17 +69,18 @@ class Progress:
         extra = f" [{self.postfix}]" if self.postfix else ""
         print(head + tail + extra, file=self.stream, flush=True)
 
-    def close(self) -> None:
+    def close(self, final_line: bool = True) -> None:
         if self._bar is not None:
             self._bar.close()
-        else:
+        elif final_line:
             self._line(time.monotonic())
 
     def __enter__(self) -> "Progress":
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        # On an error the error message stands alone: no closing progress line.
+        self.close(final_line=exc_type is None)
 
 
 def track(iterable: Iterable[T], total: int | None = None, desc: str = "", unit: str = "it") -> Iterator[T]:

@@ -55,3 +55,4 @@ LK_RATIO = 0.5  # [-] LK samples per LC sample per recording and horizon: LK = (
 LK_MARGIN_S = 5.0  # [s] LK samples never lie within this time before a crossing
 SPLIT = (43, 5, 12)  # train / validation / test recordings, as proportions
 SEED = 0
+TRAIN_THREADS = None  # [-] torch threads for training (None: every core)

@@ -15,6 +15,7 @@ the best validation macro F1 (mean over horizons, on the validation windows).
 from __future__ import annotations
 
 import copy
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -100,7 +101,20 @@ def _validate(model, val: WindowSet, cfg: TrainConfig, val_g=None) -> dict:
 
 
 def train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainResult:
-    """Train one variant (or the direct classifier) and return the best checkpoint."""
+    """Train one variant (or the direct classifier) and return the best checkpoint.
+
+    Runs on ``settings.TRAIN_THREADS`` torch threads (default: every core), whatever the
+    process set before: a seed then gives the same model on the same machine.
+    """
+    before = torch.get_num_threads()
+    torch.set_num_threads(settings.TRAIN_THREADS or os.cpu_count() or 1)
+    try:
+        return _train(train_set, val_set, cfg)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainResult:
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
