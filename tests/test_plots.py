@@ -19,7 +19,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory) -> Path:
     """``sumo-dncimm demo --quick`` output: data/, work/, offline-metrics.json (+ report), run/."""
-    from sumo_dncimm.plots.sources import one_thread
+    from sumo_dncimm.torch_threads import one_thread
 
     out = tmp_path_factory.mktemp("demo")
     with one_thread():  # a few vehicles per step: torch's thread pool only costs time here
@@ -125,7 +125,8 @@ def test_subset_runs_equal_the_offline_evaluation(demo):
     from sumo_dncimm.data import load_imported
     from sumo_dncimm.evaluation.offline import run_recording
     from sumo_dncimm.model.modelfile import load_model
-    from sumo_dncimm.plots.sources import empty_posteriors, one_thread, run_tracks
+    from sumo_dncimm.plots.sources import empty_posteriors, run_tracks
+    from sumo_dncimm.torch_threads import one_thread
     from sumo_dncimm.pretrained import pretrained_path
 
     model, _ = load_model(pretrained_path())
@@ -166,7 +167,7 @@ def test_reports_label_the_papers_rows_and_link_existing_figures(demo, where):
 
 
 def test_sweep_figure_from_a_sweep_folder(tmp_path):
-    from sumo_dncimm.plots.sources import one_thread
+    from sumo_dncimm.torch_threads import one_thread
 
     out = tmp_path / "sweep"
     with one_thread():
@@ -195,7 +196,7 @@ def test_ablation_report_from_variant_models(demo, tmp_path):
     (training them here would cost minutes; ablate's own run is tested elsewhere)."""
     from sumo_dncimm.evaluation.run import evaluate_model
     from sumo_dncimm.plots.ablation import default_variant_paths, variant_models
-    from sumo_dncimm.plots.sources import one_thread
+    from sumo_dncimm.torch_threads import one_thread
     from sumo_dncimm.reports.builders import ablation_report
 
     work = demo / "work"

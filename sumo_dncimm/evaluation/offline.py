@@ -18,6 +18,7 @@ from ..features import RecordingContext, RowFeatures
 from ..model.bank import IntentionBank
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
+from ..torch_threads import one_thread
 
 TRACK_CHUNK = 512  # [tracks] stepped together: bounds the memory of one recording's run
 
@@ -48,38 +49,50 @@ def run_recording(model: DNCIMM | DirectClassifier, rec: RecordingData,
                   horizons=settings.HORIZONS_S, keep_signals: bool = False,
                   context: RecordingContext | None = None, progress=None) -> RecordingRun:
     """Posterior of every row for every horizon (see module docstring)."""
-    snap, start, s_ref = rec.snapshot()
-    ctx = context or RecordingContext(snap, start, s_ref)
+    ctx = context or RecordingContext(*rec.snapshot())
     H = len(horizons)
     n = len(rec.table)
-    log_mu = np.zeros((n, H, 3), np.float32)
-    delta = np.zeros((n, H, 3, 3), np.float32) if keep_signals else None
-    r_c = np.zeros((n, H, 3), np.float32) if keep_signals else None
-    track_ids, first, lengths = _track_layout(rec)
+    run = RecordingRun(rec, np.zeros((n, H, 3), np.float32))
     if isinstance(model, DirectClassifier):
-        _run_direct(model, ctx, log_mu, horizons)
-        return RecordingRun(rec, log_mu)
-    order = np.argsort(-lengths, kind="stable")
-    for a in range(0, len(order), TRACK_CHUNK):
-        chunk = order[a:a + TRACK_CHUNK]
-        rows_all = np.concatenate([np.arange(first[k], first[k] + lengths[k]) for k in chunk])
-        feats = ctx.features(rows_all)
-        offset = np.r_[0, np.cumsum(lengths[chunk])[:-1]]  # chunk-local first row
-        bank = IntentionBank(model, horizons)
-        for t in range(int(lengths[chunk].max())):
-            alive = np.flatnonzero(lengths[chunk] > t)  # a prefix: sorted by length
-            local = offset[alive] + t
-            sub = RowFeatures(feats.base[local], feats.z[local], feats.targets[local],
-                              feats.lanes_valid[local])
-            out = bank.step(track_ids[chunk[alive]], sub)
-            rows = rows_all[local]
-            log_mu[rows] = out.log_mu
-            if keep_signals:
-                delta[rows] = out.delta
-                r_c[rows] = out.r_centred
-        if progress:
-            progress(len(chunk))
-    return RecordingRun(rec, log_mu, delta, r_c)
+        _run_direct(model, ctx, run.log_mu, horizons)
+        return run
+    if keep_signals:
+        run.delta = np.zeros((n, H, 3, 3), np.float32)
+        run.r_centred = np.zeros((n, H, 3), np.float32)
+    run_tracks(model, rec, ctx, run, horizons=horizons, progress=progress)
+    return run
+
+
+def run_tracks(model: DNCIMM, rec: RecordingData, ctx: RecordingContext, run: RecordingRun,
+               track_ids=None, horizons=settings.HORIZONS_S, progress=None) -> None:
+    """Step the bank over the tracks ``track_ids`` (default all) of ``rec`` and fill their
+    rows of ``run`` (``delta`` / ``r_centred`` too when allocated). Tracks are stepped side
+    by side from their own first frame, longest first so the live ones are a prefix."""
+    all_ids, all_first, all_lengths = _track_layout(rec)
+    if track_ids is not None:
+        keep = np.isin(all_ids, np.asarray(list(track_ids), np.int64))
+        all_ids, all_first, all_lengths = all_ids[keep], all_first[keep], all_lengths[keep]
+    order = np.argsort(-all_lengths, kind="stable")
+    with one_thread():
+        for a in range(0, len(order), TRACK_CHUNK):
+            chunk = order[a:a + TRACK_CHUNK]
+            ids, first, lengths = all_ids[chunk], all_first[chunk], all_lengths[chunk]
+            rows_all = np.concatenate([np.arange(f, f + k) for f, k in zip(first, lengths)])
+            feats = ctx.features(rows_all)
+            offset = np.r_[0, np.cumsum(lengths)[:-1]]  # chunk-local first row
+            bank = IntentionBank(model, horizons)
+            for t in range(int(lengths.max())):
+                alive = np.flatnonzero(lengths > t)  # a prefix: sorted by length
+                local = offset[alive] + t
+                out = bank.step(ids[alive], RowFeatures(feats.base[local], feats.z[local],
+                                                        feats.targets[local], feats.lanes_valid[local]))
+                rows = rows_all[local]
+                run.log_mu[rows] = out.log_mu
+                if run.delta is not None:
+                    run.delta[rows] = out.delta
+                    run.r_centred[rows] = out.r_centred
+            if progress:
+                progress(len(chunk))
 
 
 def _run_direct(model: DirectClassifier, ctx: RecordingContext, log_mu: np.ndarray, horizons) -> None:

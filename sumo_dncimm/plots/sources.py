@@ -10,7 +10,6 @@ only on its own measurements and features.
 from __future__ import annotations
 
 import json
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from highd_import.errors import InputError
 
 from .. import settings
 from ..data import RecordingData, load_imported, open_recordings
-from ..features import RecordingContext, RowFeatures
+from ..features import RecordingContext
 
 H = len(settings.HORIZONS_S)
 POSTERIOR_COLUMNS = ["frame", "vehicle", "horizon", "pLK", "pLCL", "pLCR"]  # what figures read of a log
@@ -74,58 +73,22 @@ class Source:
 
 
 # --- offline ------------------------------------------------------------------------------
-@contextmanager
-def one_thread():
-    """Torch on one thread for the duration: a few tracks make tiny tensors, and on a busy
-    machine waking intra-op threads costs ~100x the work (3 ms vs 17 us per op measured)."""
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 def run_tracks(model, item: Posteriors, track_ids, keep_signals: bool = True,
                horizons=settings.HORIZONS_S) -> None:
-    """Run ``model`` over the given tracks of ``item.rec`` and fill their rows in ``item``.
-
-    The same bank and features as :func:`sumo_dncimm.evaluation.offline.run_recording`,
-    over a subset of tracks: tracks are stepped side by side from their own first frame.
-    """
-    from ..model.bank import IntentionBank
+    """Run ``model`` over the given tracks of ``item.rec`` and fill their rows in ``item``
+    (the offline evaluation's bank and features, over a subset of tracks)."""
+    from ..evaluation.offline import RecordingRun
+    from ..evaluation.offline import run_tracks as step_tracks
 
     rec = item.rec
-    ids = rec.table["id"].to_numpy()
-    wanted = np.unique(np.asarray(list(track_ids), np.int64))
-    if len(wanted) == 0:
+    if len(np.asarray(list(track_ids))) == 0:
         return
-    first = np.searchsorted(ids, wanted, "left")
-    lengths = np.searchsorted(ids, wanted, "right") - first
-    keep = lengths > 0
-    wanted, first, lengths = wanted[keep], first[keep], lengths[keep]
-    order = np.argsort(-lengths, kind="stable")  # longest first: the alive tracks are a prefix
-    wanted, first, lengths = wanted[order], first[order], lengths[order]
-    rows_all = np.concatenate([np.arange(f, f + n) for f, n in zip(first, lengths)])
-    feats = item.context().features(rows_all)
-    offset = np.r_[0, np.cumsum(lengths)[:-1]]
     if keep_signals and item.delta is None:
-        item.delta = np.full((len(ids), H, 3, 3), np.nan, np.float32)
-        item.r_centred = np.full((len(ids), H, 3), np.nan, np.float32)
-    bank = IntentionBank(model, horizons)
-    with one_thread():
-        for t in range(int(lengths.max())):
-            alive = np.flatnonzero(lengths > t)
-            local = offset[alive] + t
-            out = bank.step(wanted[alive], RowFeatures(feats.base[local], feats.z[local],
-                                                        feats.targets[local], feats.lanes_valid[local]))
-            rows = rows_all[local]
-            item.log_mu[rows] = out.log_mu
-            if keep_signals:
-                item.delta[rows] = out.delta
-                item.r_centred[rows] = out.r_centred
+        item.delta = np.full((len(rec.table), H, 3, 3), np.nan, np.float32)
+        item.r_centred = np.full((len(rec.table), H, 3), np.nan, np.float32)
+    run = RecordingRun(rec, item.log_mu, item.delta if keep_signals else None,
+                       item.r_centred if keep_signals else None)
+    step_tracks(model, rec, item.context(), run, track_ids, horizons)
 
 
 def empty_posteriors(rec: RecordingData) -> Posteriors:

@@ -27,6 +27,7 @@ from ..evaluation.metrics import f1_scores
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
 from ..progress import Progress, say
+from ..torch_threads import torch_threads
 from .dataset import WindowSet
 
 
@@ -106,12 +107,8 @@ def train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainRe
     Runs on ``settings.TRAIN_THREADS`` torch threads (default: every core), whatever the
     process set before: a seed then gives the same model on the same machine.
     """
-    before = torch.get_num_threads()
-    torch.set_num_threads(settings.TRAIN_THREADS or os.cpu_count() or 1)
-    try:
+    with torch_threads(settings.TRAIN_THREADS or os.cpu_count() or 1):
         return _train(train_set, val_set, cfg)
-    finally:
-        torch.set_num_threads(before)
 
 
 def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainResult:
