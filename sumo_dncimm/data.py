@@ -118,6 +118,29 @@ def open_recordings(path: str | Path, selection: str | None = None) -> list[Reco
     return [load_raw(path, rid) for rid in chosen]
 
 
+_FINGERPRINT_KEYS = ("id", "locationId", "month", "weekDay", "startTime", "duration",
+                     "numVehicles", "totalDrivenDistance", "totalDrivenTime")
+
+
+def fingerprint(path: str | Path, rid: str) -> str:
+    """A short hash of a recording's meta data (read from recordingMeta or the import's
+    recording.json, not the tracks): tells whether two recordings of one id are the same."""
+    import hashlib
+
+    from highd_import.reader import read_recording_meta
+
+    path = Path(path)
+    kind, _ = available(path)
+    if kind == "single":
+        meta = json.loads((path / "recording.json").read_text())["meta"]
+    elif kind == "imported":
+        meta = json.loads((path / rid / "recording.json").read_text())["meta"]
+    else:
+        meta = read_recording_meta(path / f"{rid}_recordingMeta.csv")
+    text = "|".join(f"{k}={meta.get(k)}" for k in _FINGERPRINT_KEYS)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
 def recording_ids(path: str | Path) -> list[str]:
     return available(Path(path))[1]
 

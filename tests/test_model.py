@@ -207,3 +207,21 @@ def test_training_beats_the_base_imm(imported, trained):
     m_trained = score(recs, [run_recording(model, r).log_mu for r in recs])
     m_base = score(recs, [run_recording(base, r).log_mu for r in recs])
     assert m_trained["mean_macro_f1"] > m_base["mean_macro_f1"] + 0.1
+
+
+def test_evaluation_by_default_skips_only_recordings_the_model_has_seen(imported, trained, tmp_path):
+    """Another data set that reuses the ids 01, 02, ... is not 'seen' (fingerprints differ)."""
+    import shutil
+
+    from sumo_dncimm.evaluation.run import test_recordings
+
+    _, info = load_model(trained)
+    assert test_recordings(imported, info, None) == "04"
+    other = tmp_path / "other"
+    shutil.copytree(imported, other)
+    meta_file = other / "01" / "recording.json"
+    meta = json.loads(meta_file.read_text())
+    meta["meta"]["startTime"] = "23:59"
+    meta_file.write_text(json.dumps(meta))
+    assert test_recordings(other, info, None) == "01,04"
+    assert test_recordings(other, info, "02") == "02"

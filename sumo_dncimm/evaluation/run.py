@@ -8,7 +8,7 @@ from pathlib import Path
 
 from highd_import.errors import InputError
 
-from ..data import open_recordings, recording_ids
+from ..data import fingerprint, open_recordings, recording_ids
 from ..model.modelfile import load_model
 from ..progress import Progress
 from .evaluate import format_report, score
@@ -20,15 +20,21 @@ VARIANT_NAMES = {"full": "DNC-IMM", "likelihood-only": "Likelihood-only",
 
 
 def test_recordings(data: Path, info: dict, recordings: str | None) -> str:
-    """Explicit selection, else the model's test split, else what it did not train on."""
+    """Explicit selection, else every recording of DATA the model has not seen.
+
+    "Seen" means a training or validation recording of the same id *and* the same meta
+    data (fingerprint): another data set that reuses the ids 01, 02, ... is not seen.
+    """
     if recordings:
         return recordings
     ids = recording_ids(data)
     split = info.get("split", {})
-    test = [r for r in split.get("test", []) if r in ids]
-    if not test:
-        used = set(split.get("train", [])) | set(split.get("val", []))
-        test = [r for r in ids if r not in used]
+    used = set(split.get("train", [])) | set(split.get("val", []))
+    prints = info.get("fingerprints")
+    if prints is None:  # a model without fingerprints: go by id
+        test = [r for r in split.get("test", []) if r in ids] or [r for r in ids if r not in used]
+    else:
+        test = [r for r in ids if r not in used or prints.get(r) != fingerprint(data, r)]
     if not test:
         raise InputError("every recording here was used to train this model", file=data,
                          column="--recordings", expected="recordings the model has not seen")

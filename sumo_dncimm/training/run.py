@@ -13,7 +13,7 @@ from highd_import.errors import InputError
 from highd_import.importer import parse_selection
 
 from .. import __version__, settings
-from ..data import open_recordings, recording_ids
+from ..data import fingerprint, open_recordings, recording_ids
 from ..model.modelfile import save_model
 from ..progress import say
 from .dataset import build_windows, window_frames
@@ -104,6 +104,7 @@ def train_model(data: Path, out: Path, variant: str = "full", epochs: int = sett
     cfg = TrainConfig(variant=variant, epochs=epochs, seed=seed)
     result = train(train_set, val_set, cfg)
     info = model_info(cfg, split, result, data, lk_ratio, len(train_set), len(val_set))
+    info["fingerprints"] = {rid: fingerprint(data, rid) for rid in split["train"] + split["val"]}
     save_model(out, result.model, info)
     say(f"trained {variant} in {result.seconds:.1f} s (best epoch {result.best_epoch}); wrote {out}")
     return Path(out), result, info
