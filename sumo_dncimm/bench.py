@@ -30,7 +30,10 @@ import torch
 from . import settings
 from .progress import say
 
+# highD's size by duration and tracks (17 min, ~1,800 tracks); our vehicles stay ~14 s in
+# view, so that is ~650k rows. The 26-min one has highD's ~1M rows (and ~2,750 tracks).
 HIGHD_SIZE = dict(recordings=1, minutes=17.0, lanes="3", demand={"3": 3100.0, "2": 2000.0}, seed=17)
+HIGHD_ROWS = dict(recordings=1, minutes=26.0, lanes="3", demand={"3": 3100.0, "2": 2000.0}, seed=26)
 BENCH_NETWORK = "highway3x3"
 
 
@@ -69,8 +72,9 @@ def _placed_routes(path: Path, n: int, seed: int) -> Path:
                     break
                 pos = 20.0 + i * spacing + rng.uniform(0, 0.3 * spacing)
                 vt = "truck" if (lane == 0 and rng.random() < 0.4) else "car"
+                # "max": the highest speed that is safe at that gap, so every vehicle enters at t=0
                 lines.append(f'  <vehicle id="v{k}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
-                             f'departPos="{pos:.1f}" departSpeed="desired"/>')
+                             f'departPos="{pos:.1f}" departSpeed="max"/>')
                 k += 1
     lines.append("</routes>")
     path.write_text("\n".join(lines))
@@ -92,14 +96,13 @@ def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) ->
     if sublane:
         cmd += ["--lateral-resolution", "0.25"]
     libsumo.start(cmd)
-    listener_id = None
     hook = None
     try:
         for _ in range(10):
             libsumo.simulationStep()
         if with_hook:
             hook = DNCIMMListener(None, out=work / f"run-{n}-{sublane}")
-            listener_id = libsumo.addStepListener(hook)
+            libsumo.addStepListener(hook)
             for _ in range(25):  # every vehicle through its first 1 s of history
                 libsumo.simulationStep()
         vehicles = 0
@@ -110,10 +113,8 @@ def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) ->
         seconds = (time.perf_counter() - t0) / steps
         hook_s = hook.seconds / max(hook.steps, 1) if hook else 0.0
     finally:
-        if listener_id is not None:
-            libsumo.removeStepListener(listener_id)
         if hook is not None:
-            hook.close()
+            hook.close()  # also unregisters it
         libsumo.close()
     return {"step_s": seconds, "vehicles": vehicles / steps, "hook_step_s": hook_s}
 
@@ -241,14 +242,14 @@ def _child(code: str) -> dict:
     raise RuntimeError(f"benchmark child failed:\n{proc.stderr[-3000:]}")
 
 
-def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE) -> dict:
+def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE, name: str = "highd-size") -> dict:
     from .generator import generate
 
-    raw = cache / "highd-size"
+    raw = cache / name
     if not (raw / "01_tracks.csv").exists():
-        say(f"  generating a highD-size recording ({spec['minutes']:g} min) into {raw} (once)")
+        say(f"  generating a {spec['minutes']:g}-min recording into {raw} (once)")
         generate(raw, **spec)
-    work = cache / "highd-size-work"
+    work = cache / f"{name}-work"
     imp = _child(f"import time\nfrom highd_import.importer import import_recordings\nt=time.perf_counter()\n"
                  f"s=import_recordings({str(raw)!r}, {str(work)!r})[0]\n"
                  f"RESULT={{'seconds': time.perf_counter()-t, 'rows': s.rows, 'tracks': s.tracks, "
@@ -309,8 +310,10 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
         result["filterpy"] = bench_filterpy(5 if quick else 50, 3 if quick else 20)
         say(f"  FilterPy IMMEstimator loop: {result['filterpy']['filterpy_us']:.0f} us per vehicle-step")
     if "highd" not in skip and not quick:
-        say("a highD-size recording:")
+        say("a highD-size recording (17 min, ~1,800 tracks):")
         result["highd_size"] = bench_highd_size(cache)
+        say("a recording of highD's ~1M rows (26 min):")
+        result["highd_rows"] = bench_highd_size(cache, HIGHD_ROWS, "highd-rows")
     if "train" not in skip and not quick:
         torch.set_num_threads(os.cpu_count() or 1)
         say("training:")
@@ -341,9 +344,11 @@ def format_bench(r: dict) -> str:
                          f"{row['features_us']:.2f} | {row['pipeline_us']:.2f} | {fp:.0f} | "
                          f"{fp / row['bank_us']:.0f}x |")
         lines.append("")
-    if "highd_size" in r:
-        h = r["highd_size"]
-        lines += ["| highD-size recording | wall [s] | peak RSS [MB] | note |", "|---|---|---|---|",
+    for key, title in (("highd_size", "highD-size recording (17 min)"), ("highd_rows", "1M-row recording (26 min)")):
+        if key not in r:
+            continue
+        h = r[key]
+        lines += [f"| {title} | wall [s] | peak RSS [MB] | note |", "|---|---|---|---|",
                   f"| import | {h['import']['seconds']:.1f} | {h['import']['peak_rss_mb']:.0f} | "
                   f"{h['import']['rows']} rows, {h['import']['tracks']} tracks, {h['import']['duration_s'] / 60:.0f} min |",
                   f"| evaluate (offline) | {h['evaluate']['seconds']:.1f} | {h['evaluate']['peak_rss_mb']:.0f} | shipped model, 3 horizons, every frame |",

@@ -200,8 +200,11 @@ class Kinematics:
     a_d: np.ndarray
 
 
-def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours) -> np.ndarray:
-    """The 72 instant features [N, 72] (float64) of every vehicle of the snapshot."""
+def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows=None) -> np.ndarray:
+    """The 72 instant features [N, 72] (float64) of the snapshot's vehicles ``rows``
+    (default all; neighbours may be any vehicle of the snapshot)."""
+    if rows is not None:
+        return _instant_rows(snap, kin, nb, rows)
     n = len(snap)
     out = np.empty((n, len(INSTANT)), np.float64)
     v_s, v_d = snap.v_s, kin.v_d
@@ -254,6 +257,25 @@ def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours) -> np.ndar
 _LEAD_SLOT = np.array([slot.endswith("receding") for slot in NEIGHBOURS])
 
 
+def _instant_rows(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows: slice) -> np.ndarray:
+    """Instant features of a contiguous range of rows: neighbours stay indices into the
+    whole snapshot, so the egos' arrays are sliced and the neighbours' read whole."""
+    ego = snap.take(rows)
+    # Neighbour indices relative to the slice: point them at appended copies of the rows
+    # they refer to, so the whole-array function applies unchanged.
+    idx = np.concatenate([nb.index[rows].ravel(), nb.alongside[rows].ravel()])
+    ref = np.unique(idx[idx >= 0])
+    n = len(ego)
+    merged = Snapshot(**{f: np.concatenate([getattr(ego, f), getattr(snap, f)[ref]])
+                         for f in ego.__dataclass_fields__})
+    remap = lambda a: np.where(a >= 0, n + np.searchsorted(ref, a), -1)  # noqa: E731
+    sub_nb = Neighbours(np.r_[remap(nb.index[rows]), np.full((len(ref), 6), -1)],
+                        np.r_[nb.gap[rows], np.full((len(ref), 6), np.nan)],
+                        np.r_[remap(nb.alongside[rows]), np.full((len(ref), 2), -1)])
+    sub_kin = Kinematics(*(np.r_[getattr(kin, k)[rows], getattr(kin, k)[ref]] for k in ("v_d", "a_s", "a_d")))
+    return instant_features(merged, sub_kin, sub_nb)[:n]
+
+
 def horizon_onehot(horizon_index: np.ndarray) -> np.ndarray:
     """[N, 3] one-hot of the horizon index (0 -> 1 s, 1 -> 2 s, 2 -> 3 s)."""
     return np.eye(len(settings.HORIZONS_S), dtype=np.float32)[np.asarray(horizon_index)]
@@ -298,63 +320,80 @@ class RecordingContext:
     """Everything per row of a recording that features of any row may need.
 
     Built once per recording from a recording-wide snapshot (rows sorted by track then
-    frame, ``group`` = frame x carriageway): derived kinematics, neighbours, the instant
-    features (float32) and the cumulative sums of the history channels. ``features(rows)``
-    then gives the :class:`RowFeatures` of any subset of rows, so memory scales with it.
+    frame, ``group`` = frame x carriageway): derived kinematics, neighbours and the
+    instant features (float32). ``features(rows)`` gives the :class:`RowFeatures` of any
+    subset of rows; the 1 s statistics are computed for it from cumulative sums over the
+    blocks of whole tracks that hold those rows, so memory stays bounded by the block
+    size (a 1M-row recording evaluates within 2 GB).
     """
 
     def __init__(self, snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray):
         self.snap, self.track_start, self.s_ref = snap, track_start, s_ref
         self.kin = derive_kinematics_rows(snap.d, snap.v_s, track_start)
-        self.instants = instant_features(snap, self.kin, find_neighbours(snap)).astype(np.float32)
-        # Window sums are differences of cumulative sums. Values are taken relative to
-        # the track's first frame (a constant channel sums to exactly 0, as online), and
-        # the sums restart every CUMSUM_BLOCK rows so their magnitude, and hence their
-        # rounding, stays small.
-        x = self.instants[:, CHANNEL_INDEX].astype(np.float64)
-        self._x_ref = x[track_start]
-        x -= self._x_ref
-        local = (np.arange(len(snap)) - track_start).astype(np.float64)[:, None]
+        nb = find_neighbours(snap)
+        # In slices of rows: the temporaries of all rows at once would double the memory.
+        self.instants = np.empty((len(snap), len(INSTANT)), np.float32)
+        for a in range(0, len(snap), INSTANT_CHUNK):
+            rows = slice(a, min(a + INSTANT_CHUNK, len(snap)))
+            self.instants[rows] = instant_features(snap, self.kin, nb, rows)
         self._block_start = _blocks(track_start)
-        self._c1 = _blocked_cumsum(x, self._block_start)
-        self._c2 = _blocked_cumsum(x * x, self._block_start)
-        self._cj = _blocked_cumsum(local * x, self._block_start)
+        self._starts = np.unique(self._block_start)
 
     def __len__(self) -> int:
         return len(self.snap)
 
     def history(self, rows: np.ndarray) -> np.ndarray:
         """[len(rows), 111] statistics of each row's last HISTORY_FRAMES frames."""
-        n = np.minimum(rows - self.track_start[rows] + 1, HISTORY_FRAMES)
-        lo = rows + 1 - n  # first row of the window
-        # Cumulative sum just before `lo`: zero at the start of a block (tracks never span blocks).
-        at_block_start = lo == self._block_start[lo]
-        prev = np.maximum(lo - 1, 0)
+        rows = np.asarray(rows, np.int64)
+        out = np.empty((len(rows), len(HISTORY)))
+        blocks = self._block_start[rows]
+        for b in np.unique(blocks):
+            pick = np.flatnonzero(blocks == b)
+            out[pick] = self._block_history(int(b), rows[pick])
+        return out
 
-        def window_sum(c):
-            before = np.where(at_block_start[:, None], 0.0, c[prev])
-            return c[rows] - before
+    def _block_history(self, a: int, rows: np.ndarray) -> np.ndarray:
+        """Statistics of ``rows``, all in the block starting at row ``a``.
 
-        s1, s2 = window_sum(self._c1), window_sum(self._c2)
-        j0 = (lo - self.track_start[rows]).astype(np.float64)[:, None]  # local index of the oldest
-        stx = window_sum(self._cj) - j0 * s1
+        Window sums are differences of cumulative sums over the block. Values are taken
+        relative to the track's first frame (a constant channel sums to exactly 0, as
+        online) and blocks are short, so the sums stay small and so does their rounding.
+        """
+        k = int(np.searchsorted(self._starts, a))
+        e = int(self._starts[k + 1]) if k + 1 < len(self._starts) else len(self._block_start)
+        start = self.track_start[a:e] - a  # block-local first row of each row's track
+        x = self.instants[a:e][:, CHANNEL_INDEX].astype(np.float64)
+        x_ref = x[start]
+        x -= x_ref
+        local = (np.arange(e - a) - start).astype(np.float64)[:, None]
+        zero = np.zeros((1, x.shape[1]))
+        c1 = np.concatenate([zero, np.cumsum(x, axis=0)])
+        c2 = np.concatenate([zero, np.cumsum(x * x, axis=0)])
+        cj = np.concatenate([zero, np.cumsum(local * x, axis=0)])
+        r = rows - a
+        n = np.minimum(r - start[r] + 1, HISTORY_FRAMES)
+        lo = r + 1 - n  # first row of the window
+        s1 = c1[r + 1] - c1[lo]
+        s2 = c2[r + 1] - c2[lo]
+        j0 = (lo - start[r]).astype(np.float64)[:, None]  # local index of the oldest
+        stx = (cj[r + 1] - cj[lo]) - j0 * s1
         stats = stats_from_sums(n, s1, s2, stx)
-        stats[:, :s1.shape[1]] += self._x_ref[rows]  # the mean back in absolute terms
+        stats[:, :x.shape[1]] += x_ref[r]  # the mean back in absolute terms
         return stats
 
-    def features(self, rows: np.ndarray | None = None, chunk: int = 8192) -> RowFeatures:
+    def features(self, rows: np.ndarray | None = None) -> RowFeatures:
         rows = np.arange(len(self.snap)) if rows is None else np.asarray(rows, np.int64)
         base = np.empty((len(rows), N_BASE), np.float32)
         base[:, :len(INSTANT)] = self.instants[rows]
-        for a in range(0, len(rows), chunk):  # chunks keep the temporaries in cache
-            base[a:a + chunk, len(INSTANT):] = self.history(rows[a:a + chunk])
+        base[:, len(INSTANT):] = self.history(rows)
         sub = self.snap.take(rows)
         z = np.stack([sub.s - self.s_ref[rows], sub.d, sub.v_s, self.kin.v_d[rows]], axis=1)
         lanes_valid = np.stack([np.ones(len(rows), bool), sub.has_left, sub.has_right], axis=1)
         return RowFeatures(base, z, sub.lateral_targets(), lanes_valid)
 
 
-CUMSUM_BLOCK = 1 << 16  # [rows] cumulative sums restart at the first track starting after this
+CUMSUM_BLOCK = 1 << 14  # [rows] a block of whole tracks starts at the first track after this
+INSTANT_CHUNK = 1 << 16  # [rows] instant features are computed this many rows at a time
 
 
 def _blocks(track_start: np.ndarray) -> np.ndarray:
@@ -368,14 +407,6 @@ def _blocks(track_start: np.ndarray) -> np.ndarray:
             nxt = st + CUMSUM_BLOCK
     chosen = np.array(chosen, np.int64)
     return chosen[np.searchsorted(chosen, np.arange(n), side="right") - 1]
-
-
-def _blocked_cumsum(x: np.ndarray, block_start: np.ndarray) -> np.ndarray:
-    out = np.empty_like(x)
-    edges = np.r_[np.flatnonzero(np.r_[True, block_start[1:] != block_start[:-1]]), len(x)]
-    for a, b in zip(edges[:-1], edges[1:]):
-        np.cumsum(x[a:b], axis=0, out=out[a:b])
-    return out
 
 
 def recording_features(snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray,

@@ -187,7 +187,7 @@ class DNCIMMListener(StepListener):
         if self.log is not None:
             extra = {"sumo_intention": self._sumo_wish(ids)} if self.sumo_intention else None
             self.log.append(now, frame, ids, out.probs, snap.lane, snap.d, out.delta,
-                            out.r_centred, self.horizons, extra)
+                            out.r_centred, self.horizons, extra, keys=snap.key)
         self.latest = (ids, out)
         self.steps += 1
         self.vehicle_steps += len(ids)
@@ -276,6 +276,17 @@ class DNCIMMListener(StepListener):
         tmp.write_text(json.dumps(data, indent=1, default=str))
         os.replace(tmp, path)
 
+    def _registered(self) -> dict:
+        """The listeners registered where this hook lives (libsumo's manager, or the
+        current TraCI connection, which is a step manager itself)."""
+        manager = getattr(self.conn, "_stepManager", None)  # libsumo
+        if manager is None:
+            try:
+                manager = self.conn.getConnection()
+            except Exception:  # no connection (closed)
+                return {}
+        return getattr(manager, "_stepListeners", {})
+
     def add_meta(self, **entries) -> None:
         self._meta.update(entries)
 
@@ -285,16 +296,19 @@ class DNCIMMListener(StepListener):
             return self.summary()
         self._closed = True
         # Unregister: libsumo keeps listeners across close() and start().
-        try:
-            self.conn.removeStepListener(self.getID())
-        except Exception:  # never registered, or already removed
-            pass
+        listener_id = getattr(self, "_ID", None)
+        if listener_id is not None and listener_id in self._registered():
+            self.conn.removeStepListener(listener_id)
         if self.out:
             self.log.close()
             self.faults.write(self.out / "faults.csv")
             self._write_run_json(finished=True)
             atexit.unregister(self.close)
         return self.summary()
+
+    def cleanUp(self) -> None:
+        """Called by TraCI when it drops the listener (e.g. on traci.close()): close too."""
+        self.close()
 
     def __enter__(self) -> "DNCIMMListener":
         return self

@@ -36,8 +36,10 @@ class PredictionLog:
         self.fmt = fmt
         self.chunk_rows = chunk_rows
         self.folder.mkdir(parents=True, exist_ok=True)
-        self._parts: list[dict] = []
+        self._parts: list[tuple] = []
         self._rows = 0
+        self._names: dict[int, str] = {}  # key -> vehicle id, for the chunk in memory
+        self._key_of: dict[str, int] = {}  # when the caller gives no keys
         self._written_parts = 0
         self.rows_written = 0
         if fmt == "parquet":
@@ -49,59 +51,80 @@ class PredictionLog:
 
     def append(self, time: float, frame: int, ids: list[str], probs: np.ndarray, lane: np.ndarray,
                d: np.ndarray, delta: np.ndarray, r_centred: np.ndarray,
-               horizons=settings.HORIZONS_S, extra: dict | None = None) -> None:
-        """One step: probs [N,H,3], delta [N,H,3,3], r_centred [N,H,3]; extra [N] columns."""
+               horizons=settings.HORIZONS_S, extra: dict | None = None,
+               keys: np.ndarray | None = None) -> None:
+        """One step: probs [N,H,3], delta [N,H,3,3], r_centred [N,H,3]; extra [N] columns.
+
+        ``keys`` (int, one per vehicle for its whole life) let the log store each id once
+        per chunk; without them the ids are looked up every step."""
         n, H = probs.shape[:2]
         if n == 0:
             return
-        part = {
-            "time": np.full(n * H, time), "frame": np.full(n * H, frame, np.int32),
-            "vehicle": np.repeat(np.asarray(ids, dtype=object), H),
-            "horizon": np.tile(np.asarray(horizons, np.int8), n),
-            "p": probs.reshape(n * H, 3).astype(np.float32),
-            "lane": np.repeat(lane.astype(np.int8), H), "d": np.repeat(d.astype(np.float32), H),
-            "delta": delta.reshape(n * H, 9).astype(np.float32),
-            "r": r_centred.reshape(n * H, 3).astype(np.float32),
-        }
-        if extra:
-            part["extra"] = {k: np.repeat(np.asarray(v), H) for k, v in extra.items()}
-        self._parts.append(part)
+        if keys is None:
+            keys = np.array([self._key_of.setdefault(v, len(self._key_of)) for v in ids], np.int64)
+        else:
+            for k, v in zip(keys.tolist(), ids):
+                if k not in self._names:
+                    self._names[k] = v
+        self._parts.append((time, frame, keys, probs, lane, d, delta, r_centred, extra, H, horizons))
         self._rows += n * H
         if self._rows >= self.chunk_rows:
             self.flush()
 
-    def _frame(self) -> pd.DataFrame:
-        cat = lambda k: np.concatenate([p[k] for p in self._parts])  # noqa: E731
-        p, delta, r = cat("p"), cat("delta"), cat("r")
-        cols = {"time": cat("time"), "frame": cat("frame"), "vehicle": cat("vehicle"),
-                "horizon": cat("horizon"), "pLK": p[:, 0], "pLCL": p[:, 1], "pLCR": p[:, 2],
-                "intention": pd.Categorical.from_codes(p.argmax(axis=1), MODES),
-                "lane": cat("lane"), "d": cat("d")}
+    def _table(self):
+        """The buffered steps as one Arrow table (vehicle and intention dictionary-encoded)."""
+        import pyarrow as pa
+
+        parts = self._parts
+        H, horizons = parts[0][9], parts[0][10]
+        counts = np.array([len(p[2]) for p in parts])
+        rows = counts * H
+        keys = np.repeat(np.concatenate([p[2] for p in parts]), H)
+        uniq, codes = np.unique(keys, return_inverse=True)
+        names = self._names if self._names else {v: k for k, v in self._key_of.items()}
+        probs = np.concatenate([p[3].reshape(-1, 3) for p in parts]).astype(np.float32)
+        delta = np.concatenate([p[6].reshape(-1, 9) for p in parts]).astype(np.float32)
+        r = np.concatenate([p[7].reshape(-1, 3) for p in parts]).astype(np.float32)
+        cols = {
+            "time": np.repeat(np.array([p[0] for p in parts]), rows),
+            "frame": np.repeat(np.array([p[1] for p in parts], np.int32), rows),
+            "vehicle": pa.DictionaryArray.from_arrays(codes.astype(np.int32),
+                                                      pa.array([names[k] for k in uniq.tolist()])),
+            "horizon": np.tile(np.asarray(horizons, np.int8), int(counts.sum())),
+            "pLK": probs[:, 0], "pLCL": probs[:, 1], "pLCR": probs[:, 2],
+            "intention": pa.DictionaryArray.from_arrays(probs.argmax(axis=1).astype(np.int8), pa.array(MODES)),
+            "lane": np.repeat(np.concatenate([p[4] for p in parts]).astype(np.int8), H),
+            "d": np.repeat(np.concatenate([p[5] for p in parts]).astype(np.float32), H),
+        }
         cols.update({name: delta[:, k] for k, name in enumerate(DELTA_COLUMNS)})
         cols.update({name: r[:, k] for k, name in enumerate(R_COLUMNS)})
-        if "extra" in self._parts[0]:
-            for k in self._parts[0]["extra"]:
-                cols[k] = np.concatenate([p["extra"][k] for p in self._parts])
-        return pd.DataFrame(cols)
+        if parts[0][8]:
+            for k in parts[0][8]:
+                cols[k] = pa.array(np.repeat(np.concatenate([np.asarray(p[8][k]) for p in parts]), H)
+                                   .astype(str)).dictionary_encode()
+        return pa.table(cols)
 
     def flush(self) -> None:
         if not self._parts:
             return
-        df = self._frame()
+        table = self._table()
         if self.fmt == "parquet":
+            import pyarrow.parquet as pq
+
             name = self.path / f"part-{self._written_parts:05d}.parquet"
             tmp = self.path / f".{name.name}.partial"
-            df.to_parquet(tmp, index=False)
+            pq.write_table(table, tmp)
             os.replace(tmp, name)
         else:
             with open(self.path, "a", newline="") as fh:
-                df.to_csv(fh, index=False, header=self._header, float_format="%.6g")
+                table.to_pandas().to_csv(fh, index=False, header=self._header, float_format="%.6g")
                 fh.flush()
                 os.fsync(fh.fileno())
             self._header = False
         self._written_parts += 1
-        self.rows_written += len(df)
+        self.rows_written += table.num_rows
         self._parts, self._rows = [], 0
+        self._names = {}
 
     def close(self) -> None:
         self.flush()

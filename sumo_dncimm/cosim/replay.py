@@ -107,11 +107,12 @@ def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: 
             rows = plan.rows(frame)
             move = rows[~plan.first[rows]]
             now = (frame - 1) * settings.DT
-            for r in move.tolist():
-                vid = plan.vid[r]
+            for vid, edge, x, y, angle, speed in zip(plan.vid[move].tolist(), plan.edge[move].tolist(),
+                                                     plan.x[move].tolist(), plan.y[move].tolist(),
+                                                     plan.angle[move].tolist(), plan.speed[move].tolist()):
                 try:
-                    v.moveToXY(vid, plan.edge[r], -1, plan.x[r], plan.y[r], plan.angle[r], 2)
-                    v.setSpeed(vid, plan.speed[r])
+                    v.moveToXY(vid, edge, -1, x, y, angle, 2)
+                    v.setSpeed(vid, speed)
                 except exc_type as err:  # e.g. removed by SUMO: logged, the run goes on
                     hook.faults.add(now, vid, "moveToXY refused", str(err))
             ts = time.perf_counter()
@@ -125,12 +126,12 @@ def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: 
                     removed.discard(vid)
                 else:
                     hook.faults.add(frame * settings.DT, vid, "removed by SUMO")
-            for r in rows[plan.last[rows]].tolist():
+            for vid in plan.vid[rows[plan.last[rows]]].tolist():
                 try:
-                    v.remove(plan.vid[r])
-                    removed.add(plan.vid[r])
+                    v.remove(vid)
+                    removed.add(vid)
                 except exc_type as err:
-                    hook.faults.add(frame * settings.DT, plan.vid[r], "remove failed", str(err))
+                    hook.faults.add(frame * settings.DT, vid, "remove failed", str(err))
             if bar:
                 bar.update()
     finally:
