@@ -157,11 +157,14 @@ def _slope_weights(T: int, dt: float) -> np.ndarray:
 def window_slope(values: np.ndarray, n_valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
     """Least-squares slope over time of each row's window.
 
-    values [N, T] (oldest first, last = now) of which the last ``n_valid`` [N] frames are
-    valid; the slope is sum_k w_k x_k with weights that depend on n only (0 for n < 2).
+    values [N, T] or [N, T, C] (oldest first, last = now) of which the last ``n_valid``
+    [N] frames are valid (the others may hold anything finite); the slope is
+    sum_k w_k x_k with weights that depend on n only (0 for n < 2).
     """
     w = _slope_weights(values.shape[1], dt)[n_valid]
-    return np.einsum("nt,nt->n", np.where(w != 0, values, 0.0), w)
+    if values.ndim == 3:  # [N, T, C]: several channels at once
+        return np.einsum("nt,ntc->nc", w, values)
+    return np.einsum("nt,nt->n", w, values)
 
 
 def stats_from_sums(n: np.ndarray, s1: np.ndarray, s2: np.ndarray, stx: np.ndarray,
@@ -310,8 +313,7 @@ def derive_kinematics_rows(d: np.ndarray, v_s: np.ndarray, track_start: np.ndarr
     rows = np.arange(len(track_start))
     idx, valid = _lag_windows(track_start, rows, KIN_FRAMES)
     n = valid.sum(axis=1)
-    v_d = window_slope(d[idx], n)
-    a_s = window_slope(v_s[idx], n)
+    v_d, a_s = window_slope(np.stack([d[idx], v_s[idx]], axis=2), n).T  # as online: one call
     a_d = window_slope(v_d[idx], n)
     return Kinematics(v_d, a_s, a_d)
 
@@ -474,8 +476,7 @@ class FeatureHistory:
         kn = np.minimum(age[:, 0], KIN_FRAMES)
         kin[:, -1, 0] = snap.d
         kin[:, -1, 1] = snap.v_s
-        v_d = window_slope(kin[:, :, 0], kn)
-        a_s = window_slope(kin[:, :, 1], kn)
+        v_d, a_s = window_slope(kin[:, :, :2], kn).T
         kin[:, -1, 2] = v_d
         a_d = window_slope(kin[:, :, 2], kn)
         self.kin[slots] = kin

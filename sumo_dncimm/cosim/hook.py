@@ -40,6 +40,7 @@ from .world import SumoWorld
 
 PARAM_PREFIX = "dncimm"
 PROB_DECIMALS = 3  # parameters are written with this many decimals
+_PROB_TEXT = [f"{i / 10 ** PROB_DECIMALS:.{PROB_DECIMALS}f}" for i in range(10 ** PROB_DECIMALS + 1)]
 INTENTION_COLOURS = {0: (200, 200, 200, 255), 1: (40, 120, 255, 255), 2: (255, 140, 0, 255)}
 
 
@@ -218,9 +219,9 @@ class DNCIMMListener(StepListener):
         v = self.conn.vehicle
         if self.parameters:
             rows, cols = np.nonzero(changed)
-            for i, j in zip(rows.tolist(), cols.tolist()):
-                value = settings.MODES[codes[i, j]] if j % 4 == 3 else f"{codes[i, j] / scale:.{PROB_DECIMALS}f}"
-                v.setParameter(ids[i], self._keys_param[j], value)
+            keys, modes, text = self._keys_param, settings.MODES, _PROB_TEXT
+            for i, j, c in zip(rows.tolist(), cols.tolist(), codes[rows, cols].tolist()):
+                v.setParameter(ids[i], keys[j], modes[c] if j % 4 == 3 else text[c])
         if self.colour:
             col = 4 * H + 3
             for i in np.flatnonzero(changed[:, col]).tolist():

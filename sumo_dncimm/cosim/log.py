@@ -113,7 +113,11 @@ class PredictionLog:
 
             name = self.path / f"part-{self._written_parts:05d}.parquet"
             tmp = self.path / f".{name.name}.partial"
-            pq.write_table(table, tmp)
+            # Dictionary-encode only the text columns (trying it on floats is what costs),
+            # no column statistics, light zstd: ~50 ms per 200k-row part.
+            pq.write_table(table, tmp, compression="zstd", compression_level=1, write_statistics=False,
+                           use_dictionary=[c for c in ("vehicle", "intention", "sumo_intention")
+                                           if c in table.column_names])
             os.replace(tmp, name)
         else:
             with open(self.path, "a", newline="") as fh:

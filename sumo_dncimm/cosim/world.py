@@ -41,6 +41,7 @@ class SumoWorld:
         self._next_key = 1
         self._static: dict[str, tuple[float, float, bool, float]] = {}  # length, width, truck, minGap
         self._edges: dict[str, tuple[int, np.ndarray]] = {}  # edge -> (group, lane boundaries)
+        self._lanes: dict[str, tuple[int, float]] = {}  # lane -> (group, d of its centre)
 
     # --- caches ---------------------------------------------------------------------
     def key(self, vid: str) -> int:
@@ -74,55 +75,54 @@ class SumoWorld:
         return st
 
     # --- one step ---------------------------------------------------------------------
+    def _lane(self, lane_id: str) -> tuple[int, float]:
+        """(edge group, d of the lane centre) of a lane, cached."""
+        hit = self._lanes.get(lane_id)
+        if hit is None:
+            edge, _, idx = lane_id.rpartition("_")
+            g, bounds = self._edge(edge)
+            k = min(int(idx) if idx.isdigit() else 0, len(bounds) - 2)
+            hit = self._lanes[lane_id] = (g, 0.5 * (bounds[k] + bounds[k + 1]))
+        return hit
+
     def read(self) -> tuple[list[str], Snapshot, Neighbours | None]:
         """(vehicle ids, snapshot, neighbours or None for geometry) of the current step."""
         v = self.conn.vehicle
         ids = list(v.getIDList())
         n = len(ids)
-        lane_pos = np.empty(n)
-        pos_lat = np.empty(n)
-        speed = np.empty(n)
-        lane_index = np.empty(n, np.int64)
-        length = np.empty(n)
-        width = np.empty(n)
-        truck = np.empty(n, bool)
-        edges: list[str] = []
-        for i, vid in enumerate(ids):  # libsumo has no batched getters: one call per value
-            lane_id = v.getLaneID(vid)
-            edge, _, idx = lane_id.rpartition("_")
-            edges.append(edge)
-            lane_index[i] = int(idx) if idx.isdigit() else 0
-            lane_pos[i] = v.getLanePosition(vid)
-            pos_lat[i] = v.getLateralLanePosition(vid)
-            speed[i] = v.getSpeed(vid)
-            length[i], width[i], truck[i], _ = self._static_of(vid)
-        keys = np.fromiter((self.key(x) for x in ids), np.int64, n)
-        group = np.empty(n, np.int64)
-        d = np.empty(n)
+        rows = []
+        lane_of, static_of, key_of = self._lane, self._static_of, self.key
+        for vid in ids:  # libsumo has no batched getters: one call per value
+            group, centre = lane_of(v.getLaneID(vid))
+            length, width, truck, _ = static_of(vid)
+            rows.append((key_of(vid), group, centre + v.getLateralLanePosition(vid),
+                         v.getLanePosition(vid) - 0.5 * length, v.getSpeed(vid), length, width, truck))
+        if n:
+            cols = list(zip(*rows))
+            keys, group = np.array(cols[0], np.int64), np.array(cols[1], np.int64)
+            d, s, speed = np.array(cols[2]), np.array(cols[3]), np.array(cols[4])
+            length, width, truck = np.array(cols[5]), np.array(cols[6]), np.array(cols[7], bool)
+        else:
+            keys = group = np.empty(0, np.int64)
+            d = s = speed = length = width = np.empty(0)
+            truck = np.empty(0, bool)
         geo_fields: dict[str, np.ndarray] = {}
-        by_edge: dict[str, list[int]] = {}
-        for i, e in enumerate(edges):
-            by_edge.setdefault(e, []).append(i)
-        half = 0.5 * length
-        for e, members in by_edge.items():
-            m = np.asarray(members)
-            g, bounds = self._edge(e)
-            group[m] = g
-            k = np.clip(lane_index[m], 0, len(bounds) - 2)
-            d[m] = 0.5 * (bounds[k] + bounds[k + 1]) + pos_lat[m]
-        for e, members in by_edge.items():
-            m = np.asarray(members)
-            geo = lane_geometry(d[m], self._edge(e)[1])
-            for name, val in geo.items():
+        for g, bounds in self._group_bounds(np.unique(group)):
+            m = np.flatnonzero(group == g) if len(self._edges) > 1 else slice(None)
+            for name, val in lane_geometry(d[m], bounds).items():
                 if name not in geo_fields:
                     geo_fields[name] = np.empty(n, val.dtype)
                 geo_fields[name][m] = val
         if n == 0:
             geo_fields = lane_geometry(np.empty(0), np.array([0.0, 1.0]))
-        snap = Snapshot(key=keys, group=group, s=lane_pos - half, d=d,
-                        v_s=speed, length=length, width=width, truck=truck, **geo_fields)
+        snap = Snapshot(key=keys, group=group, s=s, d=d, v_s=speed, length=length, width=width,
+                        truck=truck, **geo_fields)
         nb = self._sumo_neighbours(ids, snap) if self.neighbour_mode == "sumo" else None
         return ids, snap, nb
+
+    def _group_bounds(self, groups: np.ndarray):
+        by_group = {g: b for g, b in self._edges.values()}
+        return [(int(g), by_group[int(g)]) for g in groups]
 
     def _sumo_neighbours(self, ids: list[str], snap: Snapshot) -> Neighbours:
         """Neighbours from SUMO's own search (any network). SUMO's gaps exclude the

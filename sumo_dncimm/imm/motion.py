@@ -314,6 +314,41 @@ class MotionModels:
         dtype = dtype or d["F"].dtype
         return cls(**{f: torch.as_tensor(d[f]).to(dtype=dtype, device=device) for f in _SAVED})
 
+    # --- the lateral half ----------------------------------------------------------
+    LATERAL_STATE = (1, 3, 5)  # d, v_d, a_d in [s, d, v_s, v_d, a_s, a_d]
+    LATERAL_OBS = (1, 3)  # d, v_d in [s, d, v_s, v_d]
+
+    def longitudinal_shared(self, tol: float = 1e-9) -> bool:
+        """True when the longitudinal motion is one model for all modes and decoupled from
+        the lateral one (F, Q, R, P0 block-diagonal; the targets act laterally only).
+
+        Then the longitudinal part of every mode's estimate is the same, its likelihood
+        factor is common to all modes and cancels in the posterior: the mode posterior of
+        the six-state IMM equals that of its lateral half (:meth:`lateral`)."""
+        lat = list(self.LATERAL_STATE)
+        lon = [i for i in range(self.F.shape[1]) if i not in lat]
+        F, Q = self.F.double(), self.Q.double()
+        cross = max(float(F[:, lat][:, :, lon].abs().max()), float(F[:, lon][:, :, lat].abs().max()),
+                    float(Q[:, lat][:, :, lon].abs().max()))
+        same = max(float((F[:, lon][:, :, lon] - F[:1, lon][:, :, lon]).abs().max()),
+                   float((Q[:, lon][:, :, lon] - Q[:1, lon][:, :, lon]).abs().max()))
+        obs_lat = list(self.LATERAL_OBS)
+        obs_lon = [i for i in range(self.R.shape[0]) if i not in obs_lat]
+        r_cross = float(self.R.double()[obs_lat][:, obs_lon].abs().max())
+        g_lon = float(self.g.double()[:, lon].abs().max())
+        scale = max(float(F.abs().max()), float(Q.abs().max()), 1.0)
+        return max(cross, same, r_cross, g_lon) <= tol * scale
+
+    def lateral(self) -> "MotionModels":
+        """The lateral half: state [d, v_d, a_d], observation [d, v_d] (see
+        :meth:`longitudinal_shared` for when it gives the same mode posterior)."""
+        lat, obs = list(self.LATERAL_STATE), list(self.LATERAL_OBS)
+        return MotionModels(F=self.F[:, lat][:, :, lat].contiguous(), Q=self.Q[:, lat][:, :, lat].contiguous(),
+                            g=self.g[:, lat].contiguous(), H=torch.eye(len(obs), len(lat), dtype=self.F.dtype,
+                                                                        device=self.F.device),
+                            R=self.R[obs][:, obs].contiguous(), pi_base=self.pi_base, mu0=self.mu0,
+                            P0_diag=self.P0_diag[lat].contiguous(), dt=self.dt)
+
     # --- mode probabilities ------------------------------------------------------
     def log_pi_base(self) -> Tensor:
         """``log Pi_base`` [M,M] (rows renormalised in log space)."""

@@ -19,7 +19,7 @@ import torch
 
 from .. import settings
 from ..features import N_BASE, RowFeatures, horizon_onehot
-from ..imm import IMMState, imm_step
+from ..imm import IMMState, imm_init, imm_step
 from .dncimm import DNCIMM
 
 
@@ -51,7 +51,13 @@ class IntentionBank:
         self.horizons = tuple(horizons)
         self.H = len(self.horizons)
         self.dtype = dtype
-        self.models = model.models_as(dtype)
+        full = model.models_as(dtype)
+        # Only the mode posterior is wanted here: when the longitudinal model is shared by
+        # all modes (it is, by construction) the lateral half gives the same posterior at
+        # about half the cost (tested against the six-state filter).
+        self.reduced = full.longitudinal_shared()
+        self.models = full.lateral() if self.reduced else full
+        self._obs = list(full.LATERAL_OBS) if self.reduced else [0, 1, 2, 3]
         self.keys = np.empty(0, np.int64)  # internal order of the state rows (vehicle-major)
         self.state: IMMState | None = None
         hidx = [settings.HORIZONS_S.index(h) for h in self.horizons]
@@ -111,8 +117,9 @@ class IntentionBank:
             self.reset()
             e = np.empty
             return BankOutput(keys, e((0, H, 3)), e((0, H, 3, 3)), e((0, H, 3)))
-        z = torch.from_numpy(np.repeat(feats.z, H, axis=0)).to(self.dtype)  # vehicle-major rows
-        targets = torch.from_numpy(np.repeat(feats.targets, H, axis=0)).to(self.dtype)
+        np_dtype = np.float32 if self.dtype == torch.float32 else np.float64
+        z = torch.from_numpy(np.repeat(feats.z[:, self._obs], H, axis=0).astype(np_dtype))  # vehicle-major rows
+        targets = torch.from_numpy(np.repeat(feats.targets, H, axis=0).astype(np_dtype))
         if self.state is not None and np.array_equal(keys, self.keys):
             # The same vehicles in the same order as last step: no bookkeeping.
             cal = self._calibrate(torch.from_numpy(feats.base).to(self.dtype))
@@ -139,7 +146,7 @@ class IntentionBank:
             parts_delta.append(cal.delta)
             parts_r.append(cal.r_centred)
         if len(ei):
-            init = self.model.init_state(z[torch.from_numpy(hrows(ei))])
+            init = imm_init(z[torch.from_numpy(hrows(ei))], self.models.log_mu_initial(), self.models.P0_diag)
             parts_state.append(init)
             parts_delta.append(z.new_zeros(len(ei) * H, 3, 3))
             parts_r.append(z.new_zeros(len(ei) * H, 3))

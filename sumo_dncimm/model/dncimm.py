@@ -21,7 +21,7 @@ from torch import Tensor, nn
 
 from .. import settings
 from ..features import N_FEATURES
-from ..imm import IMMState, MotionModels, calibrate_transition, imm_init, imm_step, likelihood_correction
+from ..imm import IMMState, MotionModels, calibrate_transition, imm_init, imm_step
 from .calibration import CalibrationNet
 
 VARIANTS = ("full", "likelihood-only", "transition-only", "no-neural")
@@ -101,8 +101,8 @@ class DNCIMM(nn.Module):
             log_Pi = calibrate_transition(log_pi_base, None)
             delta = torch.zeros_like(delta)
         r_centred = r - r.mean(dim=-1, keepdim=True)
-        if self.use_r:
-            correction = likelihood_correction(r, self.alpha, self.clip)
+        if self.use_r:  # = likelihood_correction(r, alpha, clip), with r' computed once
+            correction = torch.clamp(self.alpha * r_centred, -self.clip, self.clip)
         else:
             correction = None
             r_centred = torch.zeros_like(r_centred)
