@@ -225,3 +225,38 @@ def test_evaluation_by_default_skips_only_recordings_the_model_has_seen(imported
     meta_file.write_text(json.dumps(meta))
     assert test_recordings(other, info, None) == "01,04"
     assert test_recordings(other, info, "02") == "02"
+
+
+def test_the_lateral_half_gives_the_six_state_posterior():
+    """The bank's reduction: with the longitudinal model shared by all modes, the lateral
+    3-state IMM has exactly the mode posterior of the 6-state one."""
+    from sumo_dncimm.imm import MotionModels, imm_init, imm_step
+
+    full = MotionModels.from_settings(dtype=torch.float64)
+    assert full.longitudinal_shared()
+    lat = full.lateral()
+    rng = np.random.default_rng(3)
+    B, T = 5, 300
+    t = np.arange(T) * settings.DT
+    d = 1.875 + 3.75 / (1 + np.exp(-(t - 6.0) * 1.5))  # a left lane change
+    z = np.stack([30 * t, d, np.full(T, 30.0), np.gradient(d, settings.DT)], axis=1)
+    z = torch.tensor(z[None] + rng.normal(0, [0.1, 0.05, 0.1, 0.05], (B, T, 4)))
+    targets = torch.tensor([1.875, 5.625, -1.875], dtype=torch.float64).expand(B, 3)
+    delta = torch.tensor(rng.normal(0, 1, (B, 3, 3)))
+    log_Pi = torch.log_softmax(full.log_pi_base() + 1.5 * delta, dim=-1)
+    corr = torch.tensor(rng.normal(0, 0.5, (B, 3)))
+    s6 = imm_init(z[:, 0], full.log_mu_initial(), full.P0_diag)
+    s3 = imm_init(z[:, 0, [1, 3]], lat.log_mu_initial(), lat.P0_diag)
+    worst = 0.0
+    for k in range(1, T):
+        r6 = imm_step(s6, z[:, k], None, targets, full, log_Pi, corr)
+        r3 = imm_step(s3, z[:, k, [1, 3]], None, targets, lat, log_Pi, corr)
+        s6, s3 = r6.state, r3.state
+        worst = max(worst, float((r6.log_mu.exp() - r3.log_mu.exp()).abs().max()))
+    assert worst < 1e-9
+    # and a model whose modes move differently along the road is not reduced
+    F = full.F.clone()
+    F[1, 0, 2] *= 1.01
+    other = MotionModels(F=F, Q=full.Q, g=full.g, H=full.H, R=full.R, pi_base=full.pi_base,
+                         mu0=full.mu0, P0_diag=full.P0_diag, dt=full.dt)
+    assert not other.longitudinal_shared()
