@@ -67,12 +67,13 @@ def _placed_routes(path: Path, n: int, seed: int) -> Path:
     k = 0
     for edge, route in (("d1", "r1"), ("d2", "r2")):
         for lane in range(lanes):
-            for i in range(per):
+            # Front to back: each vehicle enters behind those already there, at the highest
+            # speed that is safe behind its leader ("max"), so all enter at t=0.
+            for i in reversed(range(per)):
                 if k >= n:
                     break
                 pos = 20.0 + i * spacing + rng.uniform(0, 0.3 * spacing)
                 vt = "truck" if (lane == 0 and rng.random() < 0.4) else "car"
-                # "max": the highest speed that is safe at that gap, so every vehicle enters at t=0
                 lines.append(f'  <vehicle id="v{k}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
                              f'departPos="{pos:.1f}" departSpeed="max"/>')
                 k += 1
