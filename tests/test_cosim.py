@@ -211,3 +211,35 @@ def test_sweep_writes_table_and_plot(trained, tmp_path):
     assert list(table["demand_veh_per_h"]) == [800, 2400]
     assert table["density_veh_per_km_lane"].is_monotonic_increasing
     assert (out / "sweep.png").stat().st_size > 10_000 and (out / "sweep.md").exists()
+
+
+@pytest.mark.skipif(__import__("shutil").which("xvfb-run") is None, reason="needs xvfb-run (Debian: xvfb)")
+def test_sumo_gui_shows_the_intention(trained, tmp_path):
+    """sumo-gui on a virtual screen, driven over TraCI with the hook colouring vehicles."""
+    script = tmp_path / "gui.py"
+    script.write_text(f"""
+import traci
+from highd_import.sumo_home import sumo_binary
+from sumo_dncimm import DNCIMMListener
+from sumo_dncimm.cosim.hook import INTENTION_COLOURS
+traci.start([sumo_binary("sumo-gui"), "-n", {str(NET)!r}, "-r", {str(_routes(tmp_path / "r.rou.xml"))!r},
+             "--step-length", "0.04", "--start", "true", "--quit-on-end", "true", "--delay", "0"])
+hook = DNCIMMListener({str(trained)!r}, conn=traci, colour=True)
+traci.addStepListener(hook)
+for _ in range(100):
+    traci.simulationStep()
+vid = traci.vehicle.getIDList()[0]
+want = INTENTION_COLOURS[["LK", "LCL", "LCR"].index(traci.vehicle.getParameter(vid, "dncimm.intention"))]
+assert tuple(traci.vehicle.getColor(vid)) == want
+traci.gui.screenshot("View #0", {str(tmp_path / "shot.png")!r})
+traci.simulationStep()
+traci.close()
+print("ok")
+""")
+    proc = subprocess.run(["xvfb-run", "-a", sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=180)
+    assert proc.returncode == 0 and "ok" in proc.stdout, proc.stderr[-2000:]
+    png = (tmp_path / "shot.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+    assert width > 100 and height > 100

@@ -298,7 +298,8 @@ class DNCIMMListener(StepListener):
         self._closed = True
         # Unregister: libsumo keeps listeners across close() and start().
         listener_id = getattr(self, "_ID", None)
-        if listener_id is not None and listener_id in self._registered():
+        if listener_id is not None and not getattr(self, "_unregistered", False) \
+                and listener_id in self._registered():
             self.conn.removeStepListener(listener_id)
         if self.out:
             self.log.close()
@@ -308,7 +309,9 @@ class DNCIMMListener(StepListener):
         return self.summary()
 
     def cleanUp(self) -> None:
-        """Called by TraCI when it drops the listener (e.g. on traci.close()): close too."""
+        """Called by TraCI when it drops the listener (e.g. on traci.close()): close too
+        (TraCI is unregistering it already)."""
+        self._unregistered = True
         self.close()
 
     def __enter__(self) -> "DNCIMMListener":
