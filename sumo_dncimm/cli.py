@@ -168,6 +168,15 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _training_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS)
+    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--recordings", metavar="LIST", help="training recordings, e.g. 01-43")
+    p.add_argument("--val", metavar="LIST", help="validation recordings, e.g. 44-48")
+    p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO,
+                   help="LK samples per LC sample per recording and horizon")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG, description="Early lane-change intention recognition (DNC-IMM) for SUMO "
@@ -214,12 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model file to write (.pt)")
     p.add_argument("--variant", choices=variants, default="full",
                    help="full DNC-IMM, an ablation, or the direct classifier baseline")
-    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS)
-    p.add_argument("--seed", type=int, default=settings.SEED)
-    p.add_argument("--recordings", metavar="LIST", help="training recordings, e.g. 01-43")
-    p.add_argument("--val", metavar="LIST", help="validation recordings, e.g. 44-48")
-    p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO,
-                   help="LK samples per LC sample per recording and horizon")
+    _training_options(p)
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="score a model on test recordings (F1 at 1/2/3 s, ...)",
@@ -236,11 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "a direct classifier on one split; write ablation.md / ablation.json.")
     p.add_argument("data", type=Path, metavar="DATA")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
-    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS)
-    p.add_argument("--seed", type=int, default=settings.SEED)
-    p.add_argument("--recordings", metavar="LIST")
-    p.add_argument("--val", metavar="LIST")
-    p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO)
+    _training_options(p)
     p.set_defaults(func=cmd_ablate)
 
     p = sub.add_parser("cosim", help="run DNC-IMM inside SUMO: replay a recording or free traffic",

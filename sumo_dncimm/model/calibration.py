@@ -58,13 +58,13 @@ class CalibrationNet(nn.Module):
         return self.heads(self.encoder(g))
 
 
-class DirectClassifier(nn.Module):
-    """The baseline a user would otherwise pick: the same encoder, a softmax head."""
+class Normalised(nn.Module):
+    """Feature normalisation of a model: the training split's mean and std [186] as buffers
+    (saved with the weights); ``normalise`` standardises and clips to +-feature_clip."""
 
-    def __init__(self, n_in: int = N_FEATURES):
-        super().__init__()
-        self.encoder = Encoder(n_in)
-        self.fc_out = nn.Linear(settings.HIDDEN, N_MODES)
+    feature_clip: float = settings.FEATURE_CLIP
+
+    def _init_normalisation(self, n_in: int = N_FEATURES) -> None:
         self.register_buffer("norm_mean", torch.zeros(n_in))
         self.register_buffer("norm_std", torch.ones(n_in))
 
@@ -73,8 +73,19 @@ class DirectClassifier(nn.Module):
         self.norm_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
 
     def normalise(self, g: Tensor) -> Tensor:
+        """g [..., 186] raw -> normalised and clipped."""
         g = (g - self.norm_mean.to(g.dtype)) / self.norm_std.to(g.dtype)
-        return torch.clamp(g, -settings.FEATURE_CLIP, settings.FEATURE_CLIP)
+        return torch.clamp(g, -self.feature_clip, self.feature_clip)
+
+
+class DirectClassifier(Normalised):
+    """The baseline a user would otherwise pick: the same encoder, a softmax head."""
+
+    def __init__(self, n_in: int = N_FEATURES):
+        super().__init__()
+        self.encoder = Encoder(n_in)
+        self.fc_out = nn.Linear(settings.HIDDEN, N_MODES)
+        self._init_normalisation(n_in)
 
     def forward(self, g: Tensor) -> Tensor:
         """g [..., 186] normalised -> class log-probabilities [..., 3]."""

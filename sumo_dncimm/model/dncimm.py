@@ -22,7 +22,7 @@ from torch import Tensor, nn
 from .. import settings
 from ..features import N_FEATURES
 from ..imm import IMMState, MotionModels, calibrate_transition, imm_init, imm_step
-from .calibration import CalibrationNet
+from .calibration import CalibrationNet, Normalised
 
 VARIANTS = ("full", "likelihood-only", "transition-only", "no-neural")
 
@@ -38,7 +38,7 @@ class Calibration:
     r_centred: Tensor
 
 
-class DNCIMM(nn.Module):
+class DNCIMM(Normalised):
     """Calibration network + calibrated IMM, for one variant.
 
     Buffers ``norm_mean`` / ``norm_std`` [186] hold the training split's feature
@@ -54,8 +54,7 @@ class DNCIMM(nn.Module):
         self.variant = variant
         self.alpha, self.beta, self.clip, self.feature_clip = alpha, beta, clip, feature_clip
         self.net = CalibrationNet()
-        self.register_buffer("norm_mean", torch.zeros(N_FEATURES))
-        self.register_buffer("norm_std", torch.ones(N_FEATURES))
+        self._init_normalisation(N_FEATURES)
         self.set_models(models or MotionModels.from_settings(dtype=torch.float32))
 
     # --- configuration ---------------------------------------------------------------
@@ -80,16 +79,7 @@ class DNCIMM(nn.Module):
     def neural(self) -> bool:
         return self.use_delta or self.use_r
 
-    def set_normalisation(self, mean: Tensor, std: Tensor) -> None:
-        self.norm_mean.copy_(mean)
-        self.norm_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
-
     # --- the calibration branch ------------------------------------------------------------
-    def normalise(self, g: Tensor) -> Tensor:
-        """g [..., 186] raw -> normalised and clipped."""
-        g = (g - self.norm_mean.to(g.dtype)) / self.norm_std.to(g.dtype)
-        return torch.clamp(g, -self.feature_clip, self.feature_clip)
-
     def calibration_from_signals(self, delta: Tensor, r: Tensor,
                                  log_pi_base: Tensor | None = None) -> Calibration:
         """Apply the variant's switches to raw head outputs delta [B,3,3], r [B,3]."""
