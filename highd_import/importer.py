@@ -27,7 +27,6 @@ from typing import Callable, Iterable
 import numpy as np
 import pandas as pd
 
-from .columns import RECORDING_META_FILE, TRACKS_FILE, TRACKS_META_FILE
 from .errors import InputError
 from .events import find_lane_changes
 from .reader import Recording, read_recording
@@ -170,7 +169,3 @@ def import_recordings(data: str | Path, out: str | Path, recordings: str | None 
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return summaries
-
-
-def recording_files(folder: Path, rid: str) -> list[Path]:
-    return [folder / t.format(rid=rid) for t in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE)]

@@ -20,7 +20,6 @@ from highd_import.reader import read_recording
 from highd_import.roadframe import RoadGeometry
 from highd_import.roadtable import road_table
 
-from . import settings
 from .snapshot import Snapshot, lane_geometry
 
 

@@ -121,12 +121,8 @@ FEATURES: list[Feature] = INSTANT + HISTORY + HORIZON
 N_FEATURES = len(FEATURES)
 N_BASE = N_FEATURES - len(HORIZON)  # everything but the horizon indicator
 CHANNEL_INDEX = [INSTANT.index(c) for c in _CHANNELS]
-_NAME_INDEX = {f.name: i for i, f in enumerate(FEATURES)}
 assert N_FEATURES == 186, N_FEATURES
 
-
-def feature_index(name: str) -> int:
-    return _NAME_INDEX[name]
 
 
 def feature_table_markdown() -> str:
@@ -410,11 +406,6 @@ def _blocks(track_start: np.ndarray) -> np.ndarray:
     chosen = np.array(chosen, np.int64)
     return chosen[np.searchsorted(chosen, np.arange(n), side="right") - 1]
 
-
-def recording_features(snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray,
-                       rows: np.ndarray | None = None) -> RowFeatures:
-    """Features of the rows ``rows`` (default all) of a recording-wide snapshot."""
-    return RecordingContext(snap, track_start, s_ref).features(rows)
 
 
 # --- online: one step at a time ----------------------------------------------------

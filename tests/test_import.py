@@ -1,7 +1,6 @@
 """highd_import: hand-written highD rows, every validation error, SUMO artifacts."""
 from __future__ import annotations
 
-import shutil
 import subprocess
 from pathlib import Path
 

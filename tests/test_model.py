@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pandas as pd
 import pytest
 import torch
 
@@ -13,7 +12,7 @@ from sumo_dncimm import settings
 from sumo_dncimm.cli import main
 from sumo_dncimm.data import open_recordings
 from sumo_dncimm.evaluation.metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
-from sumo_dncimm.features import N_FEATURES, RecordingContext, RowFeatures, horizon_onehot
+from sumo_dncimm.features import N_FEATURES, RowFeatures, horizon_onehot
 from sumo_dncimm.model.bank import IntentionBank
 from sumo_dncimm.model.dncimm import DNCIMM
 from sumo_dncimm.model.modelfile import load_model, save_model

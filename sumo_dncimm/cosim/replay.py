@@ -19,7 +19,7 @@ from highd_import.sumo_home import sumo_binary
 
 from .. import settings
 from ..data import RecordingData, load_imported
-from ..progress import Progress, say
+from ..progress import Progress
 from .hook import DNCIMMListener
 from .log import read_log
 

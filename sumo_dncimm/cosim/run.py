@@ -139,11 +139,9 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
 
 
 def _has_tabulate() -> bool:
-    try:
-        import tabulate  # noqa: F401
-        return True
-    except ImportError:
-        return False
+    import importlib.util
+
+    return importlib.util.find_spec("tabulate") is not None
 
 
 def plot_sweep(table: pd.DataFrame, path: Path) -> None:

@@ -19,7 +19,6 @@ getNeighbors (``neighbours="sumo"``).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -154,9 +153,3 @@ class SumoWorld:
                 else:
                     index[i, slot], gap[i, slot] = pos[o], g
         return Neighbours(index, gap, alongside)
-
-
-def lane_angle_deg(conn, lane_id: str) -> float:
-    """SUMO angle (degrees, 0 = north, clockwise) of a straight lane's direction."""
-    (x0, y0), (x1, y1) = conn.lane.getShape(lane_id)[:2]
-    return (90.0 - math.degrees(math.atan2(y1 - y0, x1 - x0))) % 360.0
