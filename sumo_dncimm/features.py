@@ -172,12 +172,17 @@ def stats_from_sums(n: np.ndarray, s1: np.ndarray, s2: np.ndarray, stx: np.ndarr
     deviations, all slopes (per second). A window of one frame has slope 0.
     """
     n = n.astype(np.float64)[:, None]
-    mean = s1 / n
-    std = np.sqrt(np.maximum(s2 / n - mean * mean, 0.0))
+    C = s1.shape[1]
+    out = np.empty((len(n), 3 * C))
+    mean = np.divide(s1, n, out=out[:, :C])
+    var = s2 / n - mean * mean
+    np.sqrt(np.maximum(var, 0.0, out=var), out=out[:, C:2 * C])
+    # per-window constants [N, 1]: sum t and sum (t - mean t)^2 of t = 0..n-1
     st = n * (n - 1) / 2
     den = (n - 1) * n * (2 * n - 1) / 6 - st * st / n
-    slope = np.where(den > 0, (stx - st * mean) / np.where(den > 0, den, 1.0), 0.0) / dt
-    return np.concatenate([mean, std, slope], axis=1)
+    inv = np.where(den > 0, 1.0 / np.where(den > 0, den, 1.0), 0.0) / dt
+    np.multiply(stx - st * mean, inv, out=out[:, 2 * C:])
+    return out
 
 
 def window_stats(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
@@ -463,7 +468,8 @@ class FeatureHistory:
         self.age[slots] += 1
         age = self.age[slots][:, None]
         # Derived kinematics from the last KIN_FRAMES frames (oldest first, now last).
-        kin = np.roll(self.kin[slots], -1, axis=1)
+        kin = np.empty((len(slots),) + self.kin.shape[1:])
+        kin[:, :-1] = self.kin[slots, 1:]  # one frame older
         kn = np.minimum(age[:, 0], KIN_FRAMES)
         kin[:, -1, 0] = snap.d
         kin[:, -1, 1] = snap.v_s

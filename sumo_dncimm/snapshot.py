@@ -16,6 +16,7 @@ NEIGHBOURS = ("preceding", "following", "leftPreceding", "leftFollowing",
               "rightPreceding", "rightFollowing")
 ALONGSIDE = ("leftAlongside", "rightAlongside")
 _OVERLAP_SEARCH = 64  # [-] bound of the walk past overlapping vehicles (never reached in traffic)
+WALK_WINDOW = 4  # [positions] looked at for all egos at once before walking on
 PAIRWISE_MAX = 80  # [vehicles] up to this many, neighbour lanes are searched with N x N arrays
 
 
@@ -181,59 +182,99 @@ def _adjacent_pairwise(snap, lane, lane_key, rank, front, rear, half, index, alo
         index[:, slot_fol] = np.where(fol.any(axis=1), fol.argmax(axis=1), -1)
         cand = (ovl_ahead & (rank_j < first_clear[:, None])) | (ovl_behind & (rank_j > last_clear[:, None]))
         d = np.where(cand, dist, np.inf)
-        best = d.argmin(axis=1)
-        alongside[:, slot_along] = np.where(np.isfinite(d[np.arange(n), best]), best, -1)
+        # Nearest; of equals the walk's first: ahead before behind, then in walking order.
+        tie = cand & (d == d.min(axis=1)[:, None])
+        tie_ahead = tie & ahead_all
+        walk_order = np.where(tie_ahead.any(axis=1)[:, None], np.where(tie_ahead, rank_j, big),
+                              np.where(tie, 2 * big - rank_j, 3 * big))
+        best = walk_order.argmin(axis=1)
+        alongside[:, slot_along] = np.where(tie.any(axis=1), best, -1)
 
 
 def _adjacent_walk(snap, lane, lane_key, order, skey, ss, shalf, front, rear, index, alongside) -> None:
-    """Neighbour lanes by walking the (group, lane, s) order outwards from each ego."""
+    """Neighbour lanes by walking the (group, lane, s) order outwards from each ego.
+
+    The first WALK_WINDOW positions on either side are looked at for all egos at once
+    (in traffic the walk ends there: a vehicle overlaps at most one or two others per
+    lane); the few egos whose walk goes on past them are walked one position at a time.
+    """
     n = len(lane)
-    # Adjacent lanes (left = lane + 1, right = lane - 1): walk outwards from the ego's s.
+    K = min(WALK_WINDOW, n)
+    steps = np.arange(K)
+    rows = np.arange(n)
     for slot_pre, slot_fol, slot_along, dl in ((2, 3, 0, +1), (4, 5, 1, -1)):
         target = lane_key + dl
         valid_lane = (lane + dl >= 0) & (lane + dl < snap.n_lanes)
         start = _insertion_points(skey, ss, target, snap.s)
-        pre = np.full(n, -1, np.int64)
-        fol = np.full(n, -1, np.int64)
-        along = np.full(n, -1, np.int64)
-        along_dist = np.full(n, np.inf)
-        # Ahead: the first vehicle at or after `start` not overlapping the ego is the
-        # preceding one; overlapping ones on the way are alongside.
-        for step in range(_OVERLAP_SEARCH):
-            ego, j = _live(start + step, valid_lane & (pre < 0), skey, target)
-            if len(ego) == 0:
-                break
-            overlap = (ss[j] - shalf[j]) < front[ego]
-            pre[ego[~overlap]] = order[j[~overlap]]
-            _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
-                          np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
-        for step in range(1, _OVERLAP_SEARCH + 1):
-            ego, j = _live(start - step, valid_lane & (fol < 0), skey, target)
-            if len(ego) == 0:
-                break
-            overlap = (ss[j] + shalf[j]) > rear[ego]
-            fol[ego[~overlap]] = order[j[~overlap]]
-            _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
-                          np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
+        # Ahead: positions start, start+1, ...; behind: start-1, start-2, ...
+        found, cands, dists, goes_on = [], [], [], np.zeros(n, bool)
+        for pos, clear_of in ((start[:, None] + steps, front), (start[:, None] - 1 - steps, rear)):
+            inside = (pos >= 0) & (pos < n)
+            pc = np.minimum(np.maximum(pos, 0), n - 1)
+            valid = valid_lane[:, None] & inside & (skey[pc] == target[:, None])
+            if clear_of is front:
+                overlap = (ss[pc] - shalf[pc]) < front[:, None]
+            else:
+                overlap = (ss[pc] + shalf[pc]) > rear[:, None]
+            clear = valid & ~overlap
+            has = clear.any(axis=1)
+            first = np.where(has, clear.argmax(axis=1), K)
+            found.append(np.where(has, order[pc[rows, np.minimum(first, K - 1)]], -1))
+            cand = valid & overlap & (steps[None, :] < first[:, None])
+            cands.append(order[pc])
+            dists.append(np.where(cand, np.abs(ss[pc] - snap.s[:, None]), np.inf))
+            goes_on |= ~has & valid[:, -1]  # all K overlapping: the walk would go on
+        dist = np.concatenate(dists, axis=1)
+        best = dist.argmin(axis=1)  # first of equals: ahead before behind, near before far
+        along = np.where(np.isfinite(dist[rows, best]), np.concatenate(cands, axis=1)[rows, best], -1)
+        pre, fol = found
+        if goes_on.any():
+            pre[goes_on], fol[goes_on], along[goes_on] = _walk_lane(
+                snap, order, skey, ss, shalf, front, rear, target, valid_lane & goes_on, start)
         index[:, slot_pre], index[:, slot_fol], alongside[:, slot_along] = pre, fol, along
+
+
+def _walk_lane(snap, order, skey, ss, shalf, front, rear, target, searching, start):
+    """The walk, one position at a time, for the egos ``searching``: (preceding,
+    following, alongside) of those egos."""
+    n = len(skey)
+    pre = np.full(n, -1, np.int64)
+    fol = np.full(n, -1, np.int64)
+    along = np.full(n, -1, np.int64)
+    along_dist = np.full(n, np.inf)
+    # Ahead: the first vehicle at or after `start` not overlapping the ego is the
+    # preceding one; overlapping ones on the way are alongside.
+    for step in range(_OVERLAP_SEARCH):
+        ego, j = _live(start + step, searching & (pre < 0), skey, target)
+        if len(ego) == 0:
+            break
+        overlap = (ss[j] - shalf[j]) < front[ego]
+        pre[ego[~overlap]] = order[j[~overlap]]
+        _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
+                      np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
+    for step in range(1, _OVERLAP_SEARCH + 1):
+        ego, j = _live(start - step, searching & (fol < 0), skey, target)
+        if len(ego) == 0:
+            break
+        overlap = (ss[j] + shalf[j]) > rear[ego]
+        fol[ego[~overlap]] = order[j[~overlap]]
+        _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
+                      np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
+    return pre[searching], fol[searching], along[searching]
 
 
 def _insertion_points(keys: np.ndarray, s: np.ndarray, q_keys: np.ndarray, q_s: np.ndarray) -> np.ndarray:
     """For each query (q_key, q_s), the position in the (key, s)-sorted vehicles of the
     first vehicle with key == q_key and s >= q_s (or of the next key's block).
 
-    One lexsort of vehicles and queries together; on equal s the query sorts first.
+    (key, s) pairs become one increasing number, key * span + s - s_min with span wider
+    than all s, so one binary search does it; on equal s the query comes first.
     """
-    n = len(keys)
-    all_keys = np.r_[keys, q_keys]
-    all_s = np.r_[s, q_s]
-    is_vehicle = np.r_[np.ones(n, np.int8), np.zeros(len(q_keys), np.int8)]
-    order = np.lexsort((is_vehicle, all_s, all_keys))
-    vehicles_before = np.cumsum(is_vehicle[order]) - is_vehicle[order]
-    out = np.empty(len(q_keys), np.int64)
-    queries = order >= n
-    out[order[queries] - n] = vehicles_before[queries]
-    return out
+    if len(keys) == 0:
+        return np.zeros(len(q_keys), np.int64)
+    lo = min(s.min(), q_s.min())
+    span = max(s.max(), q_s.max()) - lo + 1.0
+    return np.searchsorted(keys * span + (s - lo), q_keys * span + (q_s - lo), side="left")
 
 
 def _live(j: np.ndarray, want: np.ndarray, skey: np.ndarray, target: np.ndarray):

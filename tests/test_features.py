@@ -75,6 +75,34 @@ def test_neighbours_by_geometry():
     assert (nb.index[6, 4:] == -1).all() and (nb.index[3, 2:4] == -1).all()
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_the_neighbour_walk_equals_the_pairwise_search(seed, monkeypatch):
+    """Dense traffic of two carriageways (cars and 30 m trucks, ties in s across lanes,
+    and a truck overlapped by a row of cars so that the walk goes past its window):
+    the walk used for many vehicles finds exactly what the N x N search finds."""
+    from sumo_dncimm import snapshot as S
+
+    rng = np.random.default_rng(seed)
+    n = 240
+    lane = rng.integers(0, 3, n)
+    s = np.round(rng.uniform(0, 600, n), 1)  # 0.1 m grid: equal s across lanes happen
+    s[:12] = 300.0 + 4.0 * np.arange(12)
+    lane[:12] = 2  # a row of cars in the left lane ...
+    s[12], lane[12] = 322.0, 1  # ... alongside a long truck
+    lengths = np.where(rng.random(n) < 0.2, 18.0, 4.5)
+    lengths[12] = 30.0
+    lengths[:12] = 3.5
+    snap = _one_lane_snapshot(s, lane, lengths, rng.integers(0, 2, n))
+    monkeypatch.setattr(S, "PAIRWISE_MAX", 10 ** 6)
+    pairwise = find_neighbours(snap)
+    monkeypatch.setattr(S, "PAIRWISE_MAX", 0)
+    walk = find_neighbours(snap)
+    np.testing.assert_array_equal(walk.index, pairwise.index)
+    np.testing.assert_array_equal(walk.alongside, pairwise.alongside)
+    np.testing.assert_array_equal(walk.gap, pairwise.gap)
+    assert (walk.index >= 0).mean() > 0.5
+
+
 @pytest.fixture(scope="module")
 def recording(imported) -> RecordingData:
     return open_recordings(imported)[0]

@@ -25,6 +25,7 @@ import json
 import os
 import platform
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,8 @@ from .world import SumoWorld
 PARAM_PREFIX = "dncimm"
 PROB_DECIMALS = 3  # parameters are written with this many decimals
 _PROB_TEXT = [f"{i / 10 ** PROB_DECIMALS:.{PROB_DECIMALS}f}" for i in range(10 ** PROB_DECIMALS + 1)]
+_VALUE_TEXT = np.array(_PROB_TEXT + list(settings.MODES), object)  # code -> parameter text
+THREADS_MIN_VEHICLES = 200  # [vehicles] from here on a second torch thread pays (2-core Xeon)
 INTENTION_COLOURS = {0: (200, 200, 200, 255), 1: (40, 120, 255, 255), 2: (255, 140, 0, 255)}
 
 
@@ -111,17 +114,24 @@ class DNCIMMListener(StepListener):
         colour: colour vehicles by intention (for sumo-gui).
         sumo_intention: log SUMO's own lane-change wish beside the model's (free traffic).
         meta: extra entries for ``run.json``.
-        threads: torch threads for the hook (default 1: the hook runs between SUMO's steps on
-            small batches, where more threads only wait on each other); None leaves torch as is.
+        threads: torch threads for the bank. ``"auto"`` (default): one while fewer than
+            THREADS_MIN_VEHICLES vehicles are present (small tensors, where more threads only
+            wait on each other), else two if torch may use two (``OMP_NUM_THREADS``; SUMO is
+            single-threaded and waits for the hook meanwhile); a number fixes it; None leaves
+            torch as is.
     """
 
     def __init__(self, model=None, out: str | Path | None = None, conn=None,
                  headline: int = settings.HEADLINE_HORIZON_S, neighbours: str = "geometry",
                  log_format: str = "parquet", parameters: bool = True, colour: bool = False,
-                 sumo_intention: bool = False, meta: dict | None = None, threads: int | None = 1):
+                 sumo_intention: bool = False, meta: dict | None = None, threads: int | str | None = "auto"):
         super().__init__()
-        if threads is not None:
-            torch.set_num_threads(threads)
+        if threads == "auto":
+            self._threads_big = min(2, torch.get_num_threads())
+            torch.set_num_threads(1)
+        elif threads is not None:
+            torch.set_num_threads(int(threads))
+        self._auto_threads = threads == "auto"
         from ..model.modelfile import load_model
         from ..pretrained import pretrained_path
 
@@ -146,6 +156,7 @@ class DNCIMMListener(StepListener):
         self._keys_param = [f"{PARAM_PREFIX}.h{h}.{k}" for h in self.horizons
                             for k in ("pLK", "pLCL", "pLCR", "intention")] + \
                            [f"{PARAM_PREFIX}.{k}" for k in ("pLK", "pLCL", "pLCR", "intention")]
+        self._keys_obj = np.array(self._keys_param, object)
         self._last_codes = np.zeros((0, len(self._keys_param)), np.int32)
         self.faults = FaultLog()
         self.steps = 0
@@ -181,6 +192,10 @@ class DNCIMMListener(StepListener):
         if entering.any():
             self.history.reset(slots[entering])
         feats = self.history.step(snap, slots, nb)
+        if self._auto_threads:
+            want = self._threads_big if len(ids) >= THREADS_MIN_VEHICLES else 1
+            if want != torch.get_num_threads():
+                torch.set_num_threads(want)
         out = self.bank.step(snap.key, feats)
         self._check_faults(now)
         if self.parameters or self.colour:
@@ -219,9 +234,12 @@ class DNCIMMListener(StepListener):
         v = self.conn.vehicle
         if self.parameters:
             rows, cols = np.nonzero(changed)
-            keys, modes, text = self._keys_param, settings.MODES, _PROB_TEXT
-            for i, j, c in zip(rows.tolist(), cols.tolist(), codes[rows, cols].tolist()):
-                v.setParameter(ids[i], keys[j], modes[c] if j % 4 == 3 else text[c])
+            # Texts by table lookup: probability codes index _VALUE_TEXT directly, intention
+            # codes after them; then one C-level map over the calls, no Python loop body.
+            value = codes[rows, cols] + np.where(cols % 4 == 3, len(_PROB_TEXT), 0)
+            set_parameter = v.setParameter
+            deque(map(set_parameter, np.asarray(ids, object)[rows], self._keys_obj[cols],
+                      _VALUE_TEXT[value]), maxlen=0)
         if self.colour:
             col = 4 * H + 3
             for i in np.flatnonzero(changed[:, col]).tolist():

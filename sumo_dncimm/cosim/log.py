@@ -42,6 +42,8 @@ class PredictionLog:
         self._key_of: dict[str, int] = {}  # when the caller gives no keys
         self._written_parts = 0
         self.rows_written = 0
+        self._writer = None  # background thread writing Parquet parts
+        self._pending = None
         if fmt == "parquet":
             self.path = self.folder / "predictions"
             self.path.mkdir(exist_ok=True)
@@ -109,16 +111,16 @@ class PredictionLog:
             return
         table = self._table()
         if self.fmt == "parquet":
-            import pyarrow.parquet as pq
-
             name = self.path / f"part-{self._written_parts:05d}.parquet"
-            tmp = self.path / f".{name.name}.partial"
-            # Dictionary-encode only the text columns (trying it on floats is what costs),
-            # no column statistics, light zstd: ~50 ms per 200k-row part.
-            pq.write_table(table, tmp, compression="zstd", compression_level=1, write_statistics=False,
-                           use_dictionary=[c for c in ("vehicle", "intention", "sumo_intention")
-                                           if c in table.column_names])
-            os.replace(tmp, name)
+            # Written by a background thread: pyarrow encodes and compresses without the
+            # GIL, so the part is written while SUMO computes its next steps. One part at
+            # a time; a failure surfaces at the next flush or at close.
+            self._wait()
+            if self._writer is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                self._writer = ThreadPoolExecutor(1, thread_name_prefix="dncimm-log")
+            self._pending = self._writer.submit(_write_part, table, name)
         else:
             with open(self.path, "a", newline="") as fh:
                 table.to_pandas().to_csv(fh, index=False, header=self._header, float_format="%.6g")
@@ -130,8 +132,32 @@ class PredictionLog:
         self._parts, self._rows = [], 0
         self._names = {}
 
+    def _wait(self) -> None:
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            pending.result()
+
     def close(self) -> None:
-        self.flush()
+        try:
+            self.flush()
+            self._wait()
+        finally:
+            if self._writer is not None:
+                self._writer.shutdown(wait=True)
+                self._writer = None
+
+
+def _write_part(table, name: Path) -> None:
+    """One Parquet part, under a temporary name until complete."""
+    import pyarrow.parquet as pq
+
+    tmp = name.with_name(f".{name.name}.partial")
+    # Dictionary-encode only the text columns (trying it on floats is what costs),
+    # no column statistics, light zstd: ~50 ms per 200k-row part.
+    pq.write_table(table, tmp, compression="zstd", compression_level=1, write_statistics=False,
+                   use_dictionary=[c for c in ("vehicle", "intention", "sumo_intention")
+                                   if c in table.column_names])
+    os.replace(tmp, name)
 
 
 def read_log(run: str | Path, columns: list[str] | None = None) -> pd.DataFrame:

@@ -26,6 +26,7 @@ from ..snapshot import Neighbours, Snapshot, lane_geometry
 
 TRUCK_CLASSES = ("truck", "trailer", "bus", "coach", "delivery")
 SEARCH_RANGE = 150.0  # [m] how far SUMO looks for leaders/followers (sumo neighbour mode)
+FORGET_EVERY = 250  # [steps] how often the cache drops vehicles that left
 
 
 class SumoWorld:
@@ -36,25 +37,34 @@ class SumoWorld:
             raise ValueError("neighbours must be 'geometry' or 'sumo'")
         self.conn = conn
         self.neighbour_mode = neighbours
-        self._key_of: dict[str, int] = {}
         self._next_key = 1
-        self._static: dict[str, tuple[float, float, bool, float]] = {}  # length, width, truck, minGap
+        self._static: dict[str, tuple] = {}  # vid -> key, length, width, truck, minGap
+        self._steps = 0
         self._edges: dict[str, tuple[int, np.ndarray]] = {}  # edge -> (group, lane boundaries)
         self._lanes: dict[str, tuple[int, float]] = {}  # lane -> (group, d of its centre)
 
     # --- caches ---------------------------------------------------------------------
     def key(self, vid: str) -> int:
-        k = self._key_of.get(vid)
-        if k is None:
-            k = self._key_of[vid] = self._next_key
-            self._next_key += 1
-        return k
+        return self._vehicle(vid)[0]
 
-    def forget(self, vids) -> None:
+    def _vehicle(self, vid: str) -> tuple[int, float, float, bool, float]:
+        """(key, length, width, truck, minGap) of a vehicle, read once."""
+        st = self._static.get(vid)
+        if st is None:
+            v = self.conn.vehicle
+            st = self._static[vid] = (self._next_key, v.getLength(vid), v.getWidth(vid),
+                                      v.getVehicleClass(vid) in TRUCK_CLASSES, v.getMinGap(vid))
+            self._next_key += 1
+        return st
+
+    def _static_of(self, vid: str) -> tuple[float, float, bool, float]:
+        return self._vehicle(vid)[1:]
+
+    def _forget_departed(self, ids) -> None:
         """Drop cached data of vehicles that left (their keys are never reused)."""
-        for v in vids:
-            self._key_of.pop(v, None)
-            self._static.pop(v, None)
+        present = set(ids)
+        for vid in [v for v in self._static if v not in present]:
+            del self._static[vid]
 
     def _edge(self, edge: str) -> tuple[int, np.ndarray]:
         geo = self._edges.get(edge)
@@ -65,15 +75,6 @@ class SumoWorld:
             geo = self._edges[edge] = (len(self._edges), np.r_[0.0, np.cumsum(widths)])
         return geo
 
-    def _static_of(self, vid: str) -> tuple[float, float, bool, float]:
-        st = self._static.get(vid)
-        if st is None:
-            v = self.conn.vehicle
-            st = self._static[vid] = (v.getLength(vid), v.getWidth(vid),
-                                      v.getVehicleClass(vid) in TRUCK_CLASSES, v.getMinGap(vid))
-        return st
-
-    # --- one step ---------------------------------------------------------------------
     def _lane(self, lane_id: str) -> tuple[int, float]:
         """(edge group, d of the lane centre) of a lane, cached."""
         hit = self._lanes.get(lane_id)
@@ -84,27 +85,26 @@ class SumoWorld:
             hit = self._lanes[lane_id] = (g, 0.5 * (bounds[k] + bounds[k + 1]))
         return hit
 
+    # --- one step ---------------------------------------------------------------------
     def read(self) -> tuple[list[str], Snapshot, Neighbours | None]:
         """(vehicle ids, snapshot, neighbours or None for geometry) of the current step."""
         v = self.conn.vehicle
         ids = list(v.getIDList())
         n = len(ids)
-        rows = []
-        lane_of, static_of, key_of = self._lane, self._static_of, self.key
-        for vid in ids:  # libsumo has no batched getters: one call per value
-            group, centre = lane_of(v.getLaneID(vid))
-            length, width, truck, _ = static_of(vid)
-            rows.append((key_of(vid), group, centre + v.getLateralLanePosition(vid),
-                         v.getLanePosition(vid) - 0.5 * length, v.getSpeed(vid), length, width, truck))
-        if n:
-            cols = list(zip(*rows))
-            keys, group = np.array(cols[0], np.int64), np.array(cols[1], np.int64)
-            d, s, speed = np.array(cols[2]), np.array(cols[3]), np.array(cols[4])
-            length, width, truck = np.array(cols[5]), np.array(cols[6]), np.array(cols[7], bool)
-        else:
-            keys = group = np.empty(0, np.int64)
-            d = s = speed = length = width = np.empty(0)
-            truck = np.empty(0, bool)
+        # libsumo has no batched getters: one call per value, one comprehension per
+        # quantity (cheaper than a Python loop building tuples).
+        static, lanes = self._static, self._lanes
+        st = np.array([static.get(x) or self._vehicle(x) for x in ids], np.float64).reshape(n, 5)
+        lane_ids = [v.getLaneID(x) for x in ids]
+        ln = np.array([lanes.get(x) or self._lane(x) for x in lane_ids], np.float64).reshape(n, 2)
+        keys, length, width, truck = st[:, 0].astype(np.int64), st[:, 1], st[:, 2], st[:, 3] > 0.5
+        group = ln[:, 0].astype(np.int64)
+        d = ln[:, 1] + np.array([v.getLateralLanePosition(x) for x in ids], np.float64)
+        s = np.array([v.getLanePosition(x) for x in ids], np.float64) - 0.5 * length
+        speed = np.array([v.getSpeed(x) for x in ids], np.float64)
+        self._steps += 1
+        if self._steps % FORGET_EVERY == 0 and len(static) > n:
+            self._forget_departed(ids)
         geo_fields: dict[str, np.ndarray] = {}
         for g, bounds in self._group_bounds(np.unique(group)):
             m = np.flatnonzero(group == g) if len(self._edges) > 1 else slice(None)
