@@ -119,21 +119,29 @@ def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) ->
     return {"step_s": seconds, "vehicles": vehicles / steps, "hook_step_s": hook_s}
 
 
-def bench_sumo(counts=(50, 150, 300), steps: int = 250) -> list[dict]:
+def bench_sumo(counts=(50, 150, 300), steps: int = 250, repeats: int = 3) -> list[dict]:
+    """SUMO alone and SUMO + hook, alternately ``repeats`` times each (a shared machine's
+    noise hits both alike); the medians give the ratio, the range of the ratios over the
+    pairs of runs shows the noise."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:
         work = Path(tmp)
         for sublane in (True, False):
             for n in counts:
-                alone = _sumo_run(n, sublane, steps, False, work)
-                hooked = _sumo_run(n, sublane, steps, True, work)
-                rows.append({"sublane": sublane, "vehicles": round(hooked["vehicles"]),
-                             "sumo_ms": alone["step_s"] * 1e3, "sumo_hook_ms": hooked["step_s"] * 1e3,
-                             "ratio": hooked["step_s"] / alone["step_s"],
-                             "hook_us_per_vehicle": hooked["hook_step_s"] * 1e6 / max(hooked["vehicles"], 1)})
+                pairs = [(_sumo_run(n, sublane, steps, False, work), _sumo_run(n, sublane, steps, True, work))
+                         for _ in range(repeats)]
+                alone = float(np.median([a["step_s"] for a, _ in pairs]))
+                hooked = float(np.median([h["step_s"] for _, h in pairs]))
+                hook_s = float(np.median([h["hook_step_s"] for _, h in pairs]))
+                vehicles = float(np.median([h["vehicles"] for _, h in pairs]))
+                each = [h["step_s"] / a["step_s"] for a, h in pairs]
+                rows.append({"sublane": sublane, "vehicles": round(vehicles), "repeats": repeats,
+                             "sumo_ms": alone * 1e3, "sumo_hook_ms": hooked * 1e3, "ratio": hooked / alone,
+                             "ratio_min": min(each), "ratio_max": max(each),
+                             "hook_us_per_vehicle": hook_s * 1e6 / max(vehicles, 1)})
                 say(f"  SUMO {'sublane' if sublane else 'plain'} {rows[-1]['vehicles']} vehicles: "
                     f"{rows[-1]['sumo_ms']:.2f} ms alone, {rows[-1]['sumo_hook_ms']:.2f} ms with the hook "
-                    f"(x{rows[-1]['ratio']:.2f})")
+                    f"(x{rows[-1]['ratio']:.2f}; pairs x{min(each):.2f}-{max(each):.2f})")
     return rows
 
 
@@ -303,7 +311,8 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
     say(f"machine: {result['machine']}")
     if "sumo" not in skip:
         say("SUMO alone vs with the hook:")
-        result["sumo"] = bench_sumo((20,) if quick else (50, 150, 300), 40 if quick else 250)
+        result["sumo"] = bench_sumo((20,) if quick else (50, 150, 300), 40 if quick else 250,
+                                    1 if quick else 3)
     if "bank" not in skip:
         say("the bank:")
         result["bank"] = bench_bank((50,) if quick else (100, 1000))
@@ -328,11 +337,14 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
 def format_bench(r: dict) -> str:
     lines = [f"Machine: {r['machine']}", ""]
     if "sumo" in r:
-        lines += ["| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | hook [us/vehicle-step] |",
-                  "|---|---|---|---|---|---|"]
+        reps = r["sumo"][0].get("repeats", 1)
+        lines += [f"Medians of {reps} alternating runs of each; ratio range over the pairs of runs.", "",
+                  "| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | range | hook [us/vehicle-step] |",
+                  "|---|---|---|---|---|---|---|"]
         for row in r["sumo"]:
             lines.append(f"| {'sublane 0.25 m' if row['sublane'] else 'plain'} | {row['vehicles']} | "
                          f"{row['sumo_ms']:.2f} | {row['sumo_hook_ms']:.2f} | {row['ratio']:.2f} | "
+                         f"{row.get('ratio_min', row['ratio']):.2f}-{row.get('ratio_max', row['ratio']):.2f} | "
                          f"{row['hook_us_per_vehicle']:.1f} |")
         lines.append("")
     if "bank" in r:

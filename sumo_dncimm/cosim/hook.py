@@ -47,6 +47,18 @@ THREADS_MIN_VEHICLES = 200  # [vehicles] from here on a second torch thread pays
 INTENTION_COLOURS = {0: (200, 200, 200, 255), 1: (40, 120, 255, 255), 2: (255, 140, 0, 255)}
 
 
+def _threads_allowed() -> int:
+    """Threads this process may use: OMP_NUM_THREADS where set (batch runs set it), else
+    the CPUs it may run on."""
+    env = os.environ.get("OMP_NUM_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def _import_libsumo():
     import libsumo
 
@@ -127,7 +139,7 @@ class DNCIMMListener(StepListener):
                  sumo_intention: bool = False, meta: dict | None = None, threads: int | str | None = "auto"):
         super().__init__()
         if threads == "auto":
-            self._threads_big = min(2, torch.get_num_threads())
+            self._threads_big = min(2, _threads_allowed())
             torch.set_num_threads(1)
         elif threads is not None:
             torch.set_num_threads(int(threads))
