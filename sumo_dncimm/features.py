@@ -233,7 +233,7 @@ def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows=None)
     has = j >= 0
     jj = np.where(has, j, 0)
     rng = settings.NEIGHBOUR_RANGE
-    gap = np.where(has, np.clip(nb.gap, GAP_MIN, rng), rng)
+    gap = np.where(has, np.minimum(np.maximum(nb.gap, GAP_MIN), rng), rng)
     v_nb = v_s[jj]
     lead = _LEAD_SLOT  # preceding slots: the ego closes in; following slots: they close in
     dv = v_nb - v_s[:, None]

@@ -29,6 +29,35 @@ SEARCH_RANGE = 150.0  # [m] how far SUMO looks for leaders/followers (sumo neigh
 FORGET_EVERY = 250  # [steps] how often the cache drops vehicles that left
 
 
+class LaneTable:
+    """:func:`~sumo_dncimm.snapshot.lane_geometry` for vehicles of several carriageways
+    (groups) at once: the same fields, by comparisons with a [groups, lanes] table
+    instead of one call per group."""
+
+    def __init__(self, bounds: list[np.ndarray]):
+        self.groups = len(bounds)
+        width = max(len(b) for b in bounds) - 2
+        self.inner = np.full((self.groups, max(width, 0)), np.inf)  # boundaries between lanes
+        self.first = np.zeros(self.groups, np.int64)  # row of each group's lane 0 below
+        per_group, count = [], 0
+        for g, b in enumerate(bounds):
+            self.inner[g, :len(b) - 2] = b[1:-1]
+            self.first[g] = count
+            per_group.append(lane_geometry(0.5 * (b[:-1] + b[1:]), b))  # one row per lane
+            count += len(b) - 1
+        self.fields = {k: np.concatenate([geo[k] for geo in per_group]) for k in per_group[0]} \
+            if per_group else {}
+
+    def geometry(self, group: np.ndarray, d: np.ndarray) -> dict:
+        if len(d) == 0 or not self.fields:
+            return lane_geometry(np.empty(0), np.array([0.0, 1.0]))
+        # lane = number of inner boundaries at or left of d: lane_geometry's
+        # searchsorted(..., side="right") - 1, clipped to the carriageway
+        lane = (d[:, None] >= self.inner[group]).sum(axis=1)
+        row = self.first[group] + lane
+        return {k: v[row] for k, v in self.fields.items()}
+
+
 class SumoWorld:
     """Reads all vehicles of a running SUMO (``conn`` = the libsumo or traci module)."""
 
@@ -40,6 +69,7 @@ class SumoWorld:
         self._next_key = 1
         self._static: dict[str, tuple] = {}  # vid -> key, length, width, truck, minGap
         self._steps = 0
+        self._table: LaneTable | None = None
         self._edges: dict[str, tuple[int, np.ndarray]] = {}  # edge -> (group, lane boundaries)
         self._lanes: dict[str, tuple[int, float]] = {}  # lane -> (group, d of its centre)
 
@@ -105,23 +135,17 @@ class SumoWorld:
         self._steps += 1
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
             self._forget_departed(ids)
-        geo_fields: dict[str, np.ndarray] = {}
-        for g, bounds in self._group_bounds(np.unique(group)):
-            m = np.flatnonzero(group == g) if len(self._edges) > 1 else slice(None)
-            for name, val in lane_geometry(d[m], bounds).items():
-                if name not in geo_fields:
-                    geo_fields[name] = np.empty(n, val.dtype)
-                geo_fields[name][m] = val
-        if n == 0:
-            geo_fields = lane_geometry(np.empty(0), np.array([0.0, 1.0]))
+        geo_fields = self._lanes_table().geometry(group, d)
         snap = Snapshot(key=keys, group=group, s=s, d=d, v_s=speed, length=length, width=width,
                         truck=truck, **geo_fields)
         nb = self._sumo_neighbours(ids, snap) if self.neighbour_mode == "sumo" else None
         return ids, snap, nb
 
-    def _group_bounds(self, groups: np.ndarray):
-        by_group = {g: b for g, b in self._edges.values()}
-        return [(int(g), by_group[int(g)]) for g in groups]
+    def _lanes_table(self) -> "LaneTable":
+        if self._table is None or self._table.groups != len(self._edges):
+            bounds = [b for _, b in sorted(self._edges.values(), key=lambda e: e[0])]
+            self._table = LaneTable(bounds)
+        return self._table
 
     def _sumo_neighbours(self, ids: list[str], snap: Snapshot) -> Neighbours:
         """Neighbours from SUMO's own search (any network). SUMO's gaps exclude the
