@@ -169,8 +169,8 @@ def _positive_float(text: str) -> float:
 
 
 def _training_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS)
-    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS, help=f"training epochs (default {settings.EPOCHS})")
+    p.add_argument("--seed", type=int, default=settings.SEED, help="seed of sampling, initialisation and batches")
     p.add_argument("--recordings", metavar="LIST", help="training recordings, e.g. 01-43")
     p.add_argument("--val", metavar="LIST", help="validation recordings, e.g. 44-48")
     p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO,
@@ -203,15 +203,16 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Simulate traffic on the shipped 2+2 / 3+3 highways with SUMO's "
                        "sublane model and record the 420 m section at 25 Hz in highD's exact format.")
     p.add_argument("out", type=Path, metavar="OUT", help="output folder")
-    p.add_argument("--recordings", type=_positive_int, default=3, metavar="N")
+    p.add_argument("--recordings", type=_positive_int, default=3, metavar="N", help="how many recordings (default 3)")
     p.add_argument("--minutes", type=_positive_float, default=5.0, metavar="M",
                    help="recorded minutes per recording")
-    p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed")
+    p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed",
+                   help="lanes per carriageway; mixed alternates 3+3 and 2+2 (default)")
     p.add_argument("--demand", type=_positive_float, default=3000.0, metavar="VEH_PER_H",
                    help="vehicles per hour per carriageway (of a 3+3 road)")
     p.add_argument("--demand-2lane", type=_positive_float, metavar="VEH_PER_H",
                    help="vehicles per hour per carriageway of a 2+2 road (default 2/3 of --demand)")
-    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--seed", type=int, default=settings.SEED, help="seed: the same seed gives the same files")
     p.set_defaults(func=cmd_generate)
 
     variants = ("full", "likelihood-only", "transition-only", "no-neural", "direct")
@@ -230,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the model over every track of the test recordings exactly as "
                        "co-simulation does and score it against the lane-crossing labels.")
     p.add_argument("data", type=Path, metavar="DATA")
-    p.add_argument("--model", type=Path, required=True, metavar="MODEL")
+    p.add_argument("--model", type=Path, required=True, metavar="MODEL", help="model file written by train")
     p.add_argument("--out", type=Path, metavar="METRICS_JSON", help="metrics file to write")
     p.add_argument("--recordings", metavar="LIST", help="default: the model's test split")
     p.set_defaults(func=cmd_evaluate)
@@ -239,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Train DNC-IMM, Likelihood-only, Transition-only, No Neural IMM and "
                        "a direct classifier on one split; write ablation.md / ablation.json.")
     p.add_argument("data", type=Path, metavar="DATA")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="models, metrics and the ablation table")
     _training_options(p)
     p.set_defaults(func=cmd_ablate)
 
@@ -250,15 +251,15 @@ def build_parser() -> argparse.ArgumentParser:
                        "metrics.json (scored against events.csv or the crossings observed).")
     p.add_argument("recording", nargs="?", type=Path, metavar="WORK/XX", help="an imported recording folder")
     p.add_argument("--model", type=Path, help="model file (default: the shipped model)")
-    p.add_argument("--out", type=Path, required=True, metavar="RUN")
+    p.add_argument("--out", type=Path, required=True, metavar="RUN", help="run folder (log, run.json, metrics.json)")
     p.add_argument("--free", action="store_true", help="free traffic instead of a replay")
     p.add_argument("--network", default="highway3x3", help="free mode: a network of networks/ (name or path)")
     p.add_argument("--demand", type=_positive_float, default=3000.0, metavar="VEH_PER_H",
                    help="free mode: vehicles per hour per carriageway")
     p.add_argument("--minutes", type=_positive_float, default=5.0, help="free mode: minutes after warm-up")
-    p.add_argument("--seed", type=int, default=settings.SEED)
+    p.add_argument("--seed", type=int, default=settings.SEED, help="free mode: SUMO and demand seed")
     p.add_argument("--no-sublane", action="store_true", help="free mode: SUMO's plain lane-change model")
-    p.add_argument("--log-format", choices=("parquet", "csv"), default="parquet")
+    p.add_argument("--log-format", choices=("parquet", "csv"), default="parquet", help="prediction log format")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (TraCI), vehicles coloured by intention")
     p.add_argument("--fcd", action="store_true", help="also write SUMO's FCD output with the dncimm.* parameters")
     p.add_argument("--compare-offline", action="store_true",
@@ -269,13 +270,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="free traffic at several demands: table and plot against density",
                        description="One free co-simulation per demand; writes sweep.csv, sweep.md and sweep.png.")
-    p.add_argument("--demands", type=_demands, default=[1000.0, 2000.0, 3000.0, 4000.0], metavar="LIST")
-    p.add_argument("--network", default="highway3x3")
-    p.add_argument("--minutes", type=_positive_float, default=5.0)
-    p.add_argument("--model", type=Path)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR")
-    p.add_argument("--seed", type=int, default=settings.SEED)
-    p.add_argument("--no-sublane", action="store_true")
+    p.add_argument("--demands", type=_demands, default=[1000.0, 2000.0, 3000.0, 4000.0], metavar="LIST",
+                   help="comma-separated demands [veh/h per carriageway] (default 1000,2000,3000,4000)")
+    p.add_argument("--network", default="highway3x3", help="a network of networks/ by name or path")
+    p.add_argument("--minutes", type=_positive_float, default=5.0, help="simulated minutes per demand, after warm-up")
+    p.add_argument("--model", type=Path, help="model file (default: the shipped model)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="one run folder per demand, and the sweep files")
+    p.add_argument("--seed", type=int, default=settings.SEED, help="SUMO and demand seed")
+    p.add_argument("--no-sublane", action="store_true", help="SUMO's plain lane-change model instead of sublane")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("bench", help="speed and memory benchmark, ratios measured in one run",
