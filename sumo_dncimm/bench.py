@@ -338,7 +338,9 @@ def format_bench(r: dict) -> str:
     lines = [f"Machine: {r['machine']}", ""]
     if "sumo" in r:
         reps = r["sumo"][0].get("repeats", 1)
-        lines += [f"Medians of {reps} alternating runs of each; ratio range over the pairs of runs.", "",
+        how = (f"Medians of {reps} alternating runs of each; ratio range over the pairs of runs."
+               if reps > 1 else "One run of each.")
+        lines += [how, "",
                   "| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | range | hook [us/vehicle-step] |",
                   "|---|---|---|---|---|---|---|"]
         for row in r["sumo"]:
