@@ -261,3 +261,29 @@ def test_the_lane_table_gives_lane_geometry_of_every_carriageway():
         for name, want in lane_geometry(d[m], b).items():
             assert got[name][m].dtype == want.dtype
             np.testing.assert_array_equal(got[name][m], want, err_msg=name)
+
+
+def test_a_hook_never_closed_still_finishes_its_files_at_exit(trained, tmp_path):
+    """A script that forgets hook.close(): at interpreter exit the whole log is written
+    (no background thread may start then) and run.json says finished."""
+    _routes(tmp_path / "r.rou.xml")
+    script = f"""
+import libsumo
+from sumo_dncimm import DNCIMMListener
+libsumo.start(["sumo", "-n", {str(NET)!r}, "-r", {str(tmp_path / 'r.rou.xml')!r}, "--step-length", "0.04",
+               "--no-step-log", "true"])
+hook = DNCIMMListener({str(trained)!r}, out={str(tmp_path / 'run')!r})
+libsumo.addStepListener(hook)
+for _ in range(400):
+    libsumo.simulationStep()
+rows = hook.vehicle_steps * 3
+open({str(tmp_path / 'rows.txt')!r}, "w").write(str(rows))
+"""
+    env = dict(os.environ, SUMO_DNCIMM_LOG_CHUNK="500")
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    parts = sorted((tmp_path / "run" / "predictions").glob("part-*.parquet"))
+    assert len(parts) >= 3  # some written in the background, the last at exit
+    assert len(read_log(tmp_path / "run")) == int((tmp_path / "rows.txt").read_text())
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["finished"] is True

@@ -106,7 +106,7 @@ class PredictionLog:
                                    .astype(str)).dictionary_encode()
         return pa.table(cols)
 
-    def flush(self) -> None:
+    def flush(self, background: bool = True) -> None:
         if not self._parts:
             return
         table = self._table()
@@ -116,11 +116,14 @@ class PredictionLog:
             # GIL, so the part is written while SUMO computes its next steps. One part at
             # a time; a failure surfaces at the next flush or at close.
             self._wait()
-            if self._writer is None:
-                from concurrent.futures import ThreadPoolExecutor
+            if background:
+                if self._writer is None:
+                    from concurrent.futures import ThreadPoolExecutor
 
-                self._writer = ThreadPoolExecutor(1, thread_name_prefix="dncimm-log")
-            self._pending = self._writer.submit(_write_part, table, name)
+                    self._writer = ThreadPoolExecutor(1, thread_name_prefix="dncimm-log")
+                self._pending = self._writer.submit(_write_part, table, name)
+            else:
+                _write_part(table, name)
         else:
             with open(self.path, "a", newline="") as fh:
                 table.to_pandas().to_csv(fh, index=False, header=self._header, float_format="%.6g")
@@ -138,9 +141,10 @@ class PredictionLog:
             pending.result()
 
     def close(self) -> None:
+        """Write what is left, in this thread (at interpreter exit no new thread may start)."""
         try:
-            self.flush()
             self._wait()
+            self.flush(background=False)
         finally:
             if self._writer is not None:
                 self._writer.shutdown(wait=True)
