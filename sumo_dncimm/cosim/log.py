@@ -42,8 +42,6 @@ class PredictionLog:
         self._key_of: dict[str, int] = {}  # when the caller gives no keys
         self._written_parts = 0
         self.rows_written = 0
-        self._writer = None  # background thread writing Parquet parts
-        self._pending = None
         if fmt == "parquet":
             self.path = self.folder / "predictions"
             self.path.mkdir(exist_ok=True)
@@ -106,24 +104,14 @@ class PredictionLog:
                                    .astype(str)).dictionary_encode()
         return pa.table(cols)
 
-    def flush(self, background: bool = True) -> None:
+    def flush(self) -> None:
         if not self._parts:
             return
         table = self._table()
         if self.fmt == "parquet":
-            name = self.path / f"part-{self._written_parts:05d}.parquet"
-            # Written by a background thread: pyarrow encodes and compresses without the
-            # GIL, so the part is written while SUMO computes its next steps. One part at
-            # a time; a failure surfaces at the next flush or at close.
-            self._wait()
-            if background:
-                if self._writer is None:
-                    from concurrent.futures import ThreadPoolExecutor
-
-                    self._writer = ThreadPoolExecutor(1, thread_name_prefix="dncimm-log")
-                self._pending = self._writer.submit(_write_part, table, name)
-            else:
-                _write_part(table, name)
+            # In this thread, not a background one: a part being written in the background
+            # would be a second chunk that a crash could lose.
+            _write_part(table, self.path / f"part-{self._written_parts:05d}.parquet")
         else:
             with open(self.path, "a", newline="") as fh:
                 table.to_pandas().to_csv(fh, index=False, header=self._header, float_format="%.6g")
@@ -135,20 +123,8 @@ class PredictionLog:
         self._parts, self._rows = [], 0
         self._names = {}
 
-    def _wait(self) -> None:
-        if self._pending is not None:
-            pending, self._pending = self._pending, None
-            pending.result()
-
     def close(self) -> None:
-        """Write what is left, in this thread (at interpreter exit no new thread may start)."""
-        try:
-            self._wait()
-            self.flush(background=False)
-        finally:
-            if self._writer is not None:
-                self._writer.shutdown(wait=True)
-                self._writer = None
+        self.flush()
 
 
 def _write_part(table, name: Path) -> None:
