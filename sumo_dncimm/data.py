@@ -20,7 +20,7 @@ from highd_import.reader import read_recording
 from highd_import.roadframe import RoadGeometry
 from highd_import.roadtable import road_table
 
-from .snapshot import Snapshot, lane_geometry
+from .snapshot import LaneTable, Snapshot
 
 
 @dataclass
@@ -49,12 +49,8 @@ class RecordingData:
         t = self.table
         direction = t["direction"].to_numpy()
         d = t["d"].to_numpy()
-        geo = {k: np.empty(len(t), v.dtype) for k, v in
-               lane_geometry(d[:1], self.road.upper.boundaries).items()}
-        for cw in (self.road.upper, self.road.lower):
-            m = direction == cw.direction
-            for k, v in lane_geometry(d[m], cw.boundaries).items():
-                geo[k][m] = v
+        table = LaneTable([self.road.upper.boundaries, self.road.lower.boundaries])
+        geo = table.geometry(np.where(direction == self.road.upper.direction, 0, 1), d)
         snap = Snapshot(
             key=t["id"].to_numpy().astype(np.int64),
             group=t["frame"].to_numpy().astype(np.int64) * 4 + direction,

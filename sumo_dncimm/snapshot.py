@@ -93,6 +93,36 @@ def lane_geometry(d: np.ndarray, boundaries: np.ndarray) -> dict:
             "left_width": padded[lane + 2], "right_width": padded[lane]}
 
 
+class LaneTable:
+    """:func:`lane_geometry` for vehicles of several carriageways at once (``bounds[g]``:
+    lane boundaries of carriageway g): the same fields, by comparisons with a
+    [carriageways, lanes] table instead of one call and one scatter per carriageway."""
+
+    def __init__(self, bounds: list[np.ndarray]):
+        self.groups = len(bounds)
+        width = max(len(b) for b in bounds) - 2
+        self.inner = np.full((self.groups, max(width, 0)), np.inf)  # boundaries between lanes
+        self.first = np.zeros(self.groups, np.int64)  # row of each group's lane 0 below
+        per_group, count = [], 0
+        for g, b in enumerate(bounds):
+            self.inner[g, :len(b) - 2] = b[1:-1]
+            self.first[g] = count
+            per_group.append(lane_geometry(0.5 * (b[:-1] + b[1:]), b))  # one row per lane
+            count += len(b) - 1
+        self.fields = {k: np.concatenate([geo[k] for geo in per_group]) for k in per_group[0]} \
+            if per_group else {}
+
+    def geometry(self, group: np.ndarray, d: np.ndarray) -> dict:
+        """Fields of :class:`Snapshot` for vehicles at ``d`` [N] on carriageways ``group`` [N]."""
+        if len(d) == 0 or not self.fields:
+            return lane_geometry(np.empty(0), np.array([0.0, 1.0]))
+        # lane = number of inner boundaries at or left of d: lane_geometry's
+        # searchsorted(..., side="right") - 1, clipped to the carriageway
+        lane = (d[:, None] >= self.inner[group]).sum(axis=1)
+        row = self.first[group] + lane
+        return {k: v[row] for k, v in self.fields.items()}
+
+
 @dataclass
 class Neighbours:
     """Indices into the snapshot of each vehicle's neighbours (-1 where absent).

@@ -245,24 +245,6 @@ print("ok")
     assert width > 100 and height > 100
 
 
-def test_the_lane_table_gives_lane_geometry_of_every_carriageway():
-    from sumo_dncimm.cosim.world import LaneTable
-    from sumo_dncimm.snapshot import lane_geometry
-
-    bounds = [np.array([0.0, 3.5, 7.25, 11.0]), np.array([0.0, 4.0, 8.0])]
-    rng = np.random.default_rng(3)
-    group = rng.integers(0, 2, 400)
-    d = rng.uniform(-1.0, 12.0, 400)
-    d[:8] = [0.0, 3.5, 7.25, 11.0, 4.0, 8.0, -0.5, 20.0]  # on the boundaries, off the road
-    group[:8] = [0, 0, 0, 0, 1, 1, 1, 1]
-    got = LaneTable(bounds).geometry(group, d)
-    for g, b in enumerate(bounds):
-        m = group == g
-        for name, want in lane_geometry(d[m], b).items():
-            assert got[name][m].dtype == want.dtype
-            np.testing.assert_array_equal(got[name][m], want, err_msg=name)
-
-
 def test_a_hook_never_closed_still_finishes_its_files_at_exit(trained, tmp_path):
     """A script that forgets hook.close(): at interpreter exit the whole log is written
     (no background thread may start then) and run.json says finished."""

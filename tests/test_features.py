@@ -103,6 +103,23 @@ def test_the_neighbour_walk_equals_the_pairwise_search(seed, monkeypatch):
     assert (walk.index >= 0).mean() > 0.5
 
 
+def test_the_lane_table_gives_lane_geometry_of_every_carriageway():
+    from sumo_dncimm.snapshot import LaneTable
+
+    bounds = [np.array([0.0, 3.5, 7.25, 11.0]), np.array([0.0, 4.0, 8.0])]
+    rng = np.random.default_rng(3)
+    group = rng.integers(0, 2, 400)
+    d = rng.uniform(-1.0, 12.0, 400)
+    d[:8] = [0.0, 3.5, 7.25, 11.0, 4.0, 8.0, -0.5, 20.0]  # on the boundaries, off the road
+    group[:8] = [0, 0, 0, 0, 1, 1, 1, 1]
+    got = LaneTable(bounds).geometry(group, d)
+    for g, b in enumerate(bounds):
+        m = group == g
+        for name, want in lane_geometry(d[m], b).items():
+            assert got[name][m].dtype == want.dtype
+            np.testing.assert_array_equal(got[name][m], want, err_msg=name)
+
+
 @pytest.fixture(scope="module")
 def recording(imported) -> RecordingData:
     return open_recordings(imported)[0]

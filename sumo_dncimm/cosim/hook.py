@@ -138,12 +138,12 @@ class DNCIMMListener(StepListener):
                  log_format: str = "parquet", parameters: bool = True, colour: bool = False,
                  sumo_intention: bool = False, meta: dict | None = None, threads: int | str | None = "auto"):
         super().__init__()
+        self._threads_big = None  # "auto": threads for big batches
         if threads == "auto":
             self._threads_big = min(2, _threads_allowed())
             torch.set_num_threads(1)
         elif threads is not None:
             torch.set_num_threads(int(threads))
-        self._auto_threads = threads == "auto"
         from ..model.modelfile import load_model
         from ..pretrained import pretrained_path
 
@@ -204,7 +204,7 @@ class DNCIMMListener(StepListener):
         if entering.any():
             self.history.reset(slots[entering])
         feats = self.history.step(snap, slots, nb)
-        if self._auto_threads:
+        if self._threads_big is not None:
             want = self._threads_big if len(ids) >= THREADS_MIN_VEHICLES else 1
             if want != torch.get_num_threads():
                 torch.set_num_threads(want)

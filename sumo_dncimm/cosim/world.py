@@ -22,40 +22,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..snapshot import Neighbours, Snapshot, lane_geometry
+from ..snapshot import LaneTable, Neighbours, Snapshot
 
 TRUCK_CLASSES = ("truck", "trailer", "bus", "coach", "delivery")
 SEARCH_RANGE = 150.0  # [m] how far SUMO looks for leaders/followers (sumo neighbour mode)
 FORGET_EVERY = 250  # [steps] how often the cache drops vehicles that left
-
-
-class LaneTable:
-    """:func:`~sumo_dncimm.snapshot.lane_geometry` for vehicles of several carriageways
-    (groups) at once: the same fields, by comparisons with a [groups, lanes] table
-    instead of one call per group."""
-
-    def __init__(self, bounds: list[np.ndarray]):
-        self.groups = len(bounds)
-        width = max(len(b) for b in bounds) - 2
-        self.inner = np.full((self.groups, max(width, 0)), np.inf)  # boundaries between lanes
-        self.first = np.zeros(self.groups, np.int64)  # row of each group's lane 0 below
-        per_group, count = [], 0
-        for g, b in enumerate(bounds):
-            self.inner[g, :len(b) - 2] = b[1:-1]
-            self.first[g] = count
-            per_group.append(lane_geometry(0.5 * (b[:-1] + b[1:]), b))  # one row per lane
-            count += len(b) - 1
-        self.fields = {k: np.concatenate([geo[k] for geo in per_group]) for k in per_group[0]} \
-            if per_group else {}
-
-    def geometry(self, group: np.ndarray, d: np.ndarray) -> dict:
-        if len(d) == 0 or not self.fields:
-            return lane_geometry(np.empty(0), np.array([0.0, 1.0]))
-        # lane = number of inner boundaries at or left of d: lane_geometry's
-        # searchsorted(..., side="right") - 1, clipped to the carriageway
-        lane = (d[:, None] >= self.inner[group]).sum(axis=1)
-        row = self.first[group] + lane
-        return {k: v[row] for k, v in self.fields.items()}
 
 
 class SumoWorld:
@@ -74,9 +45,6 @@ class SumoWorld:
         self._lanes: dict[str, tuple[int, float]] = {}  # lane -> (group, d of its centre)
 
     # --- caches ---------------------------------------------------------------------
-    def key(self, vid: str) -> int:
-        return self._vehicle(vid)[0]
-
     def _vehicle(self, vid: str) -> tuple[int, float, float, bool, float]:
         """(key, length, width, truck, minGap) of a vehicle, read once."""
         st = self._static.get(vid)
@@ -141,7 +109,7 @@ class SumoWorld:
         nb = self._sumo_neighbours(ids, snap) if self.neighbour_mode == "sumo" else None
         return ids, snap, nb
 
-    def _lanes_table(self) -> "LaneTable":
+    def _lanes_table(self) -> LaneTable:
         if self._table is None or self._table.groups != len(self._edges):
             bounds = [b for _, b in sorted(self._edges.values(), key=lambda e: e[0])]
             self._table = LaneTable(bounds)

@@ -13,6 +13,7 @@ one-hot horizon columns differ), and every IMM of every horizon runs in one batc
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -33,8 +34,10 @@ class BankOutput:
     delta: np.ndarray
     r_centred: np.ndarray
 
-    @property
+    @cached_property
     def probs(self) -> np.ndarray:
+        """[N, H, 3] posterior probabilities (computed once: the hook's write-back and log
+        both read them)."""
         return np.exp(self.log_mu)
 
     @property
