@@ -2,7 +2,8 @@
 
 This package knows nothing of the model: it reads, checks and converts.
 """
-from .errors import InputError
+from sumo_dncimm.common.errors import InputError
+
 from .events import find_lane_changes
 from .importer import discover_recordings, import_recordings, parse_selection
 from .reader import Recording, read_recording

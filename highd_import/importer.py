@@ -27,7 +27,8 @@ from typing import Callable, Iterable
 import numpy as np
 import pandas as pd
 
-from .errors import InputError
+from sumo_dncimm.common.errors import InputError
+
 from .events import find_lane_changes
 from .reader import Recording, read_recording
 from .roadtable import road_table

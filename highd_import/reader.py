@@ -16,7 +16,7 @@ import pandas as pd
 
 from .columns import (NEIGHBOUR_ID_COLUMNS, RECORDING_META_COLUMNS, RECORDING_META_FILE,
                       TRACKS_COLUMNS, TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
-from .errors import InputError
+from sumo_dncimm.common.errors import InputError
 from .roadframe import RoadGeometry
 
 FRAME_RATE_SUPPORTED = 25  # [Hz] every highD recording; the filters are tuned to it

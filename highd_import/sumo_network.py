@@ -15,8 +15,9 @@ from pathlib import Path
 
 from lxml import etree
 
+from sumo_dncimm.common.sumo_home import sumo_binary
+
 from .roadframe import RoadGeometry
-from .sumo_home import sumo_binary
 
 NO_LIMIT_SPEED = 250 / 3.6  # [m/s] lane speed where highD gives no limit (speedLimit -1)
 

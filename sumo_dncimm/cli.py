@@ -10,9 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from highd_import.errors import EXIT_BAD_INPUT, InputError
-
 from . import settings
+from .common.errors import EXIT_BAD_INPUT, InputError
 
 PROG = "sumo-dncimm"
 # A 2+2 road at the demand that suits a 3+3 one is congested: by default it gets 2/3 of it.
@@ -39,9 +38,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from .generator import generate
-
-    from .generator import format_stats
+    from .generator import format_stats, generate
     from .progress import Progress
 
     demand = {"3": args.demand, "2": args.demand_2lane if args.demand_2lane else

@@ -139,8 +139,8 @@ def test_the_hook_runs_under_traci_too(trained, tmp_path):
     """The same hook over a TraCI connection (what --gui uses), colouring vehicles."""
     import traci
 
-    from highd_import.sumo_home import sumo_binary
     from sumo_dncimm import DNCIMMListener
+    from sumo_dncimm.common.sumo_home import sumo_binary
 
     traci.start([sumo_binary("sumo"), "-n", str(NET), "-r", str(_routes(tmp_path / "r.rou.xml")),
                  "--step-length", "0.04", "--no-step-log", "true"])
@@ -219,7 +219,7 @@ def test_sumo_gui_shows_the_intention(trained, tmp_path):
     script = tmp_path / "gui.py"
     script.write_text(f"""
 import traci
-from highd_import.sumo_home import sumo_binary
+from sumo_dncimm.common.sumo_home import sumo_binary
 from sumo_dncimm import DNCIMMListener
 from sumo_dncimm.cosim.hook import INTENTION_COLOURS
 traci.start([sumo_binary("sumo-gui"), "-n", {str(NET)!r}, "-r", {str(_routes(tmp_path / "r.rou.xml"))!r},

@@ -7,16 +7,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from highd_rows import LOWER, UPPER, write_recording
 
 from highd_import import read_recording
 from highd_import.events import find_lane_changes
 from highd_import.importer import import_recordings, parse_selection
-from highd_import.errors import InputError
 from highd_import.roadtable import road_table
-from highd_import.sumo_home import sumo_binary
 from sumo_dncimm.cli import main
-
-from highd_rows import LOWER, UPPER, write_recording
+from sumo_dncimm.common.errors import InputError
+from sumo_dncimm.common.sumo_home import sumo_binary
 
 
 @pytest.fixture()

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from highd_import.errors import InputError
 from sumo_dncimm import settings
 from sumo_dncimm.cli import main
+from sumo_dncimm.common.errors import InputError
 from sumo_dncimm.data import open_recordings
 from sumo_dncimm.evaluation.metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
 from sumo_dncimm.features import N_FEATURES, RowFeatures, horizon_onehot

@@ -2,7 +2,7 @@
 without activating it, and ``import libsumo`` points SUMO_HOME at the data-only package)."""
 from pathlib import Path
 
-from highd_import.sumo_home import sumo_binary, sumo_home
+from sumo_dncimm.common.sumo_home import sumo_binary, sumo_home
 
 
 def test_data_only_sumo_home_from_libsumo_gives_way_to_the_wheel(monkeypatch, tmp_path):

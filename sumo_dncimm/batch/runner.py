@@ -59,7 +59,7 @@ class DaskExecutor:
     def __init__(self, address: str):
         from distributed import Client
 
-        from highd_import.errors import InputError
+        from ..common.errors import InputError
 
         try:
             self.client = Client(address, timeout="30s")
@@ -136,7 +136,7 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
     out folder; return the result. Failed runs are in the table with status 'failed'."""
     if not isinstance(spec, BatchSpec):
         spec = load_spec(Path(spec), out)
-    from highd_import.errors import InputError
+    from ..common.errors import InputError
 
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}", column="--workers", expected="1 or more")

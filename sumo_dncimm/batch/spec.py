@@ -2,7 +2,7 @@
 
 Every key is checked: an unknown section or key, a wrong type, a missing recording,
 network or model file stops the batch before anything runs, with an
-:class:`~highd_import.errors.InputError` naming the file, the key and what was expected.
+:class:`~sumo_dncimm.common.errors.InputError` naming the file, the key and what was expected.
 Relative paths are relative to the spec file. See :mod:`sumo_dncimm.batch` for the format.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from highd_import.errors import InputError
+from ..common.errors import InputError
 
 SECTIONS = {"batch", "models", "replay", "free"}
 BATCH_KEYS = {"name", "out", "retries", "timeout_minutes", "threads_per_run"}

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from highd_import.errors import InputError
 from highd_import.events import lane_change_class
 from highd_import.roadframe import RoadGeometry
-from highd_import.sumo_home import sumo_binary
 
 from .. import settings
+from ..common.errors import InputError
+from ..common.sumo_home import sumo_binary
 from ..data import RecordingData
 from ..generator.demand import draw_fleet_and_write_routes
 from ..generator.networks import NETWORKS_DIR, load_layout

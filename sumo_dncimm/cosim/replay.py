@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from highd_import.errors import InputError
-from highd_import.sumo_home import sumo_binary
-
 from .. import settings
+from ..common.errors import InputError
+from ..common.sumo_home import sumo_binary
 from ..data import RecordingData, load_imported
 from ..progress import Progress
 from .hook import DNCIMMListener

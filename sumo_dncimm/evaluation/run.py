@@ -6,8 +6,7 @@ import os
 import time
 from pathlib import Path
 
-from highd_import.errors import InputError
-
+from ..common.errors import InputError
 from ..data import fingerprint, open_recordings, recording_ids
 from ..model.modelfile import load_model
 from ..progress import Progress

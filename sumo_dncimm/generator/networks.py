@@ -25,7 +25,7 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from highd_import.sumo_home import sumo_binary
+from ..common.sumo_home import sumo_binary
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 NETWORKS_DIR = REPO_ROOT / "networks"

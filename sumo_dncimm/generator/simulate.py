@@ -20,7 +20,7 @@ import numpy as np
 from traci.constants import (VAR_ACCELERATION, VAR_LANE_INDEX, VAR_LANEPOSITION_LAT,
                              VAR_POSITION, VAR_SPEED, VAR_SPEED_LAT)
 
-from highd_import.sumo_home import sumo_home
+from ..common.sumo_home import sumo_home
 
 from .demand import Fleet, draw_fleet_and_write_routes
 from .networks import SECTION_X_MAX, SECTION_X_MIN

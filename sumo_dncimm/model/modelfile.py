@@ -14,8 +14,7 @@ from pathlib import Path
 
 import torch
 
-from highd_import.errors import InputError
-
+from ..common.errors import InputError
 from ..features import FEATURE_SCHEMA_VERSION, N_FEATURES
 from ..imm import MotionModels
 from .calibration import DirectClassifier

@@ -9,14 +9,12 @@ from pathlib import Path
 import numpy as np
 from matplotlib.lines import Line2D
 
-from highd_import.errors import InputError
-
 from .. import settings
+from ..common.errors import InputError
 from ..evaluation.run import VARIANT_NAMES
 from ..model.dncimm import VARIANTS
 from .cases import Case, choose_lane_change, ensure_lane_change_posteriors
-from .common import VARIANT_COLOURS, VARIANT_STYLES, FigureFile, new_figure, save, short_hash, \
-    threshold_and_crossing
+from .common import VARIANT_COLOURS, VARIANT_STYLES, FigureFile, new_figure, save, short_hash, threshold_and_crossing
 from .sources import Posteriors, Source, from_data, load_model_file, run_tracks
 
 BEFORE_S = 6.0  # [s] shown before the crossing

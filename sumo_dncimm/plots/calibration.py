@@ -14,9 +14,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.lines import Line2D
 
-from highd_import.errors import InputError
-
 from .. import settings
+from ..common.errors import InputError
 from ..features import INSTANT
 from .cases import choose_lane_change, ensure_lane_change_posteriors
 from .common import MODE_COLOURS, FigureFile, horizon_text, new_figure, save, short_hash

@@ -13,9 +13,8 @@ import argparse
 import json
 from pathlib import Path
 
-from highd_import.errors import InputError
-
 from .. import settings
+from ..common.errors import InputError
 from ..progress import say
 from .common import FigureFile
 

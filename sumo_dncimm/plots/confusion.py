@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from highd_import.errors import InputError
-
 from .. import settings
+from ..common.errors import InputError
 from .common import FigureFile, new_figure, save, short_hash
 
 

@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from highd_import.errors import InputError
-
 from .. import settings
+from ..common.errors import InputError
 from ..data import RecordingData, load_imported, open_recordings
 from ..features import RecordingContext
 

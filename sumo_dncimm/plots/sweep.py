@@ -9,9 +9,8 @@ from pathlib import Path
 import pandas as pd
 from matplotlib.lines import Line2D
 
-from highd_import.errors import InputError
-
 from .. import settings
+from ..common.errors import InputError
 from .common import FigureFile, new_figure, save
 
 REQUIRED = ["density_veh_per_km_lane"] + [f"{k}_{h}s" for h in settings.HORIZONS_S

@@ -63,7 +63,7 @@ def _versions_settings() -> dict:
 
 def _draw(rep: Report, folder: Path, what: str, fn, *args, **kwargs):
     """Draw one figure into the report; a failure becomes a note, not a lost run."""
-    from highd_import.errors import InputError
+    from ..common.errors import InputError
 
     try:
         fig = fn(*args, **kwargs)

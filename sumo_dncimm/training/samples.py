@@ -16,9 +16,8 @@ import zlib
 import numpy as np
 import pandas as pd
 
-from highd_import.errors import InputError
-
 from .. import settings
+from ..common.errors import InputError
 from ..data import RecordingData
 
 LABELS = {m: i for i, m in enumerate(settings.MODES)}  # LK 0, LCL 1, LCR 2
