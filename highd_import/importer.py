@@ -17,26 +17,24 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import shutil
 import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable
 
 import numpy as np
 import pandas as pd
 
 from sumo_dncimm.common.errors import InputError
+from sumo_dncimm.common.files import atomic_write
+from sumo_dncimm.common.selection import discover_recordings, parse_selection
 
 from .events import find_lane_changes
 from .reader import Recording, read_recording
 from .roadtable import road_table
 from .sumo_network import build_network
 from .sumo_routes import write_routes, write_sumocfg
-
-_RID = re.compile(r"^(\d+)_(recordingMeta|tracksMeta|tracks)\.csv$")
-
 
 @dataclass
 class RecordingSummary:
@@ -56,46 +54,6 @@ class RecordingSummary:
         return (f"{self.recording}: {self.tracks} tracks ({self.cars} cars, {self.trucks} trucks), "
                 f"lanes {self.lanes}, {self.lcl} LCL / {self.lcr} LCR, "
                 f"{self.duration_s / 60:.1f} min, {self.rows} rows")
-
-
-def discover_recordings(folder: str | Path) -> list[str]:
-    """Recording ids (e.g. '01') that have any highD file in ``folder``, sorted."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError("not a folder", file=folder, expected="a folder of highD CSV files")
-    ids = sorted({m.group(1) for p in folder.iterdir() if (m := _RID.match(p.name))},
-                 key=int)
-    if not ids:
-        raise InputError("no highD recordings found", file=folder,
-                         expected="files named XX_recordingMeta.csv, XX_tracksMeta.csv, XX_tracks.csv")
-    return ids
-
-
-def parse_selection(text: str | None, available: Iterable[str], source: str = "--recordings") -> list[str]:
-    """Parse '01-05,09' against the available ids (numbers may be written without zeros)."""
-    available = list(available)
-    if text is None or text.strip() == "":
-        return available
-    by_number = {int(r): r for r in available}
-    chosen: list[str] = []
-    for part in text.split(","):
-        part = part.strip()
-        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
-        if not m:
-            raise InputError(f"'{part}' is not a recording number or range", column=source,
-                             expected="numbers and ranges like 01-05,09")
-        lo = int(m.group(1))
-        hi = int(m.group(2)) if m.group(2) else lo
-        if hi < lo:
-            raise InputError(f"range '{part}' runs backwards", column=source,
-                             expected="a range low-high")
-        for n in range(lo, hi + 1):
-            if n not in by_number:
-                raise InputError(f"recording {n:02d} is not there", column=source,
-                                 expected="one of " + ", ".join(available))
-            if by_number[n] not in chosen:
-                chosen.append(by_number[n])
-    return chosen
 
 
 def section_extent(rec: Recording) -> tuple[float, float]:
@@ -166,7 +124,8 @@ def import_recordings(data: str | Path, out: str | Path, recordings: str | None 
             if target.exists():
                 shutil.rmtree(target)
             os.replace(staging / rid, target)
-        pd.DataFrame([asdict(s) for s in summaries]).to_csv(out / "summary.csv", index=False)
+        with atomic_write(out / "summary.csv") as tmp:
+            pd.DataFrame([asdict(s) for s in summaries]).to_csv(tmp, index=False)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return summaries

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from . import settings
+from .common.files import write_json, write_text
 from .progress import say
 
 # highD's size by duration and tracks (17 min, ~1,800 tracks); our vehicles stay ~14 s in
@@ -77,8 +78,7 @@ def _placed_routes(path: Path, n: int, seed: int) -> Path:
                              f'departPos="{pos:.1f}" departSpeed="max"/>')
                 k += 1
     lines.append("</routes>")
-    path.write_text("\n".join(lines))
-    return path
+    return write_text(path, "\n".join(lines))
 
 
 def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) -> dict:
@@ -327,9 +327,9 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
         torch.set_num_threads(os.cpu_count() or 1)
         say("training:")
         result["training"] = bench_training(cache)
-    (out / "bench.json").write_text(json.dumps(result, indent=1))
+    write_json(out / "bench.json", result)
     md = format_bench(result)
-    (out / "bench.md").write_text(md)
+    write_text(out / "bench.md", md)
     print(md)
     return result
 

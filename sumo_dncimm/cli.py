@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from . import settings
-from .common.errors import EXIT_BAD_INPUT, InputError
+from .common.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_RUNS_FAILED, InputError
 
 PROG = "sumo-dncimm"
 # A 2+2 road at the demand that suits a 3+3 one is congested: by default it gets 2/3 of it.
@@ -21,7 +21,9 @@ DEMO_DIR = Path("dncimm-demo")  # relative to the working directory
 
 # --- handlers --------------------------------------------------------------------
 def cmd_import(args: argparse.Namespace) -> int:
-    from highd_import.importer import discover_recordings, import_recordings, parse_selection
+    from highd_import.importer import import_recordings
+
+    from .common.selection import discover_recordings, parse_selection
 
     from .progress import Progress
 
@@ -141,7 +143,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
                          expected="--workers N (local processes) or --scheduler ADDRESS (a Dask cluster)")
     result = run_batch(args.spec, args.workers, args.scheduler, args.out)
     print(f"wrote {result.out / 'batch.csv'}, batch.md and report.html ({len(result.failed)} failed run(s))")
-    return 1 if result.failed else 0
+    return EXIT_RUNS_FAILED if result.failed else EXIT_OK
 
 
 # --- argument types ----------------------------------------------------------------
@@ -321,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -14,12 +14,13 @@ import numpy as np
 import pandas as pd
 
 from highd_import.events import find_lane_changes
-from highd_import.importer import discover_recordings, parse_selection, section_extent
+from highd_import.importer import section_extent
 from highd_import.reader import read_recording
 from highd_import.roadframe import RoadGeometry
 from highd_import.roadtable import road_table
 
 from .common.errors import InputError
+from .common.selection import discover_recordings, parse_selection
 from .snapshot import LaneTable, Snapshot
 
 

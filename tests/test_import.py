@@ -11,10 +11,11 @@ from highd_rows import LOWER, UPPER, write_recording
 
 from highd_import import read_recording
 from highd_import.events import find_lane_changes
-from highd_import.importer import import_recordings, parse_selection
+from highd_import.importer import import_recordings
 from highd_import.roadtable import road_table
 from sumo_dncimm.cli import main
 from sumo_dncimm.common.errors import InputError
+from sumo_dncimm.common.selection import parse_selection
 from sumo_dncimm.common.sumo_home import sumo_binary
 
 

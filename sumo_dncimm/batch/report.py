@@ -9,6 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from .. import settings
+from ..common.files import write_text
 from ..progress import say
 from ..reports.builders import FIGURES, _draw, _versions_settings
 from ..reports.report import Report, command_line, fmt, md_table
@@ -55,7 +56,7 @@ def batch_report(spec, result) -> Path:
 
     out = spec.out
     table = result.table
-    (out / "batch.md").write_text(f"# Batch {spec.name}\n\n" + summary_table(table, out) + "\n")
+    write_text(out / "batch.md", f"# Batch {spec.name}\n\n" + summary_table(table, out) + "\n")
     n_fail = len(result.failed)
     retried = sorted({a["name"] for a in result.attempts if a["attempt"] > 1})
     rep = Report(f"Batch {spec.name}: {len(table)} co-simulation runs")

@@ -11,7 +11,6 @@ goes on either way.
 """
 from __future__ import annotations
 
-import json
 import os
 import queue
 import time
@@ -21,6 +20,7 @@ from pathlib import Path
 import pandas as pd
 
 from .. import settings
+from ..common.files import atomic_write, write_json, write_text
 from ..progress import LINE_INTERVAL, Progress
 from .jobs import execute
 from .spec import BatchSpec, load_spec
@@ -122,10 +122,9 @@ def metric_columns(metrics: dict | None) -> dict:
 
 def _write_log(out: Path, res: dict) -> Path:
     path = out / "logs" / f"{res['name']}.attempt{res['attempt']}.log"
-    path.parent.mkdir(parents=True, exist_ok=True)
     head = (f"# {res['command']}\n# host {res['host']}, started {res['started']}, {res['wall_s']:.1f} s, "
             f"exit code {res['rc']}{', ' + res['error'] if res['error'] else ''}\n")
-    path.write_text(head + (res.get("output") or ""))
+    write_text(path, head + (res.get("output") or ""))
     return path
 
 
@@ -226,14 +225,11 @@ def _write_outputs(spec: BatchSpec, result: BatchResult) -> None:
     from .report import batch_report
 
     out = spec.out
-    tmp = out / ".batch.csv.partial"
-    result.table.to_csv(tmp, index=False)
-    os.replace(tmp, out / "batch.csv")
+    with atomic_write(out / "batch.csv") as tmp:
+        result.table.to_csv(tmp, index=False)
     data = {"spec": str(spec.path), "spec_sha256": spec.sha256, "name": spec.name, "executor": result.executor,
             "wall_s": result.wall_s, "retries": spec.retries, "threads_per_run": spec.threads_per_run,
             "models": {k: str(v) for k, v in spec.models.items()}, "jobs": [j.to_dict() for j in spec.jobs],
             "attempts": result.attempts}
-    tmp = out / ".batch.json.partial"
-    tmp.write_text(json.dumps(data, indent=1, default=str))
-    os.replace(tmp, out / "batch.json")
+    write_json(out / "batch.json", data, default=str)
     batch_report(spec, result)

@@ -140,7 +140,7 @@ def _chosen_models(c: _Checker, models: dict[str, Path]) -> list[str]:
 
 
 def _replay_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float) -> list[Job]:
-    from highd_import.importer import parse_selection
+    from ..common.selection import parse_selection
 
     from ..data import available
 

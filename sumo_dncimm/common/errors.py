@@ -1,4 +1,4 @@
-"""The one error a user's bad input raises.
+"""The one error a user's bad input raises, and the exit codes of the command line.
 
 Every check that rejects input raises :class:`InputError` naming the file, the row
 and/or column, and what was expected. The command line prints it as one line and
@@ -8,7 +8,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-EXIT_BAD_INPUT = 2
+# Exit codes of the command line.
+EXIT_OK = 0
+EXIT_RUNS_FAILED = 1  # a batch finished, but some of its runs failed after their retries
+EXIT_BAD_INPUT = 2  # a user's mistake: one line on stderr, nothing half-written
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT, as shells report it)
 
 
 class InputError(Exception):

@@ -21,7 +21,6 @@ prediction log, ``run.json`` and ``faults.csv``.
 from __future__ import annotations
 
 import atexit
-import json
 import os
 import platform
 import time
@@ -33,6 +32,7 @@ import torch
 from traci import StepListener
 
 from .. import __version__, settings
+from ..common.files import atomic_write, write_json
 from ..features import FeatureHistory
 from ..model.bank import BankOutput, IntentionBank
 from ..model.dncimm import DNCIMM
@@ -107,9 +107,8 @@ class FaultLog:
     def write(self, path: Path) -> None:
         import pandas as pd
 
-        tmp = path.with_name(path.name + ".partial")
-        pd.DataFrame(self.rows, columns=["time", "vehicle", "kind", "detail"]).to_csv(tmp, index=False)
-        os.replace(tmp, path)
+        with atomic_write(path) as tmp:
+            pd.DataFrame(self.rows, columns=["time", "vehicle", "kind", "detail"]).to_csv(tmp, index=False)
 
 
 class DNCIMMListener(StepListener):
@@ -302,10 +301,7 @@ class DNCIMMListener(StepListener):
                          "interface": "libsumo" if "libsumo" in getattr(self.conn, "__name__", "") else "traci"},
             "summary": self.summary(),
         }
-        path = self.out / "run.json"
-        tmp = path.with_name("run.json.partial")
-        tmp.write_text(json.dumps(data, indent=1, default=str))
-        os.replace(tmp, path)
+        write_json(self.out / "run.json", data, default=str)
 
     def _registered(self) -> dict:
         """The listeners registered where this hook lives (libsumo's manager, or the

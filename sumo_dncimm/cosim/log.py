@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from .. import settings
+from ..common.files import atomic_write
 
 MODES = settings.MODES
 DELTA_COLUMNS = [f"delta_{a}_{b}" for a in MODES for b in MODES]
@@ -131,13 +132,12 @@ def _write_part(table, name: Path) -> None:
     """One Parquet part, under a temporary name until complete."""
     import pyarrow.parquet as pq
 
-    tmp = name.with_name(f".{name.name}.partial")
     # Dictionary-encode only the text columns (trying it on floats is what costs),
     # no column statistics, light zstd: ~50 ms per 200k-row part.
-    pq.write_table(table, tmp, compression="zstd", compression_level=1, write_statistics=False,
-                   use_dictionary=[c for c in ("vehicle", "intention", "sumo_intention")
-                                   if c in table.column_names])
-    os.replace(tmp, name)
+    with atomic_write(name) as tmp:
+        pq.write_table(table, tmp, compression="zstd", compression_level=1, write_statistics=False,
+                       use_dictionary=[c for c in ("vehicle", "intention", "sumo_intention")
+                                       if c in table.column_names])
 
 
 def read_log(run: str | Path, columns: list[str] | None = None) -> pd.DataFrame:

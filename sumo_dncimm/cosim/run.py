@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 
 from .. import settings
+from ..common.files import atomic_write, write_json, write_text
 from ..data import load_imported
 from ..evaluation.evaluate import format_report, score
-from ..evaluation.run import write_json
 from ..model.modelfile import load_model
 from ..pretrained import pretrained_path
 from ..progress import say
@@ -126,9 +126,10 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
         rows.append(row)
     table = pd.DataFrame(rows)
     out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "sweep.csv", index=False)
-    (out / "sweep.md").write_text(table.to_markdown(index=False, floatfmt=".3f") + "\n"
-                                  if _has_tabulate() else table.to_string(index=False) + "\n")
+    with atomic_write(out / "sweep.csv") as tmp:
+        table.to_csv(tmp, index=False)
+    write_text(out / "sweep.md", table.to_markdown(index=False, floatfmt=".3f") + "\n"
+               if _has_tabulate() else table.to_string(index=False) + "\n")
     plot_sweep(table, out / "sweep.png")
     print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     say(f"wrote {out / 'sweep.csv'}, sweep.md and sweep.png")
@@ -165,5 +166,6 @@ def plot_sweep(table: pd.DataFrame, path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(title="horizon", fontsize=8)
     fig.suptitle("DNC-IMM in free SUMO traffic against density")
-    fig.savefig(path, dpi=120)
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)

@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import settings
+from ..common.files import write_json, write_text
 from ..model.dncimm import VARIANTS
 from ..progress import say
 from ..training.run import choose_split, prepare, train_model
 from .evaluate import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
-from .run import VARIANT_NAMES, evaluate_model, write_json
+from .run import VARIANT_NAMES, evaluate_model
 
 ABLATION = VARIANTS + ("direct",)
 
@@ -57,7 +58,7 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
     write_json(out / "ablation.json", {"split": split, "data": str(Path(data).resolve()),
                                        "results": results, "paper_real_highd": paper})
     md = ablation_markdown(results, split, label)
-    (out / "ablation.md").write_text(md)
+    write_text(out / "ablation.md", md)
     print(md)
     from ..reports.builders import ablation_report
 

@@ -1,12 +1,11 @@
 """``sumo-dncimm evaluate``: run a model over test recordings and score it."""
 from __future__ import annotations
 
-import json
-import os
 import time
 from pathlib import Path
 
 from ..common.errors import InputError
+from ..common.files import write_json
 from ..data import fingerprint, open_recordings, recording_ids
 from ..model.modelfile import load_model
 from ..progress import Progress
@@ -38,14 +37,6 @@ def test_recordings(data: Path, info: dict, recordings: str | None) -> str:
         raise InputError("every recording here was used to train this model", file=data,
                          column="--recordings", expected="recordings the model has not seen")
     return ",".join(test)
-
-
-def write_json(path: Path, data: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=False))
-    os.replace(tmp, path)
 
 
 def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: str | None = None,

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import torch
 
 from ..common.errors import InputError
+from ..common.files import atomic_write
 from ..features import FEATURE_SCHEMA_VERSION, N_FEATURES
 from ..imm import MotionModels
 from .calibration import DirectClassifier
@@ -45,9 +45,8 @@ def save_model(path: str | Path, model: DNCIMM | DirectClassifier, info: dict) -
     payload.update({"format": FORMAT, "format_version": FORMAT_VERSION,
                     "feature_schema_version": FEATURE_SCHEMA_VERSION, "n_features": N_FEATURES,
                     "info": json.dumps(info, sort_keys=True)})
-    tmp = path.with_name(path.name + ".partial")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    with atomic_write(path) as tmp:
+        torch.save(payload, tmp)
     return path
 
 

@@ -7,8 +7,6 @@ and how its case was chosen, so reports (and people) can say what they show.
 """
 from __future__ import annotations
 
-import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,6 +16,7 @@ matplotlib.use("Agg", force=False)  # headless even if pyplot is imported later 
 from matplotlib.figure import Figure  # noqa: E402
 
 from .. import settings  # noqa: E402
+from ..common.files import atomic_write, write_json  # noqa: E402
 
 MODE_COLOURS = {"LK": "#4d4d4d", "LCL": "#1f77b4", "LCR": "#ff7f0e"}  # as the hook colours vehicles
 VARIANT_COLOURS = {"full": "#000000", "likelihood-only": "#2ca02c", "transition-only": "#9467bd",
@@ -56,13 +55,9 @@ def save(fig: Figure, out: Path, name: str, kind: str, caption: str, selection: 
     result = FigureFile(kind, name, out / f"{name}.png", out / f"{name}.svg", caption, selection or {})
     with matplotlib.rc_context({"svg.hashsalt": SVG_SALT}):
         for path, meta in ((result.png, {"Software": None}), (result.svg, {"Date": None})):
-            tmp = path.with_name(f".{path.name}.partial{path.suffix}")
-            fig.savefig(tmp, dpi=DPI, metadata=meta)
-            os.replace(tmp, path)
-    sidecar = out / f"{name}.json"
-    tmp = sidecar.with_name(sidecar.name + ".partial")
-    tmp.write_text(json.dumps(result.to_dict(), indent=1, default=str))
-    os.replace(tmp, sidecar)
+            with atomic_write(path) as tmp:
+                fig.savefig(tmp, dpi=DPI, metadata=meta)
+    write_json(out / f"{name}.json", result.to_dict(), default=str)
     return result
 
 

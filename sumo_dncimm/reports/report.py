@@ -14,6 +14,7 @@ from importlib import metadata
 from pathlib import Path
 
 from ..evaluation.evaluate import PAPER_HIGHD
+from ..common.files import write_text
 from .markdown import to_html
 
 PACKAGES = ("sumo-dncimm", "eclipse-sumo", "libsumo", "torch", "numpy", "pandas", "pyarrow", "matplotlib",
@@ -131,10 +132,7 @@ class Report:
         folder.mkdir(parents=True, exist_ok=True)
         md = self.markdown()
         for suffix, text in ((".md", md), (".html", to_html(md, self.title))):
-            path = folder / f"{stem}{suffix}"
-            tmp = path.with_name(f".{path.name}.partial")
-            tmp.write_text(text, encoding="utf-8")
-            os.replace(tmp, path)
+            write_text(folder / f"{stem}{suffix}", text)
         return folder / f"{stem}.md"
 
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from highd_import.importer import parse_selection
 
 from .. import __version__, settings
 from ..common.errors import InputError
+from ..common.selection import parse_selection
 from ..data import fingerprint, open_recordings, recording_ids
 from ..model.modelfile import save_model
 from ..progress import say
