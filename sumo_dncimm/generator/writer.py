@@ -6,23 +6,22 @@ writer does the formatting (pandas' is ~10x slower on a million rows).
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
+from ..common.files import atomic_write, write_text
+
 _OPTIONS = pacsv.WriteOptions(include_header=False, quoting_style="none")
 
 
-def _atomic_write(path: Path, header: str, table: pa.Table | None) -> None:
-    part = path.with_name(path.name + ".part")
-    with open(part, "wb") as f:
+def _write_csv(path: Path, header: str, table: pa.Table | None) -> None:
+    with atomic_write(path) as part, open(part, "wb") as f:
         f.write((header + "\n").encode())
         if table is not None and table.num_rows:
             pacsv.write_csv(table, f, _OPTIONS)
-    os.replace(part, path)
 
 
 def write_table(path: Path, columns: tuple[str, ...], data: dict[str, np.ndarray]) -> None:
@@ -31,12 +30,10 @@ def write_table(path: Path, columns: tuple[str, ...], data: dict[str, np.ndarray
     if missing:
         raise KeyError(f"{path.name}: columns missing: {missing}")
     table = pa.table({c: pa.array(np.asarray(data[c])) for c in columns})
-    _atomic_write(Path(path), ",".join(columns), table)
+    _write_csv(Path(path), ",".join(columns), table)
 
 
 def write_rows(path: Path, columns: tuple[str, ...], rows: list[list[str]]) -> None:
     """Write rows of already formatted strings (the one-row recordingMeta)."""
     lines = [",".join(columns)] + [",".join(r) for r in rows]
-    part = Path(path).with_name(Path(path).name + ".part")
-    part.write_text("\n".join(lines) + "\n")
-    os.replace(part, path)
+    write_text(path, "\n".join(lines) + "\n")
