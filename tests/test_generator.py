@@ -64,7 +64,7 @@ def test_files_exist_with_exact_columns(generated, rid):
         assert path.read_text().splitlines()[0] == ",".join(cols)
     truth = out / TRUTH_DIR / TRUTH_FILE.format(rid=rid)
     assert truth.read_text().splitlines()[0] == ",".join(TRUTH_COLUMNS)
-    assert not list(out.glob("*.part")) and not list(out.glob(".sumo-run-*"))
+    assert not list(out.glob(".*.partial*")) and not list(out.glob(".sumo-run-*"))
 
 
 def test_mixed_set_has_both_layouts(generated):

@@ -21,6 +21,7 @@ import numpy as np
 from highd_import.columns import (RECORDING_META_COLUMNS, RECORDING_META_FILE, TRACKS_COLUMNS,
                                   TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
 
+from ..common.files import partial_path
 from .networks import LANES_TO_LAYOUT, load_layout
 from .simulate import STEP_LENGTH, run_simulation, worker_env
 from .stats import RecordingStats, recording_stats
@@ -141,7 +142,7 @@ def _remove_partial(out: Path, rids: list[str]) -> None:
 
     for rid in rids:
         for name in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE):
-            for path in (out / name.format(rid=rid), out / (name.format(rid=rid) + ".part")):
+            for path in (out / name.format(rid=rid), partial_path(out / name.format(rid=rid))):
                 path.unlink(missing_ok=True)
         (out / TRUTH_DIR / TRUTH_FILE.format(rid=rid)).unlink(missing_ok=True)
     for tmp in out.glob(".sumo-run-*"):
