@@ -282,7 +282,7 @@ def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE, name: str = "highd-si
 def bench_training(cache: Path, samples: int = 100_000, epochs: int = settings.EPOCHS) -> dict:
     import pandas as pd
 
-    from .data import open_recordings
+    from .sources.recording import open_recordings
     from .training.dataset import WindowSet, build_windows
     from .training.samples import recording_samples
     from .training.train import TrainConfig, train

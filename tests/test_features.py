@@ -6,9 +6,9 @@ import pytest
 
 from highd_import.reader import read_recording
 from sumo_dncimm import features as F
-from sumo_dncimm.data import RecordingData, open_recordings
 from sumo_dncimm.features import FeatureHistory, RecordingContext, window_slope, window_stats
 from sumo_dncimm.snapshot import ALONGSIDE, NEIGHBOURS, Snapshot, find_neighbours, lane_geometry
+from sumo_dncimm.sources.recording import RecordingData, open_recordings
 
 
 def test_there_are_186_named_features_with_units():

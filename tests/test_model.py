@@ -10,12 +10,12 @@ import torch
 from sumo_dncimm import settings
 from sumo_dncimm.cli import main
 from sumo_dncimm.common.errors import InputError
-from sumo_dncimm.data import open_recordings
 from sumo_dncimm.evaluation.metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
 from sumo_dncimm.features import N_FEATURES, RowFeatures, horizon_onehot
 from sumo_dncimm.model.bank import IntentionBank
 from sumo_dncimm.model.dncimm import DNCIMM
 from sumo_dncimm.model.modelfile import load_model, save_model
+from sumo_dncimm.sources.recording import open_recordings
 from sumo_dncimm.training.samples import lk_candidates, recording_samples, split_recordings
 
 

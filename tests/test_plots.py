@@ -122,12 +122,12 @@ def test_ablation_and_calibration_show_the_same_rule_case(figures):
 
 
 def test_subset_runs_equal_the_offline_evaluation(demo):
-    from sumo_dncimm.data import load_imported
     from sumo_dncimm.evaluation.offline import run_recording
     from sumo_dncimm.model.modelfile import load_model
     from sumo_dncimm.plots.sources import empty_posteriors, run_tracks
-    from sumo_dncimm.torch_threads import one_thread
     from sumo_dncimm.pretrained import pretrained_path
+    from sumo_dncimm.sources.recording import load_imported
+    from sumo_dncimm.torch_threads import one_thread
 
     model, _ = load_model(pretrained_path())
     rec = load_imported(next(p for p in (demo / "work").iterdir() if (p / "road.json").exists()))
@@ -196,8 +196,8 @@ def test_ablation_report_from_variant_models(demo, tmp_path):
     (training them here would cost minutes; ablate's own run is tested elsewhere)."""
     from sumo_dncimm.evaluation.run import evaluate_model
     from sumo_dncimm.plots.ablation import default_variant_paths, variant_models
-    from sumo_dncimm.torch_threads import one_thread
     from sumo_dncimm.reports.builders import ablation_report
+    from sumo_dncimm.torch_threads import one_thread
 
     work = demo / "work"
     rid = next(p.name for p in work.iterdir() if (p / "road.json").exists())

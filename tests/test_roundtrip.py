@@ -5,7 +5,7 @@ import pandas as pd
 
 from highd_import import read_recording
 from highd_import.events import find_lane_changes
-from sumo_dncimm.data import open_recordings
+from sumo_dncimm.sources.recording import open_recordings
 
 
 def test_events_found_are_exactly_sumos_lane_changes(generated):

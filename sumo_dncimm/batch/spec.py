@@ -141,8 +141,7 @@ def _chosen_models(c: _Checker, models: dict[str, Path]) -> list[str]:
 
 def _replay_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float) -> list[Job]:
     from ..common.selection import parse_selection
-
-    from ..data import available
+    from ..sources.recording import available
 
     c = _Checker(path, f"[[replay]] #{k}", table, REPLAY_KEYS)
     data = _resolve(path.parent, c.get("data", (str,), required=True,

@@ -21,10 +21,10 @@ from highd_import.roadframe import RoadGeometry
 from .. import settings
 from ..common.errors import InputError
 from ..common.sumo_home import sumo_binary
-from ..data import RecordingData
 from ..generator.demand import draw_fleet_and_write_routes
 from ..generator.networks import NETWORKS_DIR, load_layout
 from ..progress import Progress
+from ..sources.recording import RecordingData
 from .hook import DNCIMMListener
 from .log import read_log
 

@@ -10,7 +10,7 @@ Three lines in a researcher's own script::
     ...  # libsumo.simulationStep() as usual
     hook.close()
 
-Every step it reads all vehicles (:class:`~sumo_dncimm.cosim.world.SumoWorld`), updates
+Every step it reads all vehicles (:class:`~sumo_dncimm.sources.sumo.SumoWorld`), updates
 their 1 s feature history, advances the bank of calibrated IMMs (one per vehicle and
 horizon) and writes the posterior back onto each vehicle with ``vehicle.setParameter``:
 ``dncimm.pLK``, ``dncimm.pLCL``, ``dncimm.pLCR``, ``dncimm.intention`` for the headline
@@ -36,8 +36,8 @@ from ..common.files import atomic_write, write_json
 from ..features import FeatureHistory
 from ..model.bank import BankOutput, IntentionBank
 from ..model.dncimm import DNCIMM
+from ..sources.sumo import SumoWorld
 from .log import PredictionLog
-from .world import SumoWorld
 
 PARAM_PREFIX = "dncimm"
 PROB_DECIMALS = 3  # parameters are written with this many decimals

@@ -17,8 +17,8 @@ import numpy as np
 from .. import settings
 from ..common.errors import InputError
 from ..common.sumo_home import sumo_binary
-from ..data import RecordingData, load_imported
 from ..progress import Progress
+from ..sources.recording import RecordingData, load_imported
 from .hook import DNCIMMListener
 from .log import read_log
 

@@ -8,11 +8,11 @@ import pandas as pd
 
 from .. import settings
 from ..common.files import atomic_write, write_json, write_text
-from ..data import load_imported
 from ..evaluation.evaluate import format_report, score
 from ..model.modelfile import load_model
 from ..pretrained import pretrained_path
 from ..progress import say
+from ..sources.recording import load_imported
 from ..training.samples import recording_samples
 
 

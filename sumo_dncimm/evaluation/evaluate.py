@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from .. import settings
-from ..data import RecordingData
+from ..sources.recording import RecordingData
 from ..training.samples import recording_samples
 from .metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
 

@@ -13,11 +13,11 @@ import numpy as np
 import torch
 
 from .. import settings
-from ..data import RecordingData
 from ..features import RecordingContext, RowFeatures
 from ..model.bank import IntentionBank
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
+from ..sources.recording import RecordingData
 from ..torch_threads import one_thread
 
 TRACK_CHUNK = 512  # [tracks] stepped together: bounds the memory of one recording's run

@@ -6,9 +6,9 @@ from pathlib import Path
 
 from ..common.errors import InputError
 from ..common.files import write_json
-from ..data import fingerprint, open_recordings, recording_ids
 from ..model.modelfile import load_model
 from ..progress import Progress
+from ..sources.recording import fingerprint, open_recordings, recording_ids
 from .evaluate import format_report, score
 from .offline import run_recording
 

@@ -18,8 +18,8 @@ import pandas as pd
 
 from .. import settings
 from ..common.errors import InputError
-from ..data import RecordingData, load_imported, open_recordings
 from ..features import RecordingContext
+from ..sources.recording import RecordingData, load_imported, open_recordings
 
 H = len(settings.HORIZONS_S)
 POSTERIOR_COLUMNS = ["frame", "vehicle", "horizon", "pLK", "pLCL", "pLCR"]  # what figures read of a log

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common.errors import InputError
+from ..common.errors import InputError
 
 MODEL_FILE = Path(__file__).with_name("dncimm-generated.pt")
 

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 
 from .. import settings
-from ..data import RecordingData
 from ..features import RecordingContext, horizon_onehot
+from ..sources.recording import RecordingData
 
 
 def window_frames(window_s: float = settings.TRAIN_WINDOW_S, fps: int = settings.FRAME_RATE) -> int:

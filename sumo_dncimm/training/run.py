@@ -9,13 +9,12 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-
 from .. import __version__, settings
 from ..common.errors import InputError
 from ..common.selection import parse_selection
-from ..data import fingerprint, open_recordings, recording_ids
 from ..model.modelfile import save_model
 from ..progress import say
+from ..sources.recording import fingerprint, open_recordings, recording_ids
 from .dataset import build_windows, window_frames
 from .samples import recording_samples, split_recordings
 from .train import TrainConfig, TrainResult, train

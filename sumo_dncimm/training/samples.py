@@ -18,7 +18,7 @@ import pandas as pd
 
 from .. import settings
 from ..common.errors import InputError
-from ..data import RecordingData
+from ..sources.recording import RecordingData
 
 LABELS = {m: i for i, m in enumerate(settings.MODES)}  # LK 0, LCL 1, LCR 2
 SAMPLE_COLUMNS = ("recording", "id", "frame", "row", "horizon", "label", "crossFrame")

@@ -19,9 +19,9 @@ from highd_import.reader import read_recording
 from highd_import.roadframe import RoadGeometry
 from highd_import.roadtable import road_table
 
-from .common.errors import InputError
-from .common.selection import discover_recordings, parse_selection
-from .snapshot import LaneTable, Snapshot
+from ..common.errors import InputError
+from ..common.selection import discover_recordings, parse_selection
+from ..snapshot import LaneTable, Snapshot
 
 
 @dataclass

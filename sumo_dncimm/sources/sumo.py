@@ -19,7 +19,6 @@ getNeighbors (``neighbours="sumo"``).
 """
 from __future__ import annotations
 
-
 import numpy as np
 
 from ..snapshot import LaneTable, Neighbours, Snapshot
