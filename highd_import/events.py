@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from sumo_dncimm.common.tracks import TrackIndex
+
 EVENT_COLUMNS = ("id", "crossFrame", "fromLane", "toLane", "cls")
 
 
@@ -27,16 +29,15 @@ def find_lane_changes(tracks: pd.DataFrame, tracks_meta: pd.DataFrame) -> pd.Dat
     Returns a frame with columns ``id, crossFrame, fromLane, toLane, cls`` (laneId as
     in the file), ordered by id then crossFrame.
     """
-    ids = tracks["id"].to_numpy()
-    lane = tracks["laneId"].to_numpy()
-    frame = tracks["frame"].to_numpy()
-    change = np.flatnonzero((ids[1:] == ids[:-1]) & (lane[1:] != lane[:-1])) + 1
-    event_ids = ids[change]
-    direction = tracks_meta["drivingDirection"].reindex(event_ids).to_numpy()
-    return pd.DataFrame({
-        "id": event_ids,
-        "crossFrame": frame[change],
-        "fromLane": lane[change - 1],
-        "toLane": lane[change],
-        "cls": lane_change_class(direction, lane[change - 1], lane[change]),
-    }, columns=list(EVENT_COLUMNS))
+    events = crossings(tracks["id"].to_numpy(), tracks["frame"].to_numpy(), tracks["laneId"].to_numpy())
+    direction = tracks_meta["drivingDirection"].reindex(events["id"]).to_numpy()
+    events["cls"] = lane_change_class(direction, events["fromLane"].to_numpy(), events["toLane"].to_numpy())
+    return events
+
+
+def crossings(ids: np.ndarray, frame: np.ndarray, lane: np.ndarray) -> pd.DataFrame:
+    """``id, crossFrame, fromLane, toLane`` of rows sorted by (id, frame): every row whose
+    lane differs from the previous row of its track."""
+    change = TrackIndex.of(ids, frame).changes(lane)
+    return pd.DataFrame({"id": ids[change], "crossFrame": frame[change], "fromLane": lane[change - 1],
+                         "toLane": lane[change]})

@@ -15,7 +15,6 @@ them are written to a staging folder first: a failure leaves ``WORK`` as it was.
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -30,11 +29,11 @@ from sumo_dncimm.common.errors import InputError
 from sumo_dncimm.common.files import atomic_write
 from sumo_dncimm.common.selection import discover_recordings, parse_selection
 
-from .events import find_lane_changes
+from .prepare import prepare
 from .reader import Recording, read_recording
-from .roadtable import road_table
 from .sumo_network import build_network
 from .sumo_routes import write_routes, write_sumocfg
+
 
 @dataclass
 class RecordingSummary:
@@ -56,13 +55,6 @@ class RecordingSummary:
                 f"{self.duration_s / 60:.1f} min, {self.rows} rows")
 
 
-def section_extent(rec: Recording) -> tuple[float, float]:
-    """Image x range of the recorded section, from where vehicles were seen."""
-    x = rec.tracks["x"].to_numpy()
-    x_end = x + rec.tracks["width"].to_numpy()
-    return float(min(0.0, math.floor(x.min()))), float(math.ceil(x_end.max()))
-
-
 def summarise(rec: Recording, events: pd.DataFrame, rows: int) -> RecordingSummary:
     cls = rec.tracks_meta["class"]
     return RecordingSummary(
@@ -81,20 +73,17 @@ def _meta_json(rec: Recording) -> dict:
 def write_recording(rec: Recording, folder: Path) -> RecordingSummary:
     """Write every artifact of one validated recording into ``folder`` (created)."""
     folder.mkdir(parents=True, exist_ok=True)
-    x_min, x_max = section_extent(rec)
-    rec.road = rec.road.with_section(x_min, x_max)
-    table = road_table(rec)
-    events = find_lane_changes(rec.tracks, rec.tracks_meta)
+    road, table, events = prepare(rec)
     name = rec.rid
-    net = build_network(rec.road, folder, name, rec.meta["speedLimit"])
-    routes = write_routes(table, rec.tracks_meta, rec.road, rec.meta["speedLimit"],
+    net = build_network(road, folder, name, rec.meta["speedLimit"])
+    routes = write_routes(table, rec.tracks_meta, road, rec.meta["speedLimit"],
                           rec.frame_rate, folder / f"{name}.rou.xml")
     end = (int(rec.tracks["frame"].max())) / rec.frame_rate
     write_sumocfg(folder / f"{name}.sumocfg", net.name, routes.name, end)
     events.to_csv(folder / "events.csv", index=False)
     table.to_parquet(folder / "tracks.parquet", index=False)
     rec.tracks_meta.reset_index(drop=True).to_csv(folder / "tracksMeta.csv", index=False)
-    (folder / "road.json").write_text(json.dumps(rec.road.to_dict(), indent=1))
+    (folder / "road.json").write_text(json.dumps(road.to_dict(), indent=1))
     summary = summarise(rec, events, len(table))
     info = _meta_json(rec)
     info["summary"] = asdict(summary)

@@ -10,17 +10,21 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from sumo_dncimm.common.tracks import TrackIndex
+
 from .reader import Recording
+from .roadframe import RoadGeometry
 
 ROAD_TABLE_COLUMNS = ("id", "frame", "direction", "laneId", "lane", "x", "y", "s", "d",
                       "v_s", "v_d", "a_s", "a_d", "length", "width", "truck")
 
 
-def road_table(rec: Recording) -> pd.DataFrame:
+def road_table(rec: Recording, road: RoadGeometry | None = None) -> pd.DataFrame:
+    """The table of ``rec`` in the road frame of ``road`` (default ``rec.road``)."""
     t = rec.tracks
-    counts = np.diff(np.r_[np.flatnonzero(np.r_[True, t["id"].to_numpy()[1:] != t["id"].to_numpy()[:-1]]), len(t)])
-    track_ids = t["id"].to_numpy()[np.r_[0, np.cumsum(counts)[:-1]]]
-    meta = rec.tracks_meta.loc[track_ids]
+    tracks = TrackIndex.of(t["id"].to_numpy(), t["frame"].to_numpy())
+    counts = tracks.length
+    meta = rec.tracks_meta.loc[tracks.ids]
     direction = np.repeat(meta["drivingDirection"].to_numpy(), counts).astype(np.int8)
     truck = np.repeat((meta["class"] == "Truck").to_numpy(), counts)
 
@@ -32,7 +36,7 @@ def road_table(rec: Recording) -> pd.DataFrame:
     # (+y for direction 1, -y for direction 2).
     long_sign = np.where(direction == 2, 1.0, -1.0)
     lat_sign = -long_sign
-    road = rec.road
+    road = road or rec.road
     return pd.DataFrame({
         "id": t["id"].to_numpy().astype(np.int32),
         "frame": t["frame"].to_numpy().astype(np.int32),

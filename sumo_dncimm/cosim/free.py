@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
-from highd_import.events import lane_change_class
+from highd_import.events import crossings, lane_change_class
 from highd_import.roadframe import RoadGeometry
 
 from .. import settings
@@ -114,9 +115,19 @@ def layout_length_km(layout: dict) -> float:
     return (layout["leadIn"] + (x1 - x0) + layout["leadOut"]) / 1000.0
 
 
-def run_as_recording(run: Path, horizons=settings.HORIZONS_S) -> tuple[RecordingData, np.ndarray, np.ndarray]:
-    """The free run's log as a recording (tracks = vehicles, laneId = lane from the right),
-    its posteriors log_mu [N, H, 3] and SUMO's own wish [N] (0 LK, 1 LCL, 2 LCR)."""
+class FreeRunLog(NamedTuple):
+    """A free run's log as a recording: ``rec`` (tracks = vehicles numbered 1.. in the
+    sorted order of their SUMO ids ``vehicle_names``, laneId = lane from the right), the
+    posteriors ``log_mu [N, H, 3]`` of its rows and SUMO's own wish ``[N]`` (0 LK, 1 LCL, 2 LCR)."""
+
+    rec: RecordingData
+    log_mu: np.ndarray
+    wish: np.ndarray
+    vehicle_names: np.ndarray
+
+
+def run_as_recording(run: Path, horizons=settings.HORIZONS_S) -> FreeRunLog:
+    """The free run's log as a recording (see :class:`FreeRunLog`)."""
     log = read_log(run)
     if len(log) == 0:
         raise InputError("the run logged no vehicles", file=run, expected="a longer or busier run")
@@ -131,12 +142,11 @@ def run_as_recording(run: Path, horizons=settings.HORIZONS_S) -> tuple[Recording
     log_mu = np.log(np.maximum(p, 1e-30)).astype(np.float32)
     wish = first_h["sumo_intention"].map({"LK": 0, "LCL": 1, "LCR": 2}).to_numpy() \
         if "sumo_intention" in first_h else np.zeros(len(table), np.int64)
-    ids, lane, frame = table["id"].to_numpy(), table["laneId"].to_numpy(), table["frame"].to_numpy()
-    change = np.flatnonzero((ids[1:] == ids[:-1]) & (lane[1:] != lane[:-1])) + 1
-    events = pd.DataFrame({"id": ids[change], "crossFrame": frame[change], "fromLane": lane[change - 1],
-                           "toLane": lane[change],
-                           # lane index counts from the right: up is left, as laneId on direction 1
-                           "cls": lane_change_class(np.ones(len(change)), lane[change - 1], lane[change])})
+    events = crossings(table["id"].to_numpy(), table["frame"].to_numpy(), table["laneId"].to_numpy())
+    # lane index counts from the right: up is left, as laneId on direction 1
+    events["cls"] = lane_change_class(np.ones(len(events)), events["fromLane"].to_numpy(),
+                                      events["toLane"].to_numpy())
     road = RoadGeometry.from_markings([0.0, 1.0], [2.0, 3.0])  # unused by scoring
-    return RecordingData(rid=run.name, table=table, events=events, road=road,
-                         frame_rate=settings.FRAME_RATE, folder=run), log_mu, wish
+    rec = RecordingData(rid=run.name, table=table, events=events, road=road, frame_rate=settings.FRAME_RATE,
+                        folder=run)
+    return FreeRunLog(rec, log_mu, wish, np.asarray(uniques))

@@ -20,6 +20,7 @@ import pandas as pd
 
 from .. import settings
 from ..common.files import atomic_write
+from ..common.tracks import TrackIndex
 
 MODES = settings.MODES
 DELTA_COLUMNS = [f"delta_{a}_{b}" for a in MODES for b in MODES]
@@ -151,3 +152,27 @@ def read_log(run: str | Path, columns: list[str] | None = None) -> pd.DataFrame:
     if (run / "predictions.csv").exists():
         return pd.read_csv(run / "predictions.csv", usecols=columns)
     raise FileNotFoundError(f"no prediction log in {run}")
+
+
+def logged_posteriors(log: pd.DataFrame, tracks: TrackIndex, horizons=settings.HORIZONS_S,
+                      fill: float = np.nan) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The posteriors of a replayed recording's rows, from its log (vehicle = track id).
+
+    Returns ``log_mu [N, H, 3]`` and, when the log has them, the calibration signals
+    ``delta [N, H, 3, 3]`` and ``r_centred [N, H, 3]`` (else None); rows the log does not
+    hold are ``fill``.
+    """
+    vid = pd.to_numeric(log["vehicle"], errors="coerce").fillna(-1).astype(np.int64).to_numpy()
+    row, ok = tracks.row_of(vid, log["frame"].to_numpy())
+    h = np.searchsorted(np.asarray(horizons), log["horizon"].to_numpy())
+    row, h = row[ok], h[ok]
+    n, H = tracks.n_rows, len(horizons)
+    log_mu = np.full((n, H, 3), fill, np.float32)
+    log_mu[row, h] = np.log(np.maximum(log[["pLK", "pLCL", "pLCR"]].to_numpy(np.float64)[ok], 1e-30))
+    delta = r = None
+    if all(c in log for c in DELTA_COLUMNS + R_COLUMNS):
+        delta = np.full((n, H, 3, 3), fill, np.float32)
+        delta[row, h] = log[DELTA_COLUMNS].to_numpy(np.float32)[ok].reshape(-1, 3, 3)
+        r = np.full((n, H, 3), fill, np.float32)
+        r[row, h] = log[R_COLUMNS].to_numpy(np.float32)[ok]
+    return log_mu, delta, r

@@ -20,7 +20,7 @@ from ..common.sumo_home import sumo_binary
 from ..progress import Progress
 from ..sources.recording import RecordingData, load_imported
 from .hook import DNCIMMListener
-from .log import read_log
+from .log import logged_posteriors, read_log
 
 FCD_PARAMS = ("dncimm.pLK", "dncimm.pLCL", "dncimm.pLCR", "dncimm.intention")
 
@@ -42,8 +42,6 @@ class ReplayPlan:
         t = rec.table
         ids = t["id"].to_numpy()
         frames = t["frame"].to_numpy()
-        first = np.r_[True, ids[1:] != ids[:-1]]
-        last = np.r_[ids[1:] != ids[:-1], True]
         direction = t["direction"].to_numpy()
         half = 0.5 * t["length"].to_numpy().astype(np.float64)
         forward = direction == 2
@@ -57,8 +55,8 @@ class ReplayPlan:
         order = np.argsort(frames, kind="stable")
         self.frame_sorted = frames[order]
         self.order = order
-        self.first = first
-        self.last = last
+        self.first = rec.tracks.is_first()
+        self.last = rec.tracks.is_last()
         self.frames = int(frames.max())
         self.bounds = np.searchsorted(self.frame_sorted, np.arange(1, self.frames + 2))
 
@@ -152,20 +150,4 @@ def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: 
 def replay_log_posteriors(rec: RecordingData, run: Path, horizons=settings.HORIZONS_S) -> np.ndarray:
     """log_mu [N_rows, H, 3] of the recording's rows from a replay's prediction log."""
     log = read_log(run, ["frame", "vehicle", "horizon", "pLK", "pLCL", "pLCR"])
-    t = rec.table
-    ids = t["id"].to_numpy()
-    first_row = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-    track_ids = ids[first_row]
-    first_frame = t["frame"].to_numpy()[first_row]
-    vid = log["vehicle"].astype(np.int64).to_numpy()
-    k = np.searchsorted(track_ids, vid)
-    k = np.minimum(k, len(track_ids) - 1)
-    ok = track_ids[k] == vid
-    row = first_row[k] + log["frame"].to_numpy() - first_frame[k]
-    n_rows = np.r_[first_row[1:], len(ids)] - first_row
-    ok &= (row >= first_row[k]) & (row < first_row[k] + n_rows[k])
-    h = np.searchsorted(np.asarray(horizons), log["horizon"].to_numpy())
-    out = np.full((len(t), len(horizons), 3), np.log(1 / 3), np.float32)
-    p = log[["pLK", "pLCL", "pLCR"]].to_numpy(np.float64)[ok]
-    out[row[ok], h[ok]] = np.log(np.maximum(p, 1e-30))
-    return out
+    return logged_posteriors(log, rec.tracks, horizons, fill=np.log(1 / 3))[0]

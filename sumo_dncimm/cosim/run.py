@@ -89,7 +89,7 @@ def cosim_free(network: str, demand: float, minutes: float, model=None, out: Pat
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
                    progress=not quiet)
-    rec, lm, wish = run_as_recording(Path(out))
+    rec, lm, wish, _ = run_as_recording(Path(out))
     samples = recording_samples(rec, seed=seed)
     metrics = score([rec], [lm], samples)
     sumo_lm = np.log(np.where(np.eye(3, dtype=bool)[wish], 1.0, 1e-6)).astype(np.float32)

@@ -31,42 +31,35 @@ ECE_BINS = 10
 def lane_keeping_rows(rec: RecordingData) -> np.ndarray:
     """[N] rows that count as lane keeping for false alarms: not within LK_MARGIN_S before
     a crossing of the track, nor within SETTLE_AFTER_S after one."""
-    t = rec.table
-    fps = rec.frame_rate
-    ids, frames = t["id"].to_numpy(), t["frame"].to_numpy()
-    lk = np.ones(len(t), bool)
+    n = len(rec.table)
+    lk = np.ones(n, bool)
     if len(rec.events) == 0:
         return lk
-    before = int(round(settings.LK_MARGIN_S * fps))
-    after = int(round(SETTLE_AFTER_S * fps))
-    ev = rec.events[["id", "crossFrame"]].to_numpy()
+    before = int(round(settings.LK_MARGIN_S * rec.frame_rate))
+    after = int(round(SETTLE_AFTER_S * rec.frame_rate))
+    tracks = rec.tracks
+    k, _ = tracks.track_of(rec.events["id"].to_numpy())
+    fr, ff, lr = tracks.first[k], tracks.first_frame[k], tracks.last[k]
+    cross = rec.events["crossFrame"].to_numpy()
     # Mark per event the rows of its track in [c - before, c + after) with a difference array.
-    first_row = pd.Series(np.arange(len(t)), index=ids).groupby(level=0).first()
-    first_frame = pd.Series(frames, index=ids).groupby(level=0).first()
-    last_row = pd.Series(np.arange(len(t)), index=ids).groupby(level=0).last()
-    fr = first_row.reindex(ev[:, 0]).to_numpy()
-    ff = first_frame.reindex(ev[:, 0]).to_numpy()
-    lr = last_row.reindex(ev[:, 0]).to_numpy()
-    lo = np.clip(fr + (ev[:, 1] - before - ff), fr, lr + 1)
-    hi = np.clip(fr + (ev[:, 1] + after - ff), fr, lr + 1)
-    diff = np.zeros(len(t) + 1, np.int64)
+    lo = np.clip(fr + (cross - before - ff), fr, lr + 1)
+    hi = np.clip(fr + (cross + after - ff), fr, lr + 1)
+    diff = np.zeros(n + 1, np.int64)
     np.add.at(diff, lo, 1)
     np.add.at(diff, hi, -1)
     return np.cumsum(diff[:-1]) == 0
 
 
-def _event_windows(rec: RecordingData, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
+def event_windows(rec: RecordingData, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
     """Rows at c-1, c-2, ... c-max_frames of every event (nearest first) and their validity
     (same track and still in the lane being left)."""
     t = rec.table
     ids, lane_id = t["id"].to_numpy(), t["laneId"].to_numpy()
-    first_row = pd.Series(np.arange(len(t)), index=ids).groupby(level=0).first()
-    first_frame = pd.Series(t["frame"].to_numpy(), index=ids).groupby(level=0).first()
     ev = rec.events
-    cross_row = first_row.reindex(ev["id"]).to_numpy() + ev["crossFrame"].to_numpy() - \
-        first_frame.reindex(ev["id"]).to_numpy()
+    cross_row, _ = rec.tracks.row_of(ev["id"].to_numpy(), ev["crossFrame"].to_numpy())
+    k, _ = rec.tracks.track_of(ev["id"].to_numpy())
     rows = cross_row[:, None] - np.arange(1, max_frames + 1)[None, :]
-    ok = rows >= first_row.reindex(ev["id"]).to_numpy()[:, None]
+    ok = rows >= rec.tracks.first[k][:, None]
     rows_c = np.where(ok, rows, 0)
     ok &= (ids[rows_c] == ev["id"].to_numpy()[:, None]) & \
         (lane_id[rows_c] == ev["fromLane"].to_numpy()[:, None])
@@ -119,7 +112,7 @@ def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataF
         for k, rec in enumerate(recs):
             pred = log_mu[k][:, hi].argmax(axis=1)
             if len(rec.events):
-                rows, ok = _event_windows(rec, max_frames)
+                rows, ok = event_windows(rec, max_frames)
                 labels = rec.events["cls"].map({"LCL": 1, "LCR": 2}).to_numpy()
                 rpt.append(robust_prediction_time(pred[rows], ok, labels, 1.0 / rec.frame_rate))
             _, a, hr = false_alarms_per_hour(pred, lane_keeping_rows(rec), rec.table["id"].to_numpy(),

@@ -38,13 +38,6 @@ class RecordingRun:
         return self.log_mu.argmax(axis=-1)
 
 
-def _track_layout(rec: RecordingData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    ids = rec.table["id"].to_numpy()
-    first = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-    lengths = np.diff(np.r_[first, len(ids)])
-    return ids[first], first, lengths
-
-
 def run_recording(model: DNCIMM | DirectClassifier, rec: RecordingData,
                   horizons=settings.HORIZONS_S, keep_signals: bool = False,
                   context: RecordingContext | None = None, progress=None) -> RecordingRun:
@@ -68,7 +61,8 @@ def run_tracks(model: DNCIMM, rec: RecordingData, ctx: RecordingContext, run: Re
     """Step the bank over the tracks ``track_ids`` (default all) of ``rec`` and fill their
     rows of ``run`` (``delta`` / ``r_centred`` too when allocated). Tracks are stepped side
     by side from their own first frame, longest first so the live ones are a prefix."""
-    all_ids, all_first, all_lengths = _track_layout(rec)
+    tracks = rec.tracks
+    all_ids, all_first, all_lengths = tracks.ids, tracks.first, tracks.length
     if track_ids is not None:
         keep = np.isin(all_ids, np.asarray(list(track_ids), np.int64))
         all_ids, all_first, all_lengths = all_ids[keep], all_first[keep], all_lengths[keep]

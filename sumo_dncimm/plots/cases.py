@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import settings
-from ..evaluation.evaluate import _event_windows
+from ..evaluation.evaluate import event_windows
 from ..evaluation.metrics import robust_prediction_time
 from ..training.samples import lc_samples
 from .sources import Posteriors, Source
@@ -75,7 +75,7 @@ def lead_times(item: Posteriors, hi: int) -> np.ndarray:
         return np.empty(0)
     lm = item.log_mu[:, hi]
     pred = np.where(np.isnan(lm).any(axis=1), -1, np.nan_to_num(lm, nan=-np.inf).argmax(axis=1))
-    rows, ok = _event_windows(rec, int(round(LOOKBACK_S * rec.frame_rate)))
+    rows, ok = event_windows(rec, int(round(LOOKBACK_S * rec.frame_rate)))
     labels = rec.events["cls"].map({"LCL": 1, "LCR": 2}).to_numpy()
     return robust_prediction_time(pred[rows], ok, labels, 1.0 / rec.frame_rate)
 
@@ -121,11 +121,9 @@ def choose_lane_change(source: Source, cls: str, h: int, scored_at=None) -> Case
 
 def lane_keeping_tracks(item: Posteriors) -> tuple[np.ndarray, np.ndarray]:
     """(track ids that never cross, their lengths in frames)."""
-    ids = item.rec.table["id"].to_numpy()
-    tracks, counts = np.unique(ids, return_counts=True)
-    changing = set(item.rec.events["id"].tolist()) if len(item.rec.events) else set()
-    keep = np.array([t not in changing for t in tracks.tolist()], bool)
-    return tracks[keep], counts[keep]
+    tracks = item.rec.tracks
+    keep = ~np.isin(tracks.ids, item.rec.events["id"].to_numpy())
+    return tracks.ids[keep], tracks.length[keep]
 
 
 def choose_lane_keeping(source: Source, h: int) -> Case | None:
@@ -134,13 +132,11 @@ def choose_lane_keeping(source: Source, h: int) -> Case | None:
     cands = []
     short = []
     for k, item in enumerate(source.items):
-        ids = item.rec.table["id"].to_numpy()
         tracks, lengths = lane_keeping_tracks(item)
         p_lk = np.exp(item.log_mu[:, hi, 0].astype(np.float64))
         min_frames = LK_MIN_S * item.rec.frame_rate
         for t, n in zip(tracks.tolist(), lengths.tolist()):
-            lo, hi_ = np.searchsorted(ids, t, "left"), np.searchsorted(ids, t, "right")
-            p = p_lk[lo:hi_]
+            p = p_lk[item.track_rows(t)]
             if np.isnan(p).any():
                 continue  # not computed
             (cands if n >= min_frames else short).append((float(p.mean()), item.rec.rid, int(t), k))

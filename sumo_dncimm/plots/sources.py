@@ -48,9 +48,7 @@ class Posteriors:
         return str(int(track_id))
 
     def track_rows(self, track_id: int) -> np.ndarray:
-        ids = self.rec.table["id"].to_numpy()
-        lo, hi = np.searchsorted(ids, track_id, "left"), np.searchsorted(ids, track_id, "right")
-        return np.arange(lo, hi)
+        return self.rec.tracks.rows_of(track_id)
 
 
 @dataclass
@@ -127,58 +125,18 @@ def from_data(data: Path, model_path: Path, recordings: str | None = None, model
 
 
 # --- co-simulation runs --------------------------------------------------------------------
-def _log_signals(log: pd.DataFrame, n: int, row: np.ndarray, h: np.ndarray, ok: np.ndarray):
-    from ..cosim.log import DELTA_COLUMNS, R_COLUMNS
-
-    log_mu = np.full((n, H, 3), np.nan, np.float32)
-    p = log[["pLK", "pLCL", "pLCR"]].to_numpy(np.float64)[ok]
-    log_mu[row[ok], h[ok]] = np.log(np.maximum(p, 1e-30))
-    delta = r = None
-    if all(c in log for c in DELTA_COLUMNS + R_COLUMNS):
-        delta = np.full((n, H, 3, 3), np.nan, np.float32)
-        delta[row[ok], h[ok]] = log[DELTA_COLUMNS].to_numpy(np.float32)[ok].reshape(-1, 3, 3)
-        r = np.full((n, H, 3), np.nan, np.float32)
-        r[row[ok], h[ok]] = log[R_COLUMNS].to_numpy(np.float32)[ok]
-    return log_mu, delta, r
-
-
 def _replay_posteriors(rec: RecordingData, log: pd.DataFrame) -> Posteriors:
     """Log rows -> recording rows (vehicle id = track id, frame = recording frame)."""
-    t = rec.table
-    ids = t["id"].to_numpy()
-    first_row = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-    track_ids = ids[first_row]
-    first_frame = t["frame"].to_numpy()[first_row]
-    n_rows = np.r_[first_row[1:], len(ids)] - first_row
-    vid = pd.to_numeric(log["vehicle"], errors="coerce").fillna(-1).astype(np.int64).to_numpy()
-    k = np.minimum(np.searchsorted(track_ids, vid), len(track_ids) - 1)
-    ok = track_ids[k] == vid
-    row = first_row[k] + log["frame"].to_numpy() - first_frame[k]
-    ok &= (row >= first_row[k]) & (row < first_row[k] + n_rows[k])
-    h = np.searchsorted(np.asarray(settings.HORIZONS_S), log["horizon"].to_numpy())
-    row = np.where(ok, row, 0)
-    return Posteriors(rec, *_log_signals(log, len(t), row, h, ok))
+    from ..cosim.log import logged_posteriors
+
+    return Posteriors(rec, *logged_posteriors(log, rec.tracks))
 
 
 def _free_posteriors(run: Path) -> Posteriors:
     from ..cosim.free import run_as_recording
-    from ..cosim.log import read_log
 
-    rec, _, _ = run_as_recording(run)
-    log = read_log(run, POSTERIOR_COLUMNS)  # no neighbour features in a free log: no calibration figure
-    # run_as_recording numbers vehicles 1.. in sorted order of their SUMO ids; its rows
-    # are (vehicle, frame) sorted: the same sort gives every log row its table row.
-    codes, names = pd.factorize(log["vehicle"], sort=True)
-    log = log.assign(_id=codes + 1).sort_values(["_id", "frame", "horizon"], kind="stable")
-    t = rec.table
-    key_t = t["id"].to_numpy(np.int64) * (1 << 32) + t["frame"].to_numpy(np.int64)
-    key_l = log["_id"].to_numpy(np.int64) * (1 << 32) + log["frame"].to_numpy(np.int64)
-    row = np.searchsorted(key_t, key_l)
-    ok = (row < len(t)) & (key_t[np.minimum(row, len(t) - 1)] == key_l)
-    h = np.searchsorted(np.asarray(settings.HORIZONS_S), log["horizon"].to_numpy())
-    post = Posteriors(rec, *_log_signals(log, len(t), np.where(ok, row, 0), h, ok))
-    post.vehicle_names = np.asarray(names)
-    return post
+    free = run_as_recording(run)  # no neighbour features in a free log: no calibration figure
+    return Posteriors(free.rec, free.log_mu, vehicle_names=free.vehicle_names)
 
 
 def is_run(path: Path) -> bool:

@@ -8,19 +8,19 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from highd_import.events import find_lane_changes
-from highd_import.importer import section_extent
+from highd_import.prepare import prepare
 from highd_import.reader import read_recording
 from highd_import.roadframe import RoadGeometry
-from highd_import.roadtable import road_table
 
 from ..common.errors import InputError
 from ..common.selection import discover_recordings, parse_selection
+from ..common.tracks import TrackIndex
 from ..snapshot import LaneTable, Snapshot
 
 
@@ -39,11 +39,14 @@ class RecordingData:
     def duration_s(self) -> float:
         return float(self.table["frame"].max()) / self.frame_rate
 
+    @cached_property
+    def tracks(self) -> TrackIndex:
+        """Where each track's rows are (computed once; the table is not to be changed after)."""
+        return TrackIndex.of(self.table["id"].to_numpy(), self.table["frame"].to_numpy())
+
     def track_start(self) -> np.ndarray:
         """[N] index of the first row of each row's track."""
-        ids = self.table["id"].to_numpy()
-        first = np.r_[True, ids[1:] != ids[:-1]]
-        return np.maximum.accumulate(np.where(first, np.arange(len(ids)), 0))
+        return self.tracks.start_of_rows()
 
     def snapshot(self) -> tuple[Snapshot, np.ndarray, np.ndarray]:
         """All rows as one snapshot (group = frame x carriageway), track starts, s refs."""
@@ -81,11 +84,11 @@ def load_imported(folder: Path) -> RecordingData:
 
 
 def load_raw(folder: Path, rid: str) -> RecordingData:
+    """Read and validate a raw highD recording and prepare it in memory, through the stage
+    ``import`` writes to disk (:func:`highd_import.prepare.prepare`)."""
     rec = read_recording(folder, rid)
-    rec.road = rec.road.with_section(*section_extent(rec))
-    return RecordingData(rid=rid, table=road_table(rec),
-                         events=find_lane_changes(rec.tracks, rec.tracks_meta),
-                         road=rec.road, frame_rate=rec.frame_rate)
+    road, table, events = prepare(rec)
+    return RecordingData(rid=rid, table=table, events=events, road=road, frame_rate=rec.frame_rate)
 
 
 def available(path: Path) -> tuple[str, list[str]]:

@@ -33,23 +33,15 @@ def lc_samples(rec: RecordingData, horizons=settings.HORIZONS_S) -> pd.DataFrame
     t = rec.table
     fps = _frames_per_s(rec)
     hist = int(round(settings.HISTORY_S * fps))
-    ids = t["id"].to_numpy()
-    frames = t["frame"].to_numpy()
-    lane_id = t["laneId"].to_numpy()
-    start = rec.track_start()
-    first_frame_of_row = frames[start]
-    # row of (id, frame): rows of a track are consecutive frames
-    track_first_row = pd.Series(start, index=ids).groupby(level=0).first()
-    track_first_frame = pd.Series(first_frame_of_row, index=ids).groupby(level=0).first()
     out = []
     ev = rec.events
     if len(ev) == 0:
         return pd.DataFrame(columns=list(SAMPLE_COLUMNS))
-    ev_first_row = track_first_row.reindex(ev["id"]).to_numpy()
-    ev_first_frame = track_first_frame.reindex(ev["id"]).to_numpy()
-    cross_row = ev_first_row + (ev["crossFrame"].to_numpy() - ev_first_frame)
-    # Length of the run of the from-lane just before each crossing.
-    same_lane_run = _run_length_before(ids, lane_id)
+    cross_row, _ = rec.tracks.row_of(ev["id"].to_numpy(), ev["crossFrame"].to_numpy())
+    k, _ = rec.tracks.track_of(ev["id"].to_numpy())
+    ev_first_frame = rec.tracks.first_frame[k]
+    # Length of the run of the from-lane just before each crossing (the row itself counted).
+    same_lane_run = np.arange(len(t)) - rec.tracks.run_start(t["laneId"].to_numpy())
     label = ev["cls"].map(LABELS).to_numpy()
     for hi, h in enumerate(horizons):
         lead = int(round(h * fps))
@@ -62,15 +54,6 @@ def lc_samples(rec: RecordingData, horizons=settings.HORIZONS_S) -> pd.DataFrame
                                  "frame": frame[ok], "row": row[ok], "horizon": hi,
                                  "label": label[ok], "crossFrame": ev["crossFrame"].to_numpy()[ok]}))
     return pd.concat(out, ignore_index=True)[list(SAMPLE_COLUMNS)]
-
-
-def _run_length_before(ids: np.ndarray, lane_id: np.ndarray) -> np.ndarray:
-    """[N] number of consecutive rows ending at each row with the same track and laneId
-    (the row itself counted)."""
-    n = len(ids)
-    new_run = np.r_[True, (ids[1:] != ids[:-1]) | (lane_id[1:] != lane_id[:-1])]
-    run_start = np.maximum.accumulate(np.where(new_run, np.arange(n), 0))
-    return np.arange(n) - run_start
 
 
 def lk_candidates(rec: RecordingData) -> np.ndarray:
