@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import settings
-from .snapshot import ALONGSIDE, NEIGHBOURS, Neighbours, Snapshot, find_neighbours
+from .. import settings
+from ..snapshot import ALONGSIDE, NEIGHBOURS, Neighbours, Snapshot, find_neighbours
 
 FEATURE_SCHEMA_VERSION = 1
 KIN_FRAMES = 5  # [frames] window of the derived speeds/accelerations (0.16 s)

@@ -1,0 +1,30 @@
+"""The 186 context features g_t of the calibration network, batched (see :mod:`.history`)."""
+from .history import (
+    CHANNEL_INDEX,
+    FEATURE_SCHEMA_VERSION,
+    FEATURES,
+    HISTORY,
+    HISTORY_FRAMES,
+    HORIZON,
+    INSTANT,
+    KIN_FRAMES,
+    N_BASE,
+    N_FEATURES,
+    Feature,
+    FeatureHistory,
+    Kinematics,
+    RecordingContext,
+    RowFeatures,
+    derive_kinematics_rows,
+    feature_table_markdown,
+    horizon_onehot,
+    instant_features,
+    stats_from_sums,
+    window_slope,
+    window_stats,
+)
+
+__all__ = ["CHANNEL_INDEX", "FEATURE_SCHEMA_VERSION", "FEATURES", "HISTORY", "HISTORY_FRAMES", "HORIZON",
+           "INSTANT", "KIN_FRAMES", "N_BASE", "N_FEATURES", "Feature", "FeatureHistory", "Kinematics",
+           "RecordingContext", "RowFeatures", "derive_kinematics_rows", "feature_table_markdown",
+           "horizon_onehot", "instant_features", "stats_from_sums", "window_slope", "window_stats"]
