@@ -1,23 +1,13 @@
-"""The 186 context features g_t of the calibration network, batched.
+"""The 1 s history of every vehicle, and the features of a row: instant + history statistics.
 
-One code path for both sources. Per vehicle and frame:
-
-1. kinematics the sources do not report alike are *derived from positions*: lateral
-   speed v_d is the least-squares slope of d over the last ``KIN_FRAMES`` frames,
-   a_s and a_d the slopes of v_s and v_d (same window);
-2. the *instant* features (72): target-vehicle kinematics and lane geometry (22),
-   the six neighbours (7 each) and the two alongside vehicles (4 each);
-3. the *history* features (111): mean, standard deviation and temporal gradient
-   (least-squares slope) over the last 1 s of 37 channels;
-4. the prediction-horizon indicator (3, one-hot), added by the model per horizon.
-
-Windows reach back only to frames at or before t (never after) and never before the
-vehicle's first frame. The 1 s statistics come from the window's sufficient sums
-(count, sum, sum of squares, time-weighted sum) through one function,
-:func:`stats_from_sums`: offline the sums are differences of per-track cumulative sums
-over a recording's rows (:class:`RecordingContext`), online they are running sums that
-add the newest frame and drop the oldest (:class:`FeatureHistory`), O(channels) per
-vehicle and step. Both give the same numbers up to float rounding (~1e-9).
+The *history* features (111) are the mean, standard deviation and temporal gradient
+(least-squares slope) over the last 1 s of 37 channels of the instant features. Windows
+reach back only to frames at or before t (never after) and never before the vehicle's
+first frame. The statistics come from the window's sufficient sums through one function,
+:func:`~.windows.stats_from_sums`: offline the sums are differences of per-track
+cumulative sums over a recording's rows (:class:`RecordingContext`), online they are
+running sums that add the newest frame and drop the oldest (:class:`FeatureHistory`),
+O(channels) per vehicle and step. Both give the same numbers up to float rounding (~1e-9).
 """
 from __future__ import annotations
 
@@ -25,264 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import settings
-from ..snapshot import ALONGSIDE, NEIGHBOURS, Neighbours, Snapshot, find_neighbours
-
-FEATURE_SCHEMA_VERSION = 1
-KIN_FRAMES = 5  # [frames] window of the derived speeds/accelerations (0.16 s)
-HISTORY_FRAMES = int(round(settings.HISTORY_S * settings.FRAME_RATE)) + 1  # t-25 .. t
-TLC_MAX = 10.0  # [s] time to line crossing reported when not moving toward the line
-THW_MAX = 10.0  # [s] time headway reported for no neighbour
-GAP_MIN = -10.0  # [m] overlapping bounding boxes (real data) give small negative gaps
-LATERAL_SPEED_MIN = 0.05  # [m/s] below this a vehicle is not moving toward a marking
-SPEED_MIN = 1.0  # [m/s] speeds below this do not divide gaps (standstill)
-
-
-@dataclass(frozen=True)
-class Feature:
-    name: str
-    unit: str
-    source: str
-
-
-def _schema() -> tuple[list[Feature], list[Feature], list[Feature]]:
-    target = [
-        Feature("v_s", "m/s", "speed along the carriageway"),
-        Feature("v_d", "m/s", "lateral speed, + to the left (slope of d over 0.16 s)"),
-        Feature("a_s", "m/s^2", "longitudinal acceleration (slope of v_s over 0.16 s)"),
-        Feature("a_d", "m/s^2", "lateral acceleration (slope of v_d over 0.16 s)"),
-        Feature("d", "m", "lateral position from the carriageway's right edge"),
-        Feature("d_offset", "m", "lateral offset from the own lane centre, + left"),
-        Feature("dist_left", "m", "vehicle's left side to the lane's left marking"),
-        Feature("dist_right", "m", "vehicle's right side to the lane's right marking"),
-        Feature("lane_width", "m", "width of the own lane"),
-        Feature("left_lane_width", "m", "width of the left neighbour lane (0: none)"),
-        Feature("right_lane_width", "m", "width of the right neighbour lane (0: none)"),
-        Feature("heading", "rad", "atan2(v_d, v_s), + to the left"),
-        Feature("tlc_left", "s", f"time to cross the left marking at v_d (<= {TLC_MAX:g})"),
-        Feature("tlc_right", "s", f"time to cross the right marking at v_d (<= {TLC_MAX:g})"),
-        Feature("lane_index", "-", "own lane counted from the right (0)"),
-        Feature("lane_from_left", "-", "own lane counted from the left (0)"),
-        Feature("n_lanes", "-", "lanes of the carriageway"),
-        Feature("has_left_lane", "0/1", "a lane exists to the left"),
-        Feature("has_right_lane", "0/1", "a lane exists to the right"),
-        Feature("length", "m", "vehicle length"),
-        Feature("width", "m", "vehicle width"),
-        Feature("truck", "0/1", "vehicle class is truck"),
-    ]
-    nb = []
-    for slot in NEIGHBOURS:
-        lead = slot.endswith("receding")
-        nb += [
-            Feature(f"{slot}.exists", "0/1", f"a {slot} vehicle exists"),
-            Feature(f"{slot}.gap", "m", f"net bumper gap (<= {settings.NEIGHBOUR_RANGE:g}, "
-                    f"{settings.NEIGHBOUR_RANGE:g} if none)"),
-            Feature(f"{slot}.dv", "m/s", "its speed minus the ego's (0 if none)"),
-            Feature(f"{slot}.dd", "m", "its d minus the ego's (0 if none)"),
-            Feature(f"{slot}.dv_d", "m/s", "its lateral speed minus the ego's (0 if none)"),
-            Feature(f"{slot}.thw", "s", ("gap / ego speed" if lead else "gap / its speed") +
-                    f" (<= {THW_MAX:g})"),
-            Feature(f"{slot}.ttc", "s", f"gap / closing speed (<= {settings.TTC_MAX:g}, "
-                    f"{settings.TTC_MAX:g} if not closing)"),
-        ]
-    for slot in ALONGSIDE:
-        nb += [
-            Feature(f"{slot}.exists", "0/1", f"a vehicle overlaps the ego in the {slot[:-9]} lane"),
-            Feature(f"{slot}.dv", "m/s", "its speed minus the ego's (0 if none)"),
-            Feature(f"{slot}.dd", "m", "its d minus the ego's (0 if none)"),
-            Feature(f"{slot}.dv_d", "m/s", "its lateral speed minus the ego's (0 if none)"),
-        ]
-    by_name = {f.name: f for f in target + nb}
-    channels = [by_name[n] for n in ("v_s", "v_d", "a_s", "a_d", "d", "d_offset", "dist_left",
-                                     "dist_right", "heading")]
-    for slot in NEIGHBOURS:
-        channels += [by_name[f"{slot}.{k}"] for k in ("exists", "gap", "dv", "ttc")]
-    for slot in ALONGSIDE:
-        channels += [by_name[f"{slot}.{k}"] for k in ("exists", "dv")]
-    return target, nb, channels
-
-
-_TARGET, _NEIGHBOUR, _CHANNELS = _schema()
-INSTANT = _TARGET + _NEIGHBOUR
-
-
-def _stat_unit(stat: str, unit: str) -> str:
-    if stat != "slope":
-        return unit
-    return "1/s" if unit in ("-", "0/1") else f"{unit}/s"
-
-
-HISTORY = [Feature(f"hist.{stat}.{c.name}", _stat_unit(stat, c.unit),
-                   f"{stat} over the last {settings.HISTORY_S:g} s of {c.name}")
-           for stat in ("mean", "std", "slope") for c in _CHANNELS]
-HORIZON = [Feature(f"horizon_{h}s", "0/1", f"prediction horizon is {h} s")
-           for h in settings.HORIZONS_S]
-FEATURES: list[Feature] = INSTANT + HISTORY + HORIZON
-N_FEATURES = len(FEATURES)
-N_BASE = N_FEATURES - len(HORIZON)  # everything but the horizon indicator
-CHANNEL_INDEX = [INSTANT.index(c) for c in _CHANNELS]
-assert N_FEATURES == 186, N_FEATURES
-
-
-
-def feature_table_markdown() -> str:
-    """The README's table of all features."""
-    lines = ["| # | name | unit | source |", "|---|---|---|---|"]
-    lines += [f"| {i} | `{f.name}` | {f.unit} | {f.source} |" for i, f in enumerate(FEATURES)]
-    return "\n".join(lines)
-
-
-# --- window functions: the one code path of every statistic -------------------------
-_SLOPE_WEIGHTS: dict[int, np.ndarray] = {}
-
-
-def _slope_weights(T: int, dt: float) -> np.ndarray:
-    """[T+1, T] least-squares slope weights for windows whose last n frames are valid."""
-    key = (T, dt)
-    w = _SLOPE_WEIGHTS.get(key)
-    if w is None:
-        w = np.zeros((T + 1, T))
-        for n in range(2, T + 1):
-            t = np.arange(n) * dt
-            tc = t - t.mean()
-            w[n, T - n:] = tc / (tc * tc).sum()
-        _SLOPE_WEIGHTS[key] = w
-    return w
-
-
-def window_slope(values: np.ndarray, n_valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
-    """Least-squares slope over time of each row's window.
-
-    values [N, T] or [N, T, C] (oldest first, last = now) of which the last ``n_valid``
-    [N] frames are valid (the others may hold anything finite); the slope is
-    sum_k w_k x_k with weights that depend on n only (0 for n < 2).
-    """
-    w = _slope_weights(values.shape[1], dt)[n_valid]
-    if values.ndim == 3:  # [N, T, C]: several channels at once
-        return np.einsum("nt,ntc->nc", w, values)
-    return np.einsum("nt,nt->n", w, values)
-
-
-def stats_from_sums(n: np.ndarray, s1: np.ndarray, s2: np.ndarray, stx: np.ndarray,
-                    dt: float = settings.DT) -> np.ndarray:
-    """Mean, standard deviation and least-squares slope of windows from their sums.
-
-    n [N] frames in each window (positions t = 0..n-1, oldest first), s1 = sum x,
-    s2 = sum x^2, stx = sum t x, each [N, C]. Returns [N, 3C]: all means, all standard
-    deviations, all slopes (per second). A window of one frame has slope 0.
-    """
-    n = n.astype(np.float64)[:, None]
-    C = s1.shape[1]
-    out = np.empty((len(n), 3 * C))
-    mean = np.divide(s1, n, out=out[:, :C])
-    var = s2 / n - mean * mean
-    np.sqrt(np.maximum(var, 0.0, out=var), out=out[:, C:2 * C])
-    # per-window constants [N, 1]: sum t and sum (t - mean t)^2 of t = 0..n-1
-    st = n * (n - 1) / 2
-    den = (n - 1) * n * (2 * n - 1) / 6 - st * st / n
-    inv = np.where(den > 0, 1.0 / np.where(den > 0, den, 1.0), 0.0) / dt
-    np.multiply(stx - st * mean, inv, out=out[:, 2 * C:])
-    return out
-
-
-def window_stats(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:
-    """Reference: the statistics of explicit windows (values [N,T,C] oldest first, the
-    valid frames being the last ones of each row). Used by tests, not per step."""
-    n = valid.sum(axis=1)
-    t = np.arange(values.shape[1])[None, :] - (values.shape[1] - n)[:, None]  # 0 at the oldest valid
-    x = np.where(valid[:, :, None], values.astype(np.float64), 0.0)
-    return stats_from_sums(n, x.sum(1), (x * x).sum(1), (np.where(valid, t, 0)[:, :, None] * x).sum(1), dt)
-
-
-# --- instant features --------------------------------------------------------------
-@dataclass
-class Kinematics:
-    """Derived per-vehicle kinematics [N] each: lateral speed, accelerations."""
-
-    v_d: np.ndarray
-    a_s: np.ndarray
-    a_d: np.ndarray
-
-
-def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows=None) -> np.ndarray:
-    """The 72 instant features [N, 72] (float64) of the snapshot's vehicles ``rows``
-    (default all; neighbours may be any vehicle of the snapshot)."""
-    if rows is not None:
-        return _instant_rows(snap, kin, nb, rows)
-    n = len(snap)
-    out = np.empty((n, len(INSTANT)), np.float64)
-    v_s, v_d = snap.v_s, kin.v_d
-    half_w = 0.5 * snap.width.astype(np.float64)
-    dist_left = snap.lane_right + snap.lane_width - (snap.d + half_w)
-    dist_right = (snap.d - half_w) - snap.lane_right
-    toward_left = v_d > LATERAL_SPEED_MIN
-    toward_right = v_d < -LATERAL_SPEED_MIN
-    tlc_left = np.where(toward_left, np.maximum(dist_left, 0.0) / np.where(toward_left, v_d, 1.0), TLC_MAX)
-    tlc_right = np.where(toward_right, np.maximum(dist_right, 0.0) / np.where(toward_right, -v_d, 1.0), TLC_MAX)
-    cols = [v_s, v_d, kin.a_s, kin.a_d, snap.d, snap.d - snap.lane_centre, dist_left, dist_right,
-            snap.lane_width, snap.left_width, snap.right_width,
-            np.arctan2(v_d, np.maximum(v_s, SPEED_MIN)),
-            np.minimum(tlc_left, TLC_MAX), np.minimum(tlc_right, TLC_MAX),
-            snap.lane, snap.n_lanes - 1 - snap.lane, snap.n_lanes,
-            snap.has_left, snap.has_right, snap.length, snap.width, snap.truck]
-    for k, c in enumerate(cols):
-        out[:, k] = c
-    col = len(cols)
-    # The six neighbour slots at once: [N, 6] arrays.
-    j = nb.index
-    has = j >= 0
-    jj = np.where(has, j, 0)
-    rng = settings.NEIGHBOUR_RANGE
-    gap = np.where(has, np.minimum(np.maximum(nb.gap, GAP_MIN), rng), rng)
-    v_nb = v_s[jj]
-    lead = _LEAD_SLOT  # preceding slots: the ego closes in; following slots: they close in
-    dv = v_nb - v_s[:, None]
-    closing = np.where(lead, -dv, dv)
-    denom_speed = np.maximum(np.where(lead, v_s[:, None], v_nb), SPEED_MIN)
-    is_closing = has & (closing > 1e-2)
-    gap_pos = np.maximum(gap, 0.0)
-    ttc = np.where(is_closing, gap_pos / np.where(is_closing, closing, 1.0), settings.TTC_MAX)
-    block = np.stack([has, gap, np.where(has, dv, 0.0), np.where(has, snap.d[jj] - snap.d[:, None], 0.0),
-                      np.where(has, v_d[jj] - v_d[:, None], 0.0),
-                      np.where(has, np.minimum(gap_pos / denom_speed, THW_MAX), THW_MAX),
-                      np.minimum(ttc, settings.TTC_MAX)], axis=2)  # [N, 6, 7]
-    out[:, col:col + 42] = block.reshape(n, 42)
-    col += 42
-    j = nb.alongside
-    has = j >= 0
-    jj = np.where(has, j, 0)
-    block = np.stack([has, np.where(has, v_s[jj] - v_s[:, None], 0.0),
-                      np.where(has, snap.d[jj] - snap.d[:, None], 0.0),
-                      np.where(has, v_d[jj] - v_d[:, None], 0.0)], axis=2)  # [N, 2, 4]
-    out[:, col:col + 8] = block.reshape(n, 8)
-    return out
-
-
-_LEAD_SLOT = np.array([slot.endswith("receding") for slot in NEIGHBOURS])
-
-
-def _instant_rows(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows: slice) -> np.ndarray:
-    """Instant features of a contiguous range of rows: neighbours stay indices into the
-    whole snapshot, so the egos' arrays are sliced and the neighbours' read whole."""
-    ego = snap.take(rows)
-    # Neighbour indices relative to the slice: point them at appended copies of the rows
-    # they refer to, so the whole-array function applies unchanged.
-    idx = np.concatenate([nb.index[rows].ravel(), nb.alongside[rows].ravel()])
-    ref = np.unique(idx[idx >= 0])
-    n = len(ego)
-    merged = Snapshot(**{f: np.concatenate([getattr(ego, f), getattr(snap, f)[ref]])
-                         for f in ego.__dataclass_fields__})
-    remap = lambda a: np.where(a >= 0, n + np.searchsorted(ref, a), -1)  # noqa: E731
-    sub_nb = Neighbours(np.r_[remap(nb.index[rows]), np.full((len(ref), 6), -1)],
-                        np.r_[nb.gap[rows], np.full((len(ref), 6), np.nan)],
-                        np.r_[remap(nb.alongside[rows]), np.full((len(ref), 2), -1)])
-    sub_kin = Kinematics(*(np.r_[getattr(kin, k)[rows], getattr(kin, k)[ref]] for k in ("v_d", "a_s", "a_d")))
-    return instant_features(merged, sub_kin, sub_nb)[:n]
-
-
-def horizon_onehot(horizon_index: np.ndarray) -> np.ndarray:
-    """[N, 3] one-hot of the horizon index (0 -> 1 s, 1 -> 2 s, 2 -> 3 s)."""
-    return np.eye(len(settings.HORIZONS_S), dtype=np.float32)[np.asarray(horizon_index)]
+from ..snapshot import Neighbours, Snapshot, find_neighbours
+from .instant import instant_features
+from .kinematics import KIN_FRAMES, Kinematics, derive_kinematics_rows
+from .schema import CHANNEL_INDEX, HISTORY, HISTORY_FRAMES, INSTANT, N_BASE
+from .windows import stats_from_sums, window_slope
 
 
 # --- offline: every row of a recording at once --------------------------------------
@@ -299,24 +36,6 @@ class RowFeatures:
     z: np.ndarray
     targets: np.ndarray
     lanes_valid: np.ndarray
-
-
-def _lag_windows(track_start: np.ndarray, rows: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray]:
-    """Row indices [len(rows), length] of each row's window (oldest first) and validity."""
-    lags = np.arange(length - 1, -1, -1)
-    idx = rows[:, None] - lags[None, :]
-    valid = idx >= track_start[rows][:, None]
-    return np.where(valid, idx, rows[:, None]), valid
-
-
-def derive_kinematics_rows(d: np.ndarray, v_s: np.ndarray, track_start: np.ndarray) -> Kinematics:
-    """Derived kinematics for all rows of a recording (sorted by track, then frame)."""
-    rows = np.arange(len(track_start))
-    idx, valid = _lag_windows(track_start, rows, KIN_FRAMES)
-    n = valid.sum(axis=1)
-    v_d, a_s = window_slope(np.stack([d[idx], v_s[idx]], axis=2), n).T  # as online: one call
-    a_d = window_slope(v_d[idx], n)
-    return Kinematics(v_d, a_s, a_d)
 
 
 class RecordingContext:
