@@ -17,9 +17,9 @@ import numpy as np
 
 from ..snapshot import Neighbours, Snapshot, find_neighbours
 from .instant import instant_features
-from .kinematics import KIN_FRAMES, Kinematics, derive_kinematics_rows
+from .kinematics import KIN_REACH, derive_kinematics, derive_kinematics_rows, push_frame
 from .schema import CHANNEL_INDEX, HISTORY, HISTORY_FRAMES, INSTANT, N_BASE
-from .windows import stats_from_sums, window_slope
+from .windows import stats_from_sums
 
 
 # --- offline: every row of a recording at once --------------------------------------
@@ -138,7 +138,7 @@ class FeatureHistory:
 
     Vehicles live in slots that the caller assigns; :meth:`reset` frees a slot for a new
     vehicle. Per slot it keeps a ring of the last HISTORY_FRAMES channel values and their
-    running sums, and the last KIN_FRAMES positions and speeds. ``step`` returns the same
+    running sums, and the last KIN_REACH positions and speeds (:mod:`.kinematics`). ``step`` returns the same
     :class:`RowFeatures` as :class:`RecordingContext` for the same rows.
     """
 
@@ -152,7 +152,7 @@ class FeatureHistory:
         self.s2 = np.zeros((0, C))
         self.stx = np.zeros((0, C))
         self.x_ref = np.zeros((0, C))  # channel values at the vehicle's first frame
-        self.kin = np.zeros((0, KIN_FRAMES, 3))  # d, v_s, v_d of the last frames, oldest first
+        self.kin = np.zeros((0, KIN_REACH, 2))  # d, v_s of the last frames, oldest first
         self.age = np.zeros(0, np.int64)  # frames seen, including the current one
         self.s_ref = np.zeros(0)
         self._grow(capacity)
@@ -186,18 +186,11 @@ class FeatureHistory:
         self.s_ref[slots[entering]] = snap.s[entering]
         self.age[slots] += 1
         age = self.age[slots][:, None]
-        # Derived kinematics from the last KIN_FRAMES frames (oldest first, now last).
-        kin = np.empty((len(slots),) + self.kin.shape[1:])
-        kin[:, :-1] = self.kin[slots, 1:]  # one frame older
-        kn = np.minimum(age[:, 0], KIN_FRAMES)
-        kin[:, -1, 0] = snap.d
-        kin[:, -1, 1] = snap.v_s
-        v_d, a_s = window_slope(kin[:, :, :2], kn).T
-        kin[:, -1, 2] = v_d
-        a_d = window_slope(kin[:, :, 2], kn)
-        self.kin[slots] = kin
+        window = push_frame(self.kin[slots], snap.d, snap.v_s)
+        self.kin[slots] = window
+        kin = derive_kinematics(window[:, :, 0], window[:, :, 1], age[:, 0])
         nb = neighbours if neighbours is not None else find_neighbours(snap)
-        inst = instant_features(snap, Kinematics(v_d, a_s, a_d), nb).astype(np.float32)
+        inst = instant_features(snap, kin, nb).astype(np.float32)
         # Running sums of the history window: drop the oldest frame when full, add the newest.
         x = inst[:, CHANNEL_INDEX].astype(np.float64)
         self.x_ref[slots[entering]] = x[entering]
@@ -222,6 +215,6 @@ class FeatureHistory:
         stats = stats_from_sums(n_new, s1, s2, stx)
         stats[:, :x.shape[1]] += self.x_ref[slots]  # the mean back in absolute terms
         base[:, len(INSTANT):] = stats
-        z = np.stack([snap.s - self.s_ref[slots], snap.d, snap.v_s, v_d], axis=1)
+        z = np.stack([snap.s - self.s_ref[slots], snap.d, snap.v_s, kin.v_d], axis=1)
         lanes_valid = np.stack([np.ones(len(snap), bool), snap.has_left, snap.has_right], axis=1)
         return RowFeatures(base, z, snap.lateral_targets(), lanes_valid)

@@ -14,7 +14,7 @@ from .. import settings
 _SLOPE_WEIGHTS: dict[int, np.ndarray] = {}
 
 
-def _slope_weights(T: int, dt: float) -> np.ndarray:
+def slope_weights(T: int, dt: float) -> np.ndarray:
     """[T+1, T] least-squares slope weights for windows whose last n frames are valid."""
     key = (T, dt)
     w = _SLOPE_WEIGHTS.get(key)
@@ -35,7 +35,7 @@ def window_slope(values: np.ndarray, n_valid: np.ndarray, dt: float = settings.D
     [N] frames are valid (the others may hold anything finite); the slope is
     sum_k w_k x_k with weights that depend on n only (0 for n < 2).
     """
-    w = _slope_weights(values.shape[1], dt)[n_valid]
+    w = slope_weights(values.shape[1], dt)[n_valid]
     if values.ndim == 3:  # [N, T, C]: several channels at once
         return np.einsum("nt,ntc->nc", w, values)
     return np.einsum("nt,nt->n", w, values)
