@@ -12,6 +12,7 @@ from pathlib import Path
 
 from . import settings
 from .common.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_RUNS_FAILED, InputError
+from .sensor import POSITION_NOISE_SD
 
 PROG = "sumo-dncimm"
 # A 2+2 road at the demand that suits a 3+3 one is congested: by default it gets 2/3 of it.
@@ -39,15 +40,25 @@ def cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _option_value(check, text: str, option: str):
+    """``check(text)``, or the InputError naming ``option`` (one line, exit 2)."""
+    try:
+        return check(text)
+    except ValueError as exc:
+        raise InputError(str(exc), column=option) from None
+
+
 def cmd_generate(args: argparse.Namespace) -> int:
     from .generator import format_stats, generate
     from .progress import Progress
+    from .sensor import check_noise_sd
 
+    noise = _option_value(check_noise_sd, args.position_noise, "--position-noise")
     demand = {"3": args.demand, "2": args.demand_2lane if args.demand_2lane else
               args.demand * DEMAND_2LANE_SHARE}
     with Progress(args.recordings, "generate", "recordings") as bar:
         stats = generate(Path(args.out), recordings=args.recordings, minutes=args.minutes,
-                         lanes=args.lanes, demand=demand, seed=args.seed,
+                         lanes=args.lanes, demand=demand, seed=args.seed, position_noise=noise,
                          progress=lambda line: bar.update())
     print(format_stats(stats))
     print(f"wrote {len(stats)} highD-format recording(s) to {Path(args.out).resolve()}")
@@ -212,6 +223,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demand-2lane", type=_positive_float, metavar="VEH_PER_H",
                    help="vehicles per hour per carriageway of a 2+2 road (default 2/3 of --demand)")
     p.add_argument("--seed", type=int, default=settings.SEED, help="seed: the same seed gives the same files")
+    p.add_argument("--position-noise", default=str(POSITION_NOISE_SD), metavar="SD",
+                   help=f"sd [m] of the sensor's independent Gaussian error on the written x and y of every "
+                   f"frame (default {POSITION_NOISE_SD}: highD's error, typically below 10 cm; 0: exact "
+                   "positions). Velocities, laneId, neighbours and gaps stay from the true motion")
     p.set_defaults(func=cmd_generate)
 
     variants = ("full", "likelihood-only", "transition-only", "no-neural", "direct")

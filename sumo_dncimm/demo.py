@@ -20,8 +20,12 @@ from .pretrained import pretrained_path
 from .progress import say
 
 DEMO_SEED = 2026  # the shipped model was trained on seeds 1.. (see README): this set is unseen
-DEMO_SET = dict(recordings=2, minutes=3.0, lanes="mixed", demand={"3": 3000.0, "2": 2000.0}, seed=DEMO_SEED)
-QUICK_SET = dict(recordings=1, minutes=1.0, lanes="3", demand={"3": 3000.0, "2": 2000.0}, seed=DEMO_SEED)
+# Exact positions, as the shipped model's training data (the generator's default adds highD's
+# sensor noise); the model-side decision on realistic demo data is the lead's.
+DEMO_SET = dict(recordings=2, minutes=3.0, lanes="mixed", demand={"3": 3000.0, "2": 2000.0}, seed=DEMO_SEED,
+                position_noise=0.0)
+QUICK_SET = dict(recordings=1, minutes=1.0, lanes="3", demand={"3": 3000.0, "2": 2000.0}, seed=DEMO_SEED,
+                 position_noise=0.0)
 
 
 def run_demo(out: Path, quick: bool = False) -> int:

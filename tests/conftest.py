@@ -5,7 +5,10 @@ from pathlib import Path
 
 import pytest
 
-SMALL_SET = dict(recordings=4, minutes=2.0, lanes="mixed", demand={"3": 3000.0, "2": 2000.0}, seed=7)
+# Exact positions (no sensor noise): several tests cross-check geometry computed from the
+# written positions against the generator's own columns (neighbours, dhw).
+SMALL_SET = dict(recordings=4, minutes=2.0, lanes="mixed", demand={"3": 3000.0, "2": 2000.0}, seed=7,
+                 position_noise=0.0)
 
 
 @pytest.fixture(scope="session")

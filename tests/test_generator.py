@@ -18,7 +18,9 @@ from sumo_dncimm.generator import (TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, format_
 from sumo_dncimm.generator.networks import LAYOUTS, NETWORKS_DIR, load_layout
 
 SEED = 7
-ARGS = dict(recordings=2, minutes=1.0, lanes="mixed", demand={"2": 2000.0, "3": 2500.0}, seed=SEED)
+# Exact positions (no sensor noise): the geometry tests check the true state.
+ARGS = dict(recordings=2, minutes=1.0, lanes="mixed", demand={"2": 2000.0, "3": 2500.0}, seed=SEED,
+            position_noise=0.0)
 SECTION = 420.0  # [m]
 FRAME_RATE = 25  # [Hz]
 RIDS = ("01", "02")
@@ -330,3 +332,70 @@ def test_shipped_networks_are_reproducible(name, tmp_path):
     folder = build_network(LAYOUTS[name], tmp_path / name)
     for path in sorted((NETWORKS_DIR / name).iterdir()):
         assert (folder / path.name).read_bytes() == path.read_bytes(), path.name
+
+
+# --- sensor model ------------------------------------------------------------------
+def test_position_noise_has_the_asked_sd_and_is_independent():
+    from sumo_dncimm.sensor import add_position_noise
+
+    x = np.linspace(0.0, 400.0, 200_000)
+    y = np.full_like(x, 12.5)
+    x0, y0 = x.copy(), y.copy()
+    nx, ny = add_position_noise(x, y, 0.03, np.random.default_rng(1))
+    ex, ey = nx - x, ny - y
+    assert np.array_equal(x, x0) and np.array_equal(y, y0)  # inputs untouched
+    for e in (ex, ey):  # sd of the sd estimate: 0.03 / sqrt(2 n) = 5e-5
+        assert abs(e.std() - 0.03) < 3e-4 and abs(e.mean()) < 3e-4
+    assert abs(np.corrcoef(ex, ey)[0, 1]) < 0.01
+    assert abs(np.corrcoef(ex[1:], ex[:-1])[0, 1]) < 0.01  # independent per frame
+    again = add_position_noise(x, y, 0.03, np.random.default_rng(1))
+    assert np.array_equal(again[0], nx) and np.array_equal(again[1], ny)
+    zx, zy = add_position_noise(x, y, 0.0, np.random.default_rng(1))
+    assert np.array_equal(zx, x) and np.array_equal(zy, y)
+    grid = add_position_noise(np.zeros((3, 4)), np.zeros((3, 4)), 0.1, np.random.default_rng(2))
+    assert grid[0].shape == (3, 4)
+
+
+@pytest.mark.parametrize("bad", [-0.01, float("nan"), float("inf"), "abc", None, True])
+def test_position_noise_refuses_bad_sd(bad):
+    from sumo_dncimm.sensor import add_position_noise, check_noise_sd
+
+    with pytest.raises(ValueError, match="position noise"):
+        check_noise_sd(bad)
+    with pytest.raises(ValueError):
+        add_position_noise(np.zeros(3), np.zeros(3), bad, np.random.default_rng(0))
+    with pytest.raises(ValueError):
+        add_position_noise(np.zeros(3), np.zeros(4), 0.03, np.random.default_rng(0))
+
+
+def test_noisy_recording_differs_only_in_positions(generated, tmp_path):
+    """Same seed with sensor noise: x and y move by N(0, sd^2), every other column and
+    file is byte for byte the noise-free one (velocities, laneId, gaps from the truth)."""
+    out, _ = generated
+    sd = 0.03
+    generate(tmp_path / "noisy", **{**ARGS, "recordings": 1, "position_noise": sd})
+    clean = pd.read_csv(out / TRACKS_FILE.format(rid="01"))
+    noisy = pd.read_csv(tmp_path / "noisy" / TRACKS_FILE.format(rid="01"))
+    assert list(noisy.columns) == list(TRACKS_COLUMNS) and len(noisy) == len(clean)
+    others = [c for c in TRACKS_COLUMNS if c not in ("x", "y")]
+    pd.testing.assert_frame_equal(noisy[others], clean[others])
+    for c in ("x", "y"):
+        e = (noisy[c] - clean[c]).to_numpy()
+        assert abs(e.std() - sd) < 0.03 * sd and abs(e.mean()) < 0.05 * sd, c
+        assert np.allclose(noisy[c] * 1000, np.round(noisy[c] * 1000), rtol=0, atol=1e-6)  # to the mm
+    assert abs(np.corrcoef(noisy["x"] - clean["x"], noisy["y"] - clean["y"])[0, 1]) < 0.05
+    for name in (TRACKS_META_FILE, RECORDING_META_FILE):
+        f = name.format(rid="01")
+        assert (tmp_path / "noisy" / f).read_bytes() == (out / f).read_bytes(), f
+    t = TRUTH_DIR + "/" + TRUTH_FILE.format(rid="01")
+    assert (tmp_path / "noisy" / t).read_bytes() == (out / t).read_bytes()
+
+
+@pytest.mark.parametrize("bad", ["-0.5", "abc", "nan"])
+def test_cli_refuses_bad_position_noise(bad, tmp_path, capsys):
+    from sumo_dncimm.cli import main
+
+    assert main(["generate", str(tmp_path / "out"), "--position-noise", bad]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--position-noise" in err and bad in err
+    assert not (tmp_path / "out").exists()

@@ -6,6 +6,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..sensor import POSITION_NOISE_SD, check_noise_sd
 from .core import generate
 from .stats import format_stats
 
@@ -24,12 +25,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="demand of 2+2 recordings when it should differ from --demand")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: CPUs)")
+    p.add_argument("--position-noise", default=str(POSITION_NOISE_SD), metavar="SD",
+                   help=f"sd [m] of the sensor's Gaussian position error per frame (default {POSITION_NOISE_SD})")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     try:
         demand = args.demand if args.demand_2lane is None else {"2": args.demand_2lane, "3": args.demand}
+        noise = check_noise_sd(args.position_noise)
         stats = generate(args.out, recordings=args.recordings, minutes=args.minutes, lanes=args.lanes,
-                         demand=demand, seed=args.seed, workers=args.workers,
+                         demand=demand, seed=args.seed, workers=args.workers, position_noise=noise,
                          progress=lambda line: print(line, file=sys.stderr, flush=True))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

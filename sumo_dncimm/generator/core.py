@@ -22,10 +22,11 @@ from highd_import.columns import (RECORDING_META_COLUMNS, RECORDING_META_FILE, T
                                   TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
 
 from ..common.files import partial_path
+from ..sensor import POSITION_NOISE_SD, add_position_noise, check_noise_sd
 from .networks import LANES_TO_LAYOUT, load_layout
 from .simulate import STEP_LENGTH, run_simulation, worker_env
 from .stats import RecordingStats, recording_stats
-from .tracks import build_tables
+from .tracks import POS_DECIMALS, build_tables
 from .writer import write_rows, write_table
 
 FRAME_RATE = 25  # [Hz]
@@ -39,6 +40,11 @@ DAY_RANGE = 365  # [days]
 START_HOURS = (7, 18)  # [h] recordings start between these hours
 WORKER_POLL = 0.05  # [s] between checks on running workers
 WEEKDAYS = ("Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun")  # locale-independent
+
+
+# Streams of one recording, all from SeedSequence([seed, index, tag]): demand and SUMO
+# ([seed, index]), recordingMeta (tag 1), sensor noise (2).
+NOISE_STREAM = 2
 
 
 def _recording_seeds(seed: int, index: int) -> tuple[np.random.Generator, int]:
@@ -86,13 +92,23 @@ def _recording_meta_row(rid: str, layout: dict, meta: dict, frames: int,
     ]
 
 
+def apply_sensor(tracks: dict, sd: float, rng: np.random.Generator) -> None:
+    """Replace the tracks' x, y by the sensor's (rounded as written); every other column
+    (velocities, laneId, neighbours, gaps) stays from the true state."""
+    x, y = add_position_noise(tracks["x"], tracks["y"], sd, rng)
+    tracks["x"] = np.round(x, POS_DECIMALS) + 0.0
+    tracks["y"] = np.round(y, POS_DECIMALS) + 0.0
+
+
 def generate_recording(out_dir: str | Path, index: int, layout_name: str, minutes: float,
-                       demand: float, seed: int, stats: bool = True) -> RecordingStats | dict:
+                       demand: float, seed: int, stats: bool = True,
+                       position_noise: float = POSITION_NOISE_SD) -> RecordingStats | dict:
     """Simulate and write recording number ``index`` (1-based) into ``out_dir``.
 
     Runs libsumo in the calling process: call it in a fresh process (``generate``
     does) unless nothing else in this process uses libsumo. With ``stats=False``
     returns only the wall time and the count of nudged rows.
+    ``position_noise`` [m]: sd of the sensor's position error (:mod:`sumo_dncimm.sensor`).
     """
     t0 = time.perf_counter()
     worker_env()
@@ -104,6 +120,8 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     meta_rng = np.random.default_rng(np.random.SeedSequence([seed, index, 1]))
     run = run_simulation(layout, minutes, demand, rng, sumo_seed, workdir=out)
     tables = build_tables(run, layout)
+    apply_sensor(tables.tracks, position_noise,
+                 np.random.default_rng(np.random.SeedSequence([seed, index, NOISE_STREAM])))
     write_table(out / TRACKS_FILE.format(rid=rid), TRACKS_COLUMNS, tables.tracks)
     write_table(out / TRACKS_META_FILE.format(rid=rid), TRACKS_META_COLUMNS, tables.tracks_meta)
     (out / TRUTH_DIR).mkdir(exist_ok=True)
@@ -121,10 +139,9 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     return recording_stats(out, rid, layout_name, **info)
 
 
-def _worker_command(job: tuple) -> list[str]:
-    out, index, layout, minutes, demand, seed = job
-    return [sys.executable, "-m", "sumo_dncimm.generator.worker", out, str(index), layout,
-            repr(minutes), repr(demand), str(seed)]
+def _worker_command(job: dict) -> list[str]:
+    """The worker's command line: the job as one JSON argument (generate_recording's keywords)."""
+    return [sys.executable, "-m", "sumo_dncimm.generator.worker", json.dumps(job, sort_keys=True)]
 
 
 def _worker_env() -> dict[str, str]:
@@ -149,7 +166,7 @@ def _remove_partial(out: Path, rids: list[str]) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _run_workers(jobs: list[tuple], n_workers: int, progress) -> list[RecordingStats]:
+def _run_workers(jobs: list[dict], n_workers: int, progress) -> list[RecordingStats]:
     """Run one fresh Python process per recording, ``n_workers`` at a time.
 
     Plain subprocesses rather than multiprocessing: libsumo wants a process of its
@@ -158,7 +175,7 @@ def _run_workers(jobs: list[tuple], n_workers: int, progress) -> list[RecordingS
     """
     env = _worker_env()
     pending = list(jobs)
-    running: list[tuple[tuple, subprocess.Popen]] = []
+    running: list[tuple[dict, subprocess.Popen]] = []
     results: list[RecordingStats] = []
     try:
         while pending or running:
@@ -184,16 +201,16 @@ def _run_workers(jobs: list[tuple], n_workers: int, progress) -> list[RecordingS
             proc.err_file.close()  # type: ignore[attr-defined]
             running.remove((job, proc))
             if proc.returncode != 0:
-                failed = [f"{j[1]:02d}" for j in [job] + [r[0] for r in running]]
+                failed = [f"{j['index']:02d}" for j in [job] + [r[0] for r in running]]
                 for _, p in running:
                     p.kill()
                     p.wait()
                 running.clear()
-                _remove_partial(Path(job[0]), failed)
-                raise RuntimeError(f"recording {job[1]:02d} failed (exit {proc.returncode}): "
+                _remove_partial(Path(job["out_dir"]), failed)
+                raise RuntimeError(f"recording {job['index']:02d} failed (exit {proc.returncode}): "
                                    f"{stderr.strip()[-2000:]}")
             info = json.loads(stdout.strip().splitlines()[-1])
-            st = recording_stats(Path(job[0]), f"{job[1]:02d}", job[2], **info)
+            st = recording_stats(Path(job["out_dir"]), f"{job['index']:02d}", job["layout_name"], **info)
             results.append(st)
             if progress is not None:
                 progress(st.line())
@@ -229,7 +246,7 @@ def _demand_per_layout(demand) -> dict[str, float]:
 def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
              lanes: str = "mixed", demand: float | Mapping[str, float] = 3000.0, seed: int = 0,
              progress: Callable[[str], None] | None = None,
-             workers: int | None = None) -> list[RecordingStats]:
+             workers: int | None = None, position_noise: float = POSITION_NOISE_SD) -> list[RecordingStats]:
     """Generate ``recordings`` highD-format recordings into ``out_dir``.
 
     Writes ``XX_recordingMeta.csv``, ``XX_tracksMeta.csv``, ``XX_tracks.csv`` for
@@ -245,6 +262,9 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
     to ~24 m/s; ~2000 gives free traffic like highD's 2-lane roads.
     seed: the same arguments give byte-identical files. progress: called with one
     line per finished recording. workers: parallel processes (default: CPU count).
+    position_noise: sd [m] of the sensor's independent Gaussian error on the written x
+    and y of every row (default 0.03, see :mod:`sumo_dncimm.sensor`); velocities,
+    accelerations, laneId, neighbours and gaps stay from the true motion (0: none).
     Returns the per-recording figures, computed from the written files.
     """
     if not isinstance(recordings, (int, np.integer)) or not 1 <= recordings <= MAX_RECORDINGS:
@@ -254,6 +274,7 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
     if lanes not in ("2", "3", "mixed"):
         raise ValueError(f"lanes must be '2', '3' or 'mixed', got {lanes!r}")
     per_layout = _demand_per_layout(demand)
+    noise = check_noise_sd(position_noise)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative whole number, got {seed!r}")
     if minutes * 60.0 / STEP_LENGTH < 1:
@@ -264,7 +285,8 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
         raise ValueError(f"no demand given for {missing}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(str(out), i + 1, names[i], float(minutes), per_layout[names[i]], int(seed))
+    jobs = [{"out_dir": str(out), "index": i + 1, "layout_name": names[i], "minutes": float(minutes),
+             "demand": per_layout[names[i]], "seed": int(seed), "position_noise": noise}
             for i in range(recordings)]
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     results = _run_workers(jobs, n_workers, progress)

@@ -1,7 +1,8 @@
 """Worker process of ``generate``: simulates and writes one recording.
 
-``python -m sumo_dncimm.generator.worker OUT INDEX LAYOUT MINUTES DEMAND SEED``
-prints one JSON line (wall time, nudged rows) when done; exit code 1 on failure.
+``python -m sumo_dncimm.generator.worker JOB_JSON`` (a JSON object of the keyword
+arguments of ``generate_recording``) prints one JSON line (wall time, diagnostics)
+when done; exit code 1 on failure.
 """
 from __future__ import annotations
 
@@ -12,9 +13,8 @@ from .core import generate_recording
 
 
 def main(argv: list[str]) -> int:
-    out, index, layout, minutes, demand, seed = argv
-    info = generate_recording(out, int(index), layout, float(minutes), float(demand), int(seed),
-                              stats=False)
+    job = json.loads(argv[0])
+    info = generate_recording(**job, stats=False)
     print(json.dumps(info), flush=True)
     return 0
 
