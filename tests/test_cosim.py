@@ -153,7 +153,7 @@ def test_the_hook_runs_under_traci_too(trained, tmp_path):
         intention = traci.vehicle.getParameter(vid, "dncimm.intention")
         assert intention in settings.MODES
         colour = traci.vehicle.getColor(vid)
-        from sumo_dncimm.cosim.hook import INTENTION_COLOURS
+        from sumo_dncimm.cosim.vehicles import INTENTION_COLOURS
         assert tuple(colour) == INTENTION_COLOURS[settings.MODES.index(intention)]
     finally:
         hook.close()
@@ -221,7 +221,7 @@ def test_sumo_gui_shows_the_intention(trained, tmp_path):
 import traci
 from sumo_dncimm.common.sumo_home import sumo_binary
 from sumo_dncimm import DNCIMMListener
-from sumo_dncimm.cosim.hook import INTENTION_COLOURS
+from sumo_dncimm.cosim.vehicles import INTENTION_COLOURS
 traci.start([sumo_binary("sumo-gui"), "-n", {str(NET)!r}, "-r", {str(_routes(tmp_path / "r.rou.xml"))!r},
              "--step-length", "0.04", "--start", "true", "--quit-on-end", "true", "--delay", "0"])
 hook = DNCIMMListener({str(trained)!r}, conn=traci, colour=True)

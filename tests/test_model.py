@@ -259,3 +259,51 @@ def test_the_lateral_half_gives_the_six_state_posterior():
     other = MotionModels(F=F, Q=full.Q, g=full.g, H=full.H, R=full.R, pi_base=full.pi_base,
                          mu0=full.mu0, P0_diag=full.P0_diag, dt=full.dt)
     assert not other.longitudinal_shared()
+
+
+def test_bank_rows_follow_the_vehicles_when_they_enter_ahead_leave_and_reorder():
+    """Each vehicle's posterior depends on its own measurements only: in a bank whose
+    vehicles enter ahead of others (keys earlier in the caller's order), leave and come in
+    another order, every vehicle gets exactly what a bank of its own gives it."""
+    m = _random_model(seed=3)
+    z, g, targets = _windows(B=5, T=14, seed=4)
+    keys = np.array([50, 40, 30, 20, 10])
+    # present vehicles per step, in the caller's order; new ones enter ahead of the others
+    schedule = [[30], [30], [20, 30], [10, 20, 30], [10, 20, 30], [40, 10, 20, 30], [30, 20, 40, 10],
+                [50, 30, 20, 40, 10], [50, 30, 20, 40, 10], [10, 40, 50], [40, 10, 50], [40, 10, 50],
+                [50, 40, 10], [10, 50, 40]]
+    first = {k: next(t for t, s in enumerate(schedule) if k in s) for k in keys.tolist()}
+
+    def feats(rows, t):
+        rows = np.asarray(rows)
+        return RowFeatures(g[rows, t, :-3].numpy(), z[rows, t].numpy().astype(np.float64),
+                           targets[rows, t].numpy(), np.ones((len(rows), 3), bool))
+
+    together = IntentionBank(m)
+    alone = {k: IntentionBank(m) for k in keys.tolist()}
+    for t, present in enumerate(schedule):
+        rows = [int(np.flatnonzero(keys == k)[0]) for k in present]
+        out = together.step(np.array(present), feats(rows, t))
+        assert out.keys.tolist() == present
+        for i, (k, r) in enumerate(zip(present, rows)):
+            solo = alone[k].step(np.array([k]), feats([r], t))
+            np.testing.assert_allclose(out.log_mu[i], solo.log_mu[0], atol=2e-4, err_msg=f"step {t}, vehicle {k}")
+            np.testing.assert_allclose(out.delta[i], solo.delta[0], atol=2e-4)
+            if t == first[k]:
+                np.testing.assert_allclose(np.exp(out.log_mu[i]), np.tile(settings.MU_INITIAL, (3, 1)), rtol=1e-5)
+
+
+def test_the_online_predictor_frame_by_frame_equals_the_offline_run(tmp_path):
+    """Without SUMO: the recording stepped frame by frame through the online predictor (as
+    the hook does) gives the posteriors of the offline run (tracks side by side)."""
+    from highd_rows import write_recording
+
+    from sumo_dncimm.evaluation.offline import run_frames, run_recording
+
+    rec = open_recordings(write_recording(tmp_path / "data"))[0]
+    model = _random_model(seed=2)
+    offline = run_recording(model, rec, keep_signals=True)
+    online = run_frames(model, rec)
+    np.testing.assert_allclose(online.log_mu, offline.log_mu, atol=2e-4)
+    np.testing.assert_allclose(online.delta, offline.delta, atol=2e-4)
+    assert (offline.pred != 0).any()  # the random model does predict lane changes here

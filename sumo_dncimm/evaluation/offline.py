@@ -14,9 +14,9 @@ import torch
 
 from .. import settings
 from ..features import RecordingContext, RowFeatures
-from ..model.bank import IntentionBank
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
+from ..predictor import OnlinePredictor
 from ..sources.recording import RecordingData
 from ..torch_threads import one_thread
 
@@ -74,12 +74,12 @@ def run_tracks(model: DNCIMM, rec: RecordingData, ctx: RecordingContext, run: Re
             rows_all = np.concatenate([np.arange(f, f + k) for f, k in zip(first, lengths)])
             feats = ctx.features(rows_all)
             offset = np.r_[0, np.cumsum(lengths)[:-1]]  # chunk-local first row
-            bank = IntentionBank(model, horizons)
+            predictor = OnlinePredictor(model, horizons)
             for t in range(int(lengths.max())):
                 alive = np.flatnonzero(lengths > t)  # a prefix: sorted by length
                 local = offset[alive] + t
-                out = bank.step(ids[alive], RowFeatures(feats.base[local], feats.z[local],
-                                                        feats.targets[local], feats.lanes_valid[local]))
+                out = predictor.advance(ids[alive], RowFeatures(feats.base[local], feats.z[local],
+                                                                feats.targets[local], feats.lanes_valid[local]))
                 rows = rows_all[local]
                 run.log_mu[rows] = out.log_mu
                 if run.delta is not None:
@@ -87,6 +87,27 @@ def run_tracks(model: DNCIMM, rec: RecordingData, ctx: RecordingContext, run: Re
                     run.r_centred[rows] = out.r_centred
             if progress:
                 progress(len(chunk))
+
+
+def run_frames(model: DNCIMM, rec: RecordingData, horizons=settings.HORIZONS_S) -> RecordingRun:
+    """The recording frame by frame through the online predictor, as co-simulation steps it
+    (one snapshot per frame, neighbours by geometry, features from the running history),
+    without SUMO; ``delta`` and ``r_centred`` are kept. Slower than :func:`run_recording`
+    (a Python step per frame), and equal to it up to float rounding."""
+    snap, _, _ = rec.snapshot()
+    n = len(snap)
+    run = RecordingRun(rec, np.zeros((n, len(horizons), 3), np.float32),
+                       np.zeros((n, len(horizons), 3, 3), np.float32), np.zeros((n, len(horizons), 3), np.float32))
+    predictor = OnlinePredictor(model, horizons)
+    frames = rec.table["frame"].to_numpy()
+    order = np.argsort(frames, kind="stable")
+    bounds = np.flatnonzero(np.r_[True, np.diff(frames[order]) != 0, True])
+    with one_thread():
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            rows = order[a:b]
+            out = predictor.step(snap.take(rows)).output
+            run.log_mu[rows], run.delta[rows], run.r_centred[rows] = out.log_mu, out.delta, out.r_centred
+    return run
 
 
 def _run_direct(model: DirectClassifier, ctx: RecordingContext, log_mu: np.ndarray, horizons) -> None:

@@ -12,6 +12,7 @@ one-hot horizon columns differ), and every IMM of every horizon runs in one batc
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -65,20 +66,19 @@ class IntentionBank:
         self.state: IMMState | None = None
         hidx = [settings.HORIZONS_S.index(h) for h in self.horizons]
         onehot = torch.from_numpy(horizon_onehot(np.array(hidx)))
+        # The network in the bank's dtype (the model's own when they agree).
+        self._net = model.net if next(model.net.parameters()).dtype == dtype else \
+            copy.deepcopy(model.net).to(dtype)
         with torch.inference_mode():
             mean, std = model.norm_mean, model.norm_std
             # The horizon columns of the normalised input, one row per horizon.
             hnorm = torch.clamp((onehot - mean[N_BASE:]) / std[N_BASE:], -model.feature_clip,
                                 model.feature_clip)
-            net = model.net
-            fc1 = net.encoder.fc1
+            # The first layer is linear: fc1([g_base | onehot]) = g_base @ W_base + (onehot @ W_h + b),
+            # the base part once per vehicle, the rest once per horizon.
+            fc1 = model.net.encoder.fc1
             self._w_base = fc1.weight[:, :N_BASE].T.contiguous().to(dtype)  # [183, hidden]
             self._pre_h = (hnorm @ fc1.weight[:, N_BASE:].T + fc1.bias).to(dtype)  # [H, hidden]
-            self._w2 = net.encoder.fc2.weight.T.contiguous().to(dtype)
-            self._b2 = net.encoder.fc2.bias.to(dtype)
-            # Both heads in one product: columns 0-8 Delta, 9-11 r.
-            self._w_heads = torch.cat([net.fc_tr.weight, net.fc_like.weight]).T.contiguous().to(dtype)
-            self._b_heads = torch.cat([net.fc_tr.bias, net.fc_like.bias]).to(dtype)
             self._mean = mean[:N_BASE].to(dtype)
             self._inv_std = (1.0 / std[:N_BASE]).to(dtype)
             self._log_pi_base = self.models.log_pi_base()
@@ -92,8 +92,6 @@ class IntentionBank:
 
     def _calibrate(self, base: torch.Tensor):
         """Raw base features [n, 183] -> Calibration for n*H rows (vehicle-major)."""
-        from ..model.calibration import HEAD_SCALE
-
         m = self.model
         n = base.shape[0]
         if not m.neural:
@@ -102,10 +100,8 @@ class IntentionBank:
                                               self._log_pi_base)
         g = torch.clamp((base - self._mean) * self._inv_std, -m.feature_clip, m.feature_clip)
         pre = (g @ self._w_base).unsqueeze(1) + self._pre_h  # [n, H, hidden]
-        h = torch.relu(torch.addmm(self._b2, torch.relu(pre).reshape(n * self.H, -1), self._w2))
-        out = HEAD_SCALE * torch.tanh(torch.addmm(self._b_heads, h, self._w_heads))
-        return m.calibration_from_signals(out[:, :9].reshape(n * self.H, 3, 3), out[:, 9:],
-                                          self._log_pi_base)
+        delta, r = self._net.from_first_layer(pre.reshape(n * self.H, -1))
+        return m.calibration_from_signals(delta, r, self._log_pi_base)
 
     @torch.inference_mode()
     def step(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
@@ -153,8 +149,7 @@ class IntentionBank:
             parts_state.append(init)
             parts_delta.append(z.new_zeros(len(ei) * H, 3, 3))
             parts_r.append(z.new_zeros(len(ei) * H, 3))
-        state = parts_state[0] if len(parts_state) == 1 else IMMState(
-            *(torch.cat([getattr(st, f) for st in parts_state]) for f in ("x", "P", "log_mu")))
+        state = parts_state[0] if len(parts_state) == 1 else IMMState.cat(parts_state)
         # Back into the caller's order, so that the next step with the same vehicles
         # takes the fast path.
         internal = np.r_[ci, ei]

@@ -55,7 +55,13 @@ class CalibrationNet(nn.Module):
         return delta, r
 
     def forward(self, g: Tensor) -> tuple[Tensor, Tensor]:
-        return self.heads(self.encoder(g))
+        """g [..., 186] normalised -> (Delta [..., 3, 3], r [..., 3])."""
+        return self.from_first_layer(self.encoder.fc1(g))
+
+    def from_first_layer(self, pre1: Tensor) -> tuple[Tensor, Tensor]:
+        """The forward pass from the first layer's pre-activation on (the bank computes that
+        layer once per vehicle for all horizons, as base features @ W + per-horizon bias)."""
+        return self.heads(self.encoder.second(pre1))
 
 
 class Normalised(nn.Module):

@@ -1,0 +1,42 @@
+"""The SUMO adapter without SUMO: what the hook writes onto the vehicles is what it logs."""
+from __future__ import annotations
+
+import numpy as np
+
+from fake_sumo import LANE_WIDTH, Car, FakeSumo
+from sumo_dncimm import settings
+from sumo_dncimm.cosim.hook import DNCIMMListener
+from sumo_dncimm.cosim.log import read_log
+from sumo_dncimm.cosim.vehicles import INTENTION_COLOURS
+
+
+def test_the_vehicle_parameters_are_the_logged_posteriors(tmp_path):
+    sumo = FakeSumo()
+    sumo.cars["keeps"] = Car(s=120.0, d=1.5 * LANE_WIDTH)
+    sumo.cars["goes_left"] = Car(s=100.0, d=0.5 * LANE_WIDTH, speed=32.0)
+    sumo.cars["goes_right"] = Car(s=60.0, d=2.5 * LANE_WIDTH, speed=34.0, length=12.0, vclass="truck")
+    sumo.lateral.update(goes_left=0.9, goes_right=-0.9)
+    hook = DNCIMMListener(None, out=tmp_path / "run", conn=sumo, colour=True, threads=None)
+    for k in range(60):
+        if k == 20:  # a vehicle entering ahead of the others
+            sumo.cars["late"] = Car(s=200.0, d=0.5 * LANE_WIDTH, speed=28.0)
+        sumo.step(hook)
+    hook.close()
+    log = read_log(tmp_path / "run")
+    last = log[log["frame"] == log["frame"].max()].set_index(["vehicle", "horizon"])
+    for vid, car in sumo.cars.items():
+        for h in settings.HORIZONS_S:
+            row = last.loc[(vid, h)]
+            for m in settings.MODES:
+                assert car.params[f"dncimm.h{h}.p{m}"] == f"{row[f'p{m}']:.3f}", (vid, h, m)
+            assert car.params[f"dncimm.h{h}.intention"] == row["intention"]
+        head = last.loc[(vid, settings.HEADLINE_HORIZON_S)]
+        for m in settings.MODES:
+            assert car.params[f"dncimm.p{m}"] == f"{head[f'p{m}']:.3f}", (vid, m)
+        assert car.params["dncimm.intention"] == head["intention"]
+        assert car.colour == INTENTION_COLOURS[settings.MODES.index(head["intention"])]
+    # the model sees the manoeuvres the right way round (the log is the model's output)
+    h2 = last.xs(settings.HEADLINE_HORIZON_S, level="horizon")
+    assert h2.loc["goes_left", "pLCL"] > h2.loc["goes_left", "pLCR"]
+    assert h2.loc["goes_right", "pLCR"] > h2.loc["goes_right", "pLCL"]
+    assert len(log) == 3 * hook.vehicle_steps and np.isfinite(log[["pLK", "pLCL", "pLCR"]].to_numpy()).all()
