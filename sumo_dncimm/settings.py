@@ -18,6 +18,12 @@ FEATURE_CLIP = 5.0  # [-] normalised features are clipped to +-this
 NEIGHBOUR_RANGE = 150.0  # [m] gap reported when a neighbour is absent / farther
 TTC_MAX = 20.0  # [s] TTC reported when not closing or no neighbour
 
+# --- kinematics derived from positions (features/kinematics.py) ------------------
+KIN_SIGMA_POSITION = 0.03  # [m] position noise per frame the lateral filter assumes (a tracker's; highD < 0.1)
+KIN_SIGMA_JERK = 0.45  # [m/s^3] white lateral jerk of the filter's constant-acceleration model
+KIN_SIGMA_VD0 = 0.3  # [m/s] spread of a vehicle's lateral speed when it is first seen
+KIN_SIGMA_AD0 = 0.3  # [m/s^2] spread of its lateral acceleration then
+
 # --- IMM motion models (state [s, d, v_s, v_d, a_s, a_d], d positive to the left) -
 TAU_LONGITUDINAL = 2.0  # [s] decay time of the longitudinal acceleration (Singer)
 SIGMA_JERK_LONGITUDINAL = 1.0  # [m/s^3] longitudinal process noise, all modes

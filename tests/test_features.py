@@ -182,29 +182,3 @@ def test_the_readme_lists_every_feature():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert F.feature_table_markdown() in readme
 
-
-def test_kinematics_from_positions_by_hand():
-    """v_d, a_s, a_d of a vehicle with constant lateral acceleration, against calculus:
-    the least-squares slope of a parabola over a window is its derivative at the window's
-    middle (2 frames back over 5 frames), and offline equals online exactly."""
-    from sumo_dncimm.features.kinematics import KIN_REACH, derive_kinematics, derive_kinematics_rows, push_frame
-
-    dt = settings.DT
-    t = np.arange(14) * dt
-    d = 1.0 + 0.3 * t + 0.5 * 0.2 * t ** 2  # v_d = 0.3 + 0.2 t, a_d = 0.2
-    v_s = 30.0 + 1.5 * t  # a_s = 1.5
-    offline = derive_kinematics_rows(d, v_s, np.zeros(len(t), np.int64))
-    full = np.arange(len(t)) >= KIN_REACH - 1
-    np.testing.assert_allclose(offline.v_d[full], 0.3 + 0.2 * (t[full] - 2 * dt), atol=1e-9)
-    np.testing.assert_allclose(offline.a_s[full], 1.5, atol=1e-9)
-    np.testing.assert_allclose(offline.a_d[full], 0.2, atol=1e-7)
-    # the first frame has no slope; the second the difference quotient
-    assert offline.v_d[0] == 0.0 and offline.a_s[0] == 0.0 and offline.a_d[0] == 0.0
-    np.testing.assert_allclose(offline.v_d[1], (d[1] - d[0]) / dt)
-    np.testing.assert_allclose(offline.a_s[1], 1.5)
-    window = np.full((1, KIN_REACH, 2), 7.0)  # whatever a previous vehicle left
-    for k in range(len(t)):
-        window = push_frame(window, d[k:k + 1], v_s[k:k + 1])
-        online = derive_kinematics(window[:, :, 0], window[:, :, 1], np.array([k + 1]))
-        assert (online.v_d[0], online.a_s[0], online.a_d[0]) == \
-            (offline.v_d[k], offline.a_s[k], offline.a_d[k]), k

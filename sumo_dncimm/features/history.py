@@ -17,7 +17,7 @@ import numpy as np
 
 from ..snapshot import Neighbours, Snapshot, find_neighbours
 from .instant import instant_features
-from .kinematics import KIN_REACH, derive_kinematics, derive_kinematics_rows, push_frame
+from .kinematics import KIN_FRAMES, derive_kinematics_rows, kinematics_step, push_speed
 from .schema import CHANNEL_INDEX, HISTORY, HISTORY_FRAMES, INSTANT, N_BASE
 from .windows import stats_from_sums
 
@@ -138,7 +138,8 @@ class FeatureHistory:
 
     Vehicles live in slots that the caller assigns; :meth:`reset` frees a slot for a new
     vehicle. Per slot it keeps a ring of the last HISTORY_FRAMES channel values and their
-    running sums, and the last KIN_REACH positions and speeds (:mod:`.kinematics`). ``step`` returns the same
+    running sums, its lateral filter's estimate and its last KIN_FRAMES speeds (:mod:`.kinematics`).
+    ``step`` returns the same
     :class:`RowFeatures` as :class:`RecordingContext` for the same rows.
     """
 
@@ -152,12 +153,13 @@ class FeatureHistory:
         self.s2 = np.zeros((0, C))
         self.stx = np.zeros((0, C))
         self.x_ref = np.zeros((0, C))  # channel values at the vehicle's first frame
-        self.kin = np.zeros((0, KIN_REACH, 2))  # d, v_s of the last frames, oldest first
+        self.lat = np.zeros((0, 3))  # the lateral filter's estimate [d, v_d, a_d]
+        self.speeds = np.zeros((0, KIN_FRAMES))  # v_s of the last frames, oldest first
         self.age = np.zeros(0, np.int64)  # frames seen, including the current one
         self.s_ref = np.zeros(0)
         self._grow(capacity)
 
-    _ARRAYS = ("ring", "head", "n", "s1", "s2", "stx", "x_ref", "kin", "age", "s_ref")
+    _ARRAYS = ("ring", "head", "n", "s1", "s2", "stx", "x_ref", "lat", "speeds", "age", "s_ref")
 
     def _grow(self, capacity: int) -> None:
         if capacity <= self.capacity:
@@ -186,9 +188,9 @@ class FeatureHistory:
         self.s_ref[slots[entering]] = snap.s[entering]
         self.age[slots] += 1
         age = self.age[slots][:, None]
-        window = push_frame(self.kin[slots], snap.d, snap.v_s)
-        self.kin[slots] = window
-        kin = derive_kinematics(window[:, :, 0], window[:, :, 1], age[:, 0])
+        speeds = push_speed(self.speeds[slots], snap.v_s)
+        self.speeds[slots] = speeds
+        self.lat[slots], kin = kinematics_step(self.lat[slots], snap.d, speeds, age[:, 0] - 1)
         nb = neighbours if neighbours is not None else find_neighbours(snap)
         inst = instant_features(snap, kin, nb).astype(np.float32)
         # Running sums of the history window: drop the oldest frame when full, add the newest.

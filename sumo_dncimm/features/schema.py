@@ -33,9 +33,9 @@ class Feature:
 def _schema() -> tuple[list[Feature], list[Feature], list[Feature]]:
     target = [
         Feature("v_s", "m/s", "speed along the carriageway"),
-        Feature("v_d", "m/s", "lateral speed, + to the left (slope of d over 0.16 s)"),
+        Feature("v_d", "m/s", "lateral speed, + to the left (Kalman filter on d)"),
         Feature("a_s", "m/s^2", "longitudinal acceleration (slope of v_s over 0.16 s)"),
-        Feature("a_d", "m/s^2", "lateral acceleration (slope of v_d over 0.16 s)"),
+        Feature("a_d", "m/s^2", "lateral acceleration (Kalman filter on d)"),
         Feature("d", "m", "lateral position from the carriageway's right edge"),
         Feature("d_offset", "m", "lateral offset from the own lane centre, + left"),
         Feature("dist_left", "m", "vehicle's left side to the lane's left marking"),
