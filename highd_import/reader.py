@@ -8,18 +8,25 @@ id 0, dhw/thw/ttc 0, meta -1), more markings on one carriageway than the other
 """
 from __future__ import annotations
 
+import csv
+import io
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.csv as pacsv
 
 from .columns import (NEIGHBOUR_ID_COLUMNS, RECORDING_META_COLUMNS, RECORDING_META_FILE,
                       TRACKS_COLUMNS, TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
 from sumo_dncimm.common.errors import InputError
+
+from . import plausibility as P
 from .roadframe import RoadGeometry
 
-FRAME_RATE_SUPPORTED = 25  # [Hz] every highD recording; the filters are tuned to it
+FRAME_RATE_SUPPORTED = P.FRAME_RATE  # [Hz] every highD recording; the filters are tuned to it
 
 # Columns that must hold whole numbers (ids, frames, lanes, counts).
 _TRACKS_INT = ("frame", "id", "laneId") + NEIGHBOUR_ID_COLUMNS
@@ -66,176 +73,348 @@ def _line(index: int) -> int:
     return int(index) + 2
 
 
-def _read_csv(path: Path, columns: tuple[str, ...], string_columns: tuple[str, ...]) -> pd.DataFrame:
+# --- the bytes of a file ---------------------------------------------------------------
+def _read_bytes(path: Path) -> bytes:
+    """The whole file, checked to be UTF-8 text (the line and byte of the first byte
+    that is not)."""
     if not path.exists():
         raise InputError("file not found", file=path,
                          expected=f"the highD file {path.name} in {path.parent}")
-    if path.stat().st_size == 0:
-        raise InputError("file is empty", file=path, expected="a header line and data rows")
-    try:
-        # The pyarrow engine reads a highD-size file (1M rows) in about a second.
-        df = pd.read_csv(path, engine="pyarrow", dtype={c: "string" for c in string_columns})
-    except Exception as exc:  # malformed CSV: ragged rows, binary data, ...
-        raise InputError(f"not a readable CSV file ({str(exc).splitlines()[0]})", file=path,
-                         expected="comma-separated values with a header line") from None
-    missing = [c for c in columns if c not in df.columns]
+    if not path.is_file():
+        raise InputError("is not a file", file=path, expected=f"the highD CSV file {path.name}")
+    data = path.read_bytes()
+    if not data:
+        raise InputError("file is empty", file=path, row=1, expected="a header line and data rows")
+    if not data.isascii():  # highD's files are ASCII: the full decode only runs when they are not
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            _encoding_error(path, data, exc.start)
+    return data
+
+
+def _header_fields(data: bytes) -> list[str]:
+    end = data.find(b"\n")
+    first = data[: end if end >= 0 else len(data)].decode("utf-8").rstrip("\r").lstrip("\ufeff")
+    return next(csv.reader([first]), [])
+
+
+def _encoding_error(path: Path, data: bytes, offset: int) -> None:
+    line = data.count(b"\n", 0, offset) + 1
+    start = data.rfind(b"\n", 0, offset) + 1
+    column = None
+    if line > 1:
+        header = _header_fields(data)
+        k = data.count(b",", start, offset)
+        column = header[k] if k < len(header) else None
+    raise InputError(f"byte 0x{data[offset]:02x} at byte {offset - start + 1} of the line "
+                     f"(offset {offset} in the file) is not UTF-8 text", file=path, row=line,
+                     column=column, expected="UTF-8 text (highD's files are plain ASCII)")
+
+
+def _line_text(path: Path, line: int) -> str:
+    """Text of 1-based ``line`` of a file already checked by :func:`_read_bytes` (error path)."""
+    data = path.read_bytes()
+    pos = 0
+    for _ in range(line - 1):
+        pos = data.index(b"\n", pos) + 1
+    end = data.find(b"\n", pos)
+    return data[pos: end if end >= 0 else len(data)].decode("utf-8").rstrip("\r")
+
+
+def _cell_text(path: Path, line: int, column: str) -> str:
+    header = _header_fields(path.read_bytes())
+    fields = next(csv.reader([_line_text(path, line)]), [])
+    k = header.index(column)
+    return fields[k] if k < len(fields) else ""
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    """A cell as one short line: odd characters escaped, long text cut."""
+    text = text.encode("unicode_escape").decode("ascii")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+# --- CSV -> arrays -------------------------------------------------------------------------
+_NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
+
+
+def _read_csv(path: Path, columns: tuple[str, ...], string_columns: tuple[str, ...]) -> dict:
+    """Columns of a highD CSV file: float64 arrays (NaN where a cell is empty) and, for
+    ``string_columns``, object arrays. Every failure names the line (and column)."""
+    data = _read_bytes(path)
+    header = _header_fields(data)
+    twice = [c for c in columns if header.count(c) > 1]
+    if twice:
+        raise InputError(f"column '{twice[0]}' appears twice in the header", file=path, row=1,
+                         column=twice[0], expected="the header " + ",".join(columns))
+    missing = [c for c in columns if c not in header]
     if missing:
         raise InputError(f"missing column(s) {', '.join(missing)}", file=path, row=1,
                          column=missing[0], expected="the header " + ",".join(columns))
-    if len(df) == 0:
-        raise InputError("no data rows", file=path, expected="at least one row after the header")
-    return df
+    numeric = [c for c in columns if c not in string_columns]
+    types = {c: pa.float64() for c in numeric} | {c: pa.string() for c in string_columns}
+    end = len(data)
+    while end and data[end - 1] in b"\r\n":  # blank lines at the very end are harmless
+        end -= 1
+    try:
+        # pyarrow's reader takes a highD-size file (1M rows) in well under a second. A blank
+        # line is an error, not skipped, and a value may not hold a line break: so data row
+        # i is line i + 2 of the file, as every error names it.
+        table = pacsv.read_csv(
+            pa.BufferReader(pa.py_buffer(data).slice(0, end)),
+            parse_options=pacsv.ParseOptions(ignore_empty_lines=False, newlines_in_values=False),
+            convert_options=pacsv.ConvertOptions(column_types=types, include_columns=list(columns)))
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        _diagnose(path, data, header, str(exc))
+        raise InputError(f"not a readable CSV file ({_shown(str(exc).splitlines()[0], 120)})",
+                         file=path, expected="comma-separated values with a header line") from None
+    del data
+    if table.num_rows == 0:
+        raise InputError("no data rows", file=path, row=2, expected="at least one row after the header")
+    out = {c: table.column(c).to_numpy() for c in numeric}
+    out.update({c: np.array(table.column(c).to_pylist(), dtype=object) for c in string_columns})
+    return out
 
 
-def _check_numeric(df: pd.DataFrame, path: Path, columns, integer_columns) -> pd.DataFrame:
-    """Make every listed column a finite float64/int64 array, or say where it is not."""
-    out = {}
+def _diagnose(path: Path, data: bytes, header: list[str], message: str) -> None:
+    """Find the line pyarrow stumbled on (error path only: a Python scan of the file)."""
+    conversion = re.search(r"CSV column #(\d+): .*invalid value '(.*)'", message)
+    if conversion:  # a cell that is no number: its column is named, find its line
+        column = header[int(conversion.group(1))] if int(conversion.group(1)) < len(header) else None
+        if column is not None:
+            k = header.index(column)
+            for line, fields in _csv_lines(data):
+                if len(fields) > k and (fields[k] == conversion.group(2) or (
+                        not _NUMBER.fullmatch(fields[k]) and fields[k].strip() not in _NULL_TEXT)):
+                    raise InputError(f"value '{_shown(fields[k])}' is not a number", file=path,
+                                     row=line, column=column, expected="a finite number")
+    for line, fields in _csv_lines(data):
+        if fields in ([], [""]) and len(header) > 1:
+            raise InputError("blank line", file=path, row=line,
+                             expected="a header line, then one data row per line")
+        if len(fields) < len(header):
+            raise InputError(f"the line has {len(fields)} fields, the header {len(header)}",
+                             file=path, row=line, column=header[len(fields)],
+                             expected="one value per column (a truncated or ragged line?)")
+        if len(fields) > len(header):
+            raise InputError(f"the line has {len(fields)} fields, the header {len(header)}",
+                             file=path, row=line, expected="one value per column of the header")
+
+
+_NULL_TEXT = frozenset(pacsv.ConvertOptions().null_values) | {"inf", "-inf", "+inf", "Inf", "-Inf",
+                                                               "infinity", "-infinity", "Infinity",
+                                                               "-Infinity"}
+
+
+def _csv_lines(data: bytes):
+    """(line number, fields) of every data line; comma splitting unless the file quotes."""
+    text = data.decode("utf-8")
+    if '"' in text:
+        reader = csv.reader(io.StringIO(text, newline=""))
+        next(reader, None)
+        for fields in reader:
+            yield reader.line_num, fields
+        return
+    lines = text.rstrip("\r\n").split("\n")
+    for k, line in enumerate(lines[1:], start=2):
+        yield k, line.rstrip("\r").split(",")
+
+
+def _check_numeric(cols: dict, path: Path, columns, integer_columns) -> dict:
+    """Every listed column finite and, where asked, whole; integer columns become int64."""
     for col in columns:
-        raw = df[col]
-        if raw.dtype.kind in "fiub":
-            values = raw.to_numpy(dtype=np.float64, na_value=np.nan)
-            bad = ~np.isfinite(values)
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                what = "empty" if np.isnan(values[i]) else f"'{values[i]}'"
-                raise InputError(f"value is {what}", file=path, row=_line(i), column=col,
-                                 expected="a finite number")
-        else:
-            text = raw.astype("string")
-            values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64,
-                                                                    na_value=np.nan)
-            bad = ~np.isfinite(values)
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                shown = text.iloc[i]
-                what = "empty" if pd.isna(shown) or str(shown).strip() == "" else f"'{shown}'"
-                raise InputError(f"value is {what}", file=path, row=_line(i), column=col,
-                                 expected="a finite number")
+        values = cols[col]
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            if _line_text(path, _line(i)).strip() == "":
+                raise InputError("blank line", file=path, row=_line(i),
+                                 expected="a header line, then one data row per line")
+            raw = _cell_text(path, _line(i), col)
+            what = "empty" if raw.strip() == "" else f"'{_shown(raw)}'"
+            raise InputError(f"value is {what}", file=path, row=_line(i), column=col,
+                             expected="a finite number")
         if col in integer_columns:
             frac = values != np.round(values)
             if frac.any():
                 i = int(np.flatnonzero(frac)[0])
                 raise InputError(f"value '{values[i]}' is not a whole number", file=path,
                                  row=_line(i), column=col, expected="an integer")
-            out[col] = values.astype(np.int64)
-        else:
-            out[col] = values
-    return pd.DataFrame(out)
+    return cols
 
 
-def _check_strings(df: pd.DataFrame, path: Path, columns) -> dict:
+def _check_ranges(cols: dict, path: Path, ranges: dict) -> None:
+    """Each column within its plausibility range (:mod:`highd_import.plausibility`)."""
+    for col, r in ranges.items():
+        v = cols[col]
+        bad = (v < r.lo) | (v > r.hi)
+        if r.sentinel is not None:
+            bad &= v != r.sentinel
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(f"value {_number(v[i])} is implausible", file=path, row=_line(i),
+                             column=col, expected=r.describe() + (f"; {r.note}" if r.note else ""))
+
+
+def _number(v: float) -> str:
+    return f"{int(v)}" if float(v).is_integer() and abs(v) < 1e15 else f"{v:.6g}"
+
+
+def _as_frame(cols: dict, columns, integer_columns) -> pd.DataFrame:
+    return pd.DataFrame({c: cols[c].astype(np.int64) if c in integer_columns else cols[c]
+                         for c in columns})
+
+
+def _check_strings(cols: dict, path: Path, columns) -> dict:
     out = {}
     for col in columns:
-        text = df[col].astype("string")
-        empty = text.isna() | (text.str.strip() == "")
+        text = cols[col]
+        empty = np.array([v is None or str(v).strip() == "" for v in text], dtype=bool)
         if empty.any():
-            i = int(np.flatnonzero(empty.to_numpy())[0])
+            i = int(np.flatnonzero(empty)[0])
             raise InputError("value is empty", file=path, row=_line(i), column=col,
                              expected="a non-empty text")
-        out[col] = text.str.strip().to_numpy(dtype=object)
+        out[col] = np.array([str(v).strip() for v in text], dtype=object)
     return out
 
 
 def parse_markings(text: str, path: Path, column: str) -> np.ndarray:
-    """Parse ``'13.55;17.45;21.03'`` into increasing y values, or raise."""
+    """Parse ``'13.55;17.45;21.03'`` into increasing y values of a plausible road, or raise."""
     parts = [p.strip() for p in str(text).split(";")]
     try:
         values = np.array([float(p) for p in parts], dtype=np.float64)
     except ValueError:
-        raise InputError(f"lane markings '{text}' are not numbers", file=path, row=2,
+        raise InputError(f"lane markings '{_shown(text)}' are not numbers", file=path, row=2,
                          column=column, expected="y values in metres separated by ';'") from None
     if len(values) < 2:
-        raise InputError(f"lane markings '{text}' give no lane", file=path, row=2, column=column,
+        raise InputError(f"lane markings '{_shown(text)}' give no lane", file=path, row=2, column=column,
                          expected="at least two y values (the carriageway's edges)")
     if not np.all(np.isfinite(values)):
-        raise InputError(f"lane markings '{text}' are not finite", file=path, row=2,
+        raise InputError(f"lane markings '{_shown(text)}' are not finite", file=path, row=2,
                          column=column, expected="finite y values")
     if not np.all(np.diff(values) > 0):
-        raise InputError(f"lane markings '{text}' do not increase", file=path, row=2,
+        raise InputError(f"lane markings '{_shown(text)}' do not increase", file=path, row=2,
                          column=column, expected="strictly increasing y values")
+    lo, hi = 0.0, P.MARKING_Y_MAX
+    if values[0] < lo or values[-1] > hi:
+        raise InputError(f"lane markings '{_shown(text)}' lie outside the image", file=path, row=2,
+                         column=column, expected=f"y values from {lo:g} to {hi:g} m")
+    n = len(values) - 1
+    if not P.LANES_PER_CARRIAGEWAY[0] <= n <= P.LANES_PER_CARRIAGEWAY[1]:
+        raise InputError(f"lane markings '{_shown(text)}' give {n} lanes", file=path, row=2,
+                         column=column, expected="{}-{} lanes per carriageway".format(*P.LANES_PER_CARRIAGEWAY))
+    widths = np.diff(values)
+    bad = (widths < P.LANE_WIDTH[0]) | (widths > P.LANE_WIDTH[1])
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(f"lane markings '{_shown(text)}' give a lane {widths[k]:.2f} m wide "
+                         f"(between y={values[k]:g} and y={values[k + 1]:g})", file=path, row=2,
+                         column=column, expected="lanes {:g}-{:g} m wide".format(*P.LANE_WIDTH))
     return values
 
 
+_MONTH = re.compile(r"(\d{1,2})\.(\d{4})")
+_TIME = re.compile(r"(\d{1,2}):(\d{2})")
+
+
+def _check_meta_text(meta: dict, path: Path) -> None:
+    m = _MONTH.fullmatch(meta["month"])
+    if not m or not 1 <= int(m.group(1)) <= 12:
+        raise InputError(f"month '{_shown(meta['month'])}'", file=path, row=2, column="month",
+                         expected="MM.YYYY, e.g. 09.2017")
+    if meta["weekDay"] not in P.WEEKDAYS:
+        raise InputError(f"weekDay '{_shown(meta['weekDay'])}'", file=path, row=2, column="weekDay",
+                         expected=", ".join(P.WEEKDAYS))
+    m = _TIME.fullmatch(meta["startTime"])
+    if not m or int(m.group(1)) > 23 or int(m.group(2)) > 59:
+        raise InputError(f"startTime '{_shown(meta['startTime'])}'", file=path, row=2,
+                         column="startTime", expected="hh:mm, e.g. 08:38")
+
+
 def read_recording_meta(path: Path) -> dict:
-    df = _read_csv(path, RECORDING_META_COLUMNS, _RECORDING_META_STR)
-    if len(df) != 1:
-        raise InputError(f"{len(df)} data rows", file=path, expected="exactly one row")
+    cols = _read_csv(path, RECORDING_META_COLUMNS, _RECORDING_META_STR)
+    rows = len(cols["id"])
+    if rows != 1:
+        raise InputError(f"{rows} data rows", file=path, row=3,
+                         expected="exactly one row after the header")
     numeric_cols = [c for c in RECORDING_META_COLUMNS if c not in _RECORDING_META_STR]
-    nums = _check_numeric(df, path, numeric_cols, _RECORDING_META_INT)
-    strs = _check_strings(df, path, _RECORDING_META_STR)
-    meta = {c: nums[c].iloc[0].item() for c in numeric_cols}
+    _check_numeric(cols, path, numeric_cols, _RECORDING_META_INT)
+    _check_ranges(cols, path, P.RECORDING_META)
+    strs = _check_strings(cols, path, _RECORDING_META_STR)
+    meta = {c: (int(cols[c][0]) if c in _RECORDING_META_INT else float(cols[c][0]))
+            for c in numeric_cols}
     meta.update({c: strs[c][0] for c in _RECORDING_META_STR})
-    if meta["frameRate"] != FRAME_RATE_SUPPORTED:
-        raise InputError(f"frameRate is {meta['frameRate']}", file=path, row=2,
-                         column="frameRate", expected=f"{FRAME_RATE_SUPPORTED} (highD's rate)")
-    if not (meta["speedLimit"] > 0 or meta["speedLimit"] == -1):
-        raise InputError(f"speedLimit is {meta['speedLimit']}", file=path, row=2,
-                         column="speedLimit", expected="a speed in m/s, or -1 for none")
+    _check_meta_text(meta, path)
     upper = parse_markings(meta["upperLaneMarkings"], path, "upperLaneMarkings")
     lower = parse_markings(meta["lowerLaneMarkings"], path, "lowerLaneMarkings")
     if upper[-1] >= lower[0]:
         raise InputError(f"upper markings end at y={upper[-1]} but lower ones start at "
                          f"y={lower[0]}", file=path, row=2, column="lowerLaneMarkings",
                          expected="the lower carriageway below the upper one (larger y)")
+    if lower[0] - upper[-1] > P.MEDIAN_MAX:
+        raise InputError(f"the median between y={upper[-1]} and y={lower[0]} is "
+                         f"{lower[0] - upper[-1]:.2f} m wide", file=path, row=2,
+                         column="lowerLaneMarkings", expected=f"at most {P.MEDIAN_MAX:g} m")
     meta["upperLaneMarkings"], meta["lowerLaneMarkings"] = upper, lower
     return meta
 
 
+def last_frame(meta: dict) -> int:
+    """The last frame a track of the recording may have (duration x frameRate + slack)."""
+    return int(round(meta["duration"] * meta["frameRate"])) + P.FRAME_SLACK
+
+
 def read_tracks_meta(path: Path) -> pd.DataFrame:
-    df = _read_csv(path, TRACKS_META_COLUMNS, _TRACKS_META_STR)
+    cols = _read_csv(path, TRACKS_META_COLUMNS, _TRACKS_META_STR)
     numeric_cols = [c for c in TRACKS_META_COLUMNS if c not in _TRACKS_META_STR]
-    out = _check_numeric(df, path, numeric_cols, _TRACKS_META_INT)
-    out["class"] = _check_strings(df, path, _TRACKS_META_STR)["class"]
+    _check_numeric(cols, path, numeric_cols, _TRACKS_META_INT)
+    _check_ranges(cols, path, P.TRACKS_META)
+    out = _as_frame(cols, numeric_cols, _TRACKS_META_INT)
+    out["class"] = _check_strings(cols, path, _TRACKS_META_STR)["class"]
     out = out[list(TRACKS_META_COLUMNS)]
 
     def fail(mask, column, message, expected):
         i = int(np.flatnonzero(mask)[0])
-        raise InputError(message.format(v=out[column].iloc[i]), file=path, row=_line(i),
-                         column=column, expected=expected)
+        raise InputError(message.format(v=_shown(str(out[column].iloc[i]))), file=path,
+                         row=_line(i), column=column, expected=expected)
 
     dup = out["id"].duplicated().to_numpy()
     if dup.any():
         fail(dup, "id", "track id {v} appears twice", "each track id once")
-    for col in ("width", "height"):
-        bad = (out[col] <= 0).to_numpy()
-        if bad.any():
-            fail(bad, col, "value {v} is not positive", "the vehicle's extent in metres (> 0)")
     bad = ~out["class"].isin(VEHICLE_CLASSES).to_numpy()
     if bad.any():
         fail(bad, "class", "class '{v}'", "Car or Truck")
     bad = ~out["drivingDirection"].isin((1, 2)).to_numpy()
     if bad.any():
         fail(bad, "drivingDirection", "drivingDirection {v}", "1 (upper, towards -x) or 2 (lower, towards +x)")
-    bad = (out["initialFrame"] < 1).to_numpy()
-    if bad.any():
-        fail(bad, "initialFrame", "initialFrame {v}", "frames counted from 1")
     bad = (out["numFrames"] != out["finalFrame"] - out["initialFrame"] + 1).to_numpy()
     if bad.any():
         fail(bad, "numFrames", "numFrames {v} disagrees with initialFrame/finalFrame",
              "numFrames = finalFrame - initialFrame + 1")
+    lo, mean, hi = (out[c].to_numpy() for c in ("minXVelocity", "meanXVelocity", "maxXVelocity"))
+    tol = P.MEAN_SPEED_TOLERANCE
+    bad = mean < lo - tol
+    if bad.any():
+        fail(bad, "meanXVelocity", "meanXVelocity {v} is below minXVelocity", "min <= mean <= max")
+    bad = hi < mean - tol
+    if bad.any():
+        fail(bad, "maxXVelocity", "maxXVelocity {v} is below meanXVelocity", "min <= mean <= max")
+    bad = (out["numLaneChanges"] > out["numFrames"] - 1).to_numpy()
+    if bad.any():
+        fail(bad, "numLaneChanges", "{v} lane changes", "at most numFrames - 1")
     return out.set_index("id", drop=False)
 
 
 def read_tracks(path: Path) -> pd.DataFrame:
-    df = _read_csv(path, TRACKS_COLUMNS, ())
-    out = _check_numeric(df, path, TRACKS_COLUMNS, _TRACKS_INT)
-    for col in ("width", "height"):
-        bad = (out[col] <= 0).to_numpy()
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise InputError(f"value {out[col].iloc[i]} is not positive", file=path,
-                             row=_line(i), column=col, expected="the bounding box extent (> 0)")
-    for col in NEIGHBOUR_ID_COLUMNS:
-        bad = (out[col] < 0).to_numpy()
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise InputError(f"neighbour id {out[col].iloc[i]}", file=path, row=_line(i),
-                             column=col, expected="a track id, or 0 for none")
-    return out
+    cols = _read_csv(path, TRACKS_COLUMNS, ())
+    _check_numeric(cols, path, TRACKS_COLUMNS, _TRACKS_INT)
+    _check_ranges(cols, path, P.TRACKS)
+    return _as_frame(cols, TRACKS_COLUMNS, _TRACKS_INT)
 
 
 def _check_tracks(tracks: pd.DataFrame, tracks_meta: pd.DataFrame, road: RoadGeometry,
-                  path: Path, meta_path: Path) -> pd.DataFrame:
+                  path: Path, meta_path: Path, final_frame: int | None = None) -> pd.DataFrame:
     """Cross-checks of the tracks against themselves, the markings and tracksMeta."""
     ids = tracks["id"].to_numpy()
     frames = tracks["frame"].to_numpy()
@@ -264,6 +443,12 @@ def _check_tracks(tracks: pd.DataFrame, tracks_meta: pd.DataFrame, road: RoadGeo
         k = int(np.flatnonzero(bad)[0])
         raise InputError(f"frame {frames[k]}", file=path, row=line_of(k), column="frame",
                          expected="frames counted from 1")
+    if final_frame is not None and frames.max() > final_frame:
+        k = int(np.argmax(frames))
+        raise InputError(f"frame {frames[k]} lies after the end of the recording", file=path,
+                         row=line_of(k), column="frame",
+                         expected=f"at most {final_frame} (recordingMeta's duration x frameRate, "
+                                  f"+ {P.FRAME_SLACK} frames)")
 
     starts = np.flatnonzero(np.r_[True, ~same])
     ends = np.r_[starts[1:], len(ids)] - 1
@@ -294,7 +479,8 @@ def _check_tracks(tracks: pd.DataFrame, tracks_meta: pd.DataFrame, road: RoadGeo
 
     direction = meta["drivingDirection"].to_numpy()
     n_rows = ends - starts + 1
-    mean_vx = np.add.reduceat(tracks["xVelocity"].to_numpy(), starts) / n_rows
+    vx = tracks["xVelocity"].to_numpy()
+    mean_vx = np.add.reduceat(vx, starts) / n_rows
     wrong = ((direction == 1) & (mean_vx > _DIRECTION_CHECK_MIN_SPEED)) | \
             ((direction == 2) & (mean_vx < -_DIRECTION_CHECK_MIN_SPEED))
     if wrong.any():
@@ -306,6 +492,26 @@ def _check_tracks(tracks: pd.DataFrame, tracks_meta: pd.DataFrame, road: RoadGeo
                          expected="1 for vehicles moving towards -x, 2 towards +x")
 
     row_dir = np.repeat(direction, n_rows)
+    upper = row_dir == 1
+    backwards = np.where(upper, vx, -vx) > P.REVERSE_SPEED_MAX
+    if backwards.any():
+        k = int(np.flatnonzero(backwards)[0])
+        raise InputError(f"xVelocity {vx[k]:+.2f} m/s runs against drivingDirection {row_dir[k]} "
+                         f"of track {ids[k]}", file=path, row=line_of(k), column="xVelocity",
+                         expected=f"at most {P.REVERSE_SPEED_MAX:g} m/s against the driving direction")
+
+    cy = tracks["y"].to_numpy() + 0.5 * tracks["height"].to_numpy()
+    up, lo = road.upper.markings, road.lower.markings
+    y_lo = np.where(upper, up[0], lo[0]) - P.ROAD_Y_MARGIN
+    y_hi = np.where(upper, up[-1], lo[-1]) + P.ROAD_Y_MARGIN
+    off = (cy < y_lo) | (cy > y_hi)
+    if off.any():
+        k = int(np.flatnonzero(off)[0])
+        raise InputError(f"the centre of track {ids[k]} (y + height/2 = {cy[k]:.2f} m) lies off its "
+                         "carriageway", file=path, row=line_of(k), column="y",
+                         expected=f"a centre between y={y_lo[k]:g} and y={y_hi[k]:g} m (its "
+                                  f"carriageway's markings +- {P.ROAD_Y_MARGIN:g} m)")
+
     lane_id = tracks["laneId"].to_numpy()
     valid = road.lane_id_valid(row_dir, lane_id)
     if not valid.all():
@@ -315,7 +521,44 @@ def _check_tracks(tracks: pd.DataFrame, tracks_meta: pd.DataFrame, road: RoadGeo
                          "lies outside its carriageway's markings", file=path, row=line_of(k),
                          column="laneId",
                          expected=f"one of {', '.join(map(str, cw.lane_ids))} for drivingDirection {row_dir[k]}")
+    _check_neighbours(tracks, ids, frames, row_dir, track_ids, frames[starts], frames[ends],
+                      direction, path, line_of)
     return tracks.reset_index(drop=True)
+
+
+def _check_neighbours(tracks, ids, frames, row_dir, track_ids, first, last, direction, path,
+                      line_of) -> None:
+    """Each neighbour id is 0 or a track on the same carriageway, in view at that frame."""
+    n = int(track_ids.max()) + 1
+    first_of = np.full(n, np.iinfo(np.int64).max)
+    last_of = np.full(n, -1)
+    dir_of = np.zeros(n, dtype=np.int64)
+    first_of[track_ids], last_of[track_ids], dir_of[track_ids] = first, last, direction
+    for col in NEIGHBOUR_ID_COLUMNS:
+        v = tracks[col].to_numpy()
+        rows = np.flatnonzero(v)
+        if len(rows) == 0:
+            continue
+        nb = v[rows]
+        ok_id = nb < n
+        nbc = np.where(ok_id, nb, 0)
+        f = frames[rows]
+        bad = ~ok_id | (f < first_of[nbc]) | (f > last_of[nbc]) | (dir_of[nbc] != row_dir[rows]) | \
+            (nb == ids[rows])
+        if not bad.any():
+            continue
+        j = int(np.flatnonzero(bad)[0])
+        k, other = int(rows[j]), int(nb[j])
+        if other == ids[k]:
+            why = f"is track {other} itself"
+        elif other >= n or last_of[other] < 0:
+            why = f"{other} is not a track of tracksMeta"
+        elif dir_of[other] != row_dir[k]:
+            why = f"track {other} drives on the other carriageway"
+        else:
+            why = f"track {other} is not in view at frame {frames[k]} (frames {first_of[other]}-{last_of[other]})"
+        raise InputError(f"neighbour of track {ids[k]}: {why}", file=path, row=line_of(k),
+                         column=col, expected="0, or a track on the same carriageway in view at that frame")
 
 
 def _check_counts(meta: dict, tracks_meta: pd.DataFrame, path: Path) -> None:
@@ -327,6 +570,22 @@ def _check_counts(meta: dict, tracks_meta: pd.DataFrame, path: Path) -> None:
                              column=col, expected="the count of tracks in tracksMeta")
 
 
+def _check_recording_id(meta: dict, rid: str, path: Path) -> None:
+    if not rid.isdigit() or meta["id"] != int(rid):
+        raise InputError(f"recording id {meta['id']} but the file is named {path.name}", file=path,
+                         row=2, column="id", expected=f"the number XX of the file names XX_*.csv ({rid})")
+
+
+def _check_final_frames(tracks_meta: pd.DataFrame, final_frame: int, path: Path) -> None:
+    late = (tracks_meta["finalFrame"] > final_frame).to_numpy()
+    if late.any():
+        i = int(np.flatnonzero(late)[0])
+        raise InputError(f"finalFrame {tracks_meta['finalFrame'].iloc[i]} lies after the end of the "
+                         "recording", file=path, row=_line(i), column="finalFrame",
+                         expected=f"at most {final_frame} (recordingMeta's duration x frameRate, "
+                                  f"+ {P.FRAME_SLACK} frames)")
+
+
 def read_recording(folder: str | Path, rid: str) -> Recording:
     """Read and validate recording ``rid`` ('01'..'60') from ``folder``."""
     folder = Path(folder)
@@ -334,10 +593,13 @@ def read_recording(folder: str | Path, rid: str) -> Recording:
         ("recordingMeta", RECORDING_META_FILE), ("tracksMeta", TRACKS_META_FILE),
         ("tracks", TRACKS_FILE))}
     meta = read_recording_meta(paths["recordingMeta"])
+    _check_recording_id(meta, rid, paths["recordingMeta"])
     road = RoadGeometry.from_markings(meta["upperLaneMarkings"], meta["lowerLaneMarkings"])
+    final = last_frame(meta)
     tracks_meta = read_tracks_meta(paths["tracksMeta"])
+    _check_final_frames(tracks_meta, final, paths["tracksMeta"])
     tracks = read_tracks(paths["tracks"])
-    tracks = _check_tracks(tracks, tracks_meta, road, paths["tracks"], paths["tracksMeta"])
+    tracks = _check_tracks(tracks, tracks_meta, road, paths["tracks"], paths["tracksMeta"], final)
     _check_counts(meta, tracks_meta, paths["recordingMeta"])
     return Recording(rid=rid, folder=folder, meta=meta, tracks_meta=tracks_meta,
                      tracks=tracks, road=road)

@@ -179,7 +179,7 @@ CASES = {
         d / "01_recordingMeta.csv", _set("lowerLaneMarkings", 0, "33.2;29.4;25.7;22.0")),
         ["01_recordingMeta.csv", "column 'lowerLaneMarkings'", "increasing"]),
     "markings overlap": ("recordingMeta", lambda d: _edit_csv(
-        d / "01_recordingMeta.csv", _set("lowerLaneMarkings", 0, "18.0;25.7;29.4;33.2")),
+        d / "01_recordingMeta.csv", _set("lowerLaneMarkings", 0, "18.0;21.7;25.4;29.2")),
         ["01_recordingMeta.csv", "column 'lowerLaneMarkings'", "below the upper"]),
     "single marking": ("recordingMeta", lambda d: _edit_csv(
         d / "01_recordingMeta.csv", _set("upperLaneMarkings", 0, "8.0")),
