@@ -71,7 +71,7 @@ class DNCIMMListener(StepListener):
         if model is None:
             model = pretrained_path()
         if isinstance(model, (str, Path)):
-            model, info = load_model(model)
+            model, info = load_model(model, kind="dncimm")
         if not isinstance(model, DNCIMM):
             raise TypeError("the hook needs a DNC-IMM model (not a direct classifier)")
         self.model, self.model_info = model, info

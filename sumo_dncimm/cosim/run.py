@@ -18,7 +18,7 @@ from ..training.samples import recording_samples
 
 def _model(model):
     path = Path(model) if model else pretrained_path()
-    loaded, info = load_model(path)
+    loaded, info = load_model(path, kind="dncimm")  # validated before SUMO starts or RUN is made
     return path, loaded, info
 
 

@@ -43,6 +43,9 @@ def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: s
                    model=None, info=None, quiet: bool = False, report: bool = True) -> dict:
     """Score the model on the recordings; with ``out`` write the metrics JSON and (unless
     ``report`` is False) report.md / report.html with figures beside it."""
+    if out is not None and Path(out).is_dir():
+        raise InputError("is a folder", file=out, column="--out",
+                         expected="the path of the metrics file to write (.json)")
     if model is None:
         model, info = load_model(model_path)
     selection = test_recordings(data, info, recordings)
