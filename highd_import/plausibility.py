@@ -65,7 +65,8 @@ class Range:
     sentinel: float | None = None  # e.g. -1 = "none"
 
     def describe(self) -> str:
-        text = f"{_num(self.lo)} to {_num(self.hi)}" + (f" {self.unit}" if self.unit != "-" else "")
+        span = _num(self.lo) if self.lo == self.hi else f"{_num(self.lo)} to {_num(self.hi)}"
+        text = span + (f" {self.unit}" if self.unit != "-" else "")
         if self.sentinel is not None:
             text += f", or {_num(self.sentinel)} for none"
         return text
@@ -85,6 +86,7 @@ _time_gap = Range(-TIME_GAP_MAX, TIME_GAP_MAX, "s", "0 = no preceding vehicle; t
 _neighbour = Range(0, ID_MAX, "-", "0 = none, else a track of tracksMeta present in that frame on "
                    "the same carriageway, not the vehicle itself")
 _length = Range(*LENGTH, "m", "vehicle length")
+_sight = Range(*SIGHT_DISTANCE, "m")
 _width = Range(*WIDTH, "m", "vehicle width")
 
 # Column -> range, per file. Integer-ness, finiteness and the whole-file rules are the
@@ -115,7 +117,7 @@ TRACKS_META = {
     "minDHW": Range(*DHW, "m", sentinel=NONE),
     "minTHW": Range(-TIME_GAP_MAX, TIME_GAP_MAX, "s", sentinel=NONE),
     "minTTC": Range(-TIME_GAP_MAX, TIME_GAP_MAX, "s", "", sentinel=NONE),
-    "numLaneChanges": Range(0, LANE_CHANGES_MAX, "-", "<= numFrames - 1"),
+    "numLaneChanges": Range(0, LANE_CHANGES_MAX, "-"),
 }
 TRACKS = {
     "frame": Range(1, FRAME_MAX, "-", "consecutive per track; <= duration x frameRate + 1 s"),
@@ -130,8 +132,8 @@ TRACKS = {
     "yVelocity": Range(-LATERAL_SPEED_MAX, LATERAL_SPEED_MAX, "m/s"),
     "xAcceleration": _accel,
     "yAcceleration": _accel,
-    "frontSightDistance": Range(*SIGHT_DISTANCE, "m"),
-    "backSightDistance": Range(*SIGHT_DISTANCE, "m"),
+    "frontSightDistance": _sight,
+    "backSightDistance": _sight,
     "dhw": Range(*DHW, "m", "0 = no preceding vehicle"),
     "thw": _time_gap,
     "ttc": _time_gap,
@@ -159,19 +161,25 @@ TEXT_RULES = {
 
 
 def ranges_markdown() -> str:
-    """The README's table of every check on a column (file, column, allowed values, note)."""
-    lines = ["| file | column | allowed | note |", "|---|---|---|---|"]
-    files = (("recordingMeta", RECORDING_META), ("tracksMeta", TRACKS_META), ("tracks", TRACKS))
-    text = {f: {c: r for (ff, c), r in TEXT_RULES.items() if ff == f} for f, _ in files}
+    """The README's table of every check on a column (file, column, allowed values, note);
+    neighbouring columns with the same rule share a row."""
     from .columns import RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS
 
-    order = {"recordingMeta": RECORDING_META_COLUMNS, "tracksMeta": TRACKS_META_COLUMNS,
-             "tracks": TRACKS_COLUMNS}
-    for name, table in files:
-        for col in order[name]:
+    files = (("recordingMeta", RECORDING_META, RECORDING_META_COLUMNS),
+             ("tracksMeta", TRACKS_META, TRACKS_META_COLUMNS), ("tracks", TRACKS, TRACKS_COLUMNS))
+    lines = ["| file | column | allowed | note |", "|---|---|---|---|"]
+    for name, table, order in files:
+        rows: list[list] = []  # [columns, allowed, note]
+        for col in order:
             if col in table:
-                r = table[col]
-                lines.append(f"| {name} | `{col}` | {r.describe()} | {r.note} |")
+                allowed, note = table[col].describe(), table[col].note
             else:
-                lines.append(f"| {name} | `{col}` | {text[name][col]} | |")
+                allowed, note = TEXT_RULES[(name, col)], ""
+            if rows and rows[-1][1:] == [allowed, note] and col in table and \
+                    table.get(rows[-1][0][-1]) is table[col]:
+                rows[-1][0].append(col)
+            else:
+                rows.append([[col], allowed, note])
+        for cols, allowed, note in rows:
+            lines.append(f"| {name} | {', '.join(f'`{c}`' for c in cols)} | {allowed} | {note} |")
     return "\n".join(lines) + "\n"

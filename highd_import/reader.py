@@ -157,6 +157,9 @@ def _read_csv(path: Path, columns: tuple[str, ...], string_columns: tuple[str, .
     end = len(data)
     while end and data[end - 1] in b"\r\n":  # blank lines at the very end are harmless
         end -= 1
+    if data.find(b"\n", 0, end) < 0:
+        raise InputError("no data rows", file=path, row=2, expected="at least one row after the header")
+    end += 2 if data[end:end + 2] == b"\r\n" else 1 if end < len(data) else 0  # the last line's end
     try:
         # pyarrow's reader takes a highD-size file (1M rows) in well under a second. A blank
         # line is an error, not skipped, and a value may not hold a line break: so data row
@@ -400,9 +403,6 @@ def read_tracks_meta(path: Path) -> pd.DataFrame:
     bad = hi < mean - tol
     if bad.any():
         fail(bad, "maxXVelocity", "maxXVelocity {v} is below meanXVelocity", "min <= mean <= max")
-    bad = (out["numLaneChanges"] > out["numFrames"] - 1).to_numpy()
-    if bad.any():
-        fail(bad, "numLaneChanges", "{v} lane changes", "at most numFrames - 1")
     return out.set_index("id", drop=False)
 
 

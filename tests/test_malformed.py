@@ -315,3 +315,10 @@ def test_what_real_highd_holds_passes_every_range(base, tmp_path):
     ))
     rec = read_recording(data, "01")
     assert rec.tracks["precedingId"].max() == 3 and rec.tracks_meta.loc[4, "width"] == 18.75
+
+
+def test_the_readme_lists_every_range_as_the_code_has_it():
+    from highd_import.plausibility import ranges_markdown
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert ranges_markdown() in readme
