@@ -300,13 +300,14 @@ def test_evaluate_refuses_the_same_files_before_writing(case, base, tmp_path, ca
 def test_what_real_highd_holds_passes_every_range(base, tmp_path):
     """Congestion at standstill (with speed noise of either sign), an 18.75 m truck, a vehicle
     partly out of view, huge and negative TTC, valid neighbours, location 6, no speed limit,
-    a few cm of position noise: all accepted."""
+    a few cm of position noise, the lateral jumps of generated files: all accepted."""
     data = _variant(base, tmp_path, cells(
         cell(R, 2, "locationId", "6"), cell(R, 2, "speedLimit", "-1"),
         cell(M, 5, "width", "18.75"), cell(M, 5, "minTTC", "48325.0"),
         cell(T, 702, "x", "-9.3"), cell(T, 703, "width", "18.75"),
         cell(T, 260, "xVelocity", "0.00"), cell(T, 261, "xVelocity", "0.07"),  # upper: +x is backwards
-        cell(T, 262, "xVelocity", "-0.05"), cell(T, 263, "yAcceleration", "-29.0"),
+        cell(T, 262, "xVelocity", "-0.05"), cell(T, 263, "yAcceleration", "-267.1"),
+        cell(T, 264, "yVelocity", "-10.2"),  # generated files: SUMO sublane steps
         cell(T, 130, "ttc", "-157059.0"), cell(T, 131, "ttc", "400853.0"), cell(T, 132, "thw", "16.4"),
         cell(T, 133, "dhw", "403.4"),
         cell(T, 21, "precedingId", "3"), cell(T, 22, "leftAlongsideId", "3"),  # track 3 in view from frame 10
