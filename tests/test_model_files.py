@@ -91,6 +91,7 @@ CASES = {
     "unknown variant": ("dncimm", _set("variant", "turbo"), "unknown variant 'turbo'"),
     "unknown kind": ("dncimm", _set("kind", "lstm"), "unknown model kind 'lstm'"),
     "info not JSON": ("dncimm", _set("info", "{not json"), "'info' is not JSON"),
+    "info a JSON list": ("dncimm", _set("info", "[1, 2]"), "'info' is not a JSON object"),
     "format version 2": ("dncimm", _set("format_version", 2), "format version 2"),
     "another feature schema": ("dncimm", _set("feature_schema_version", 99), "feature schema 99"),
     "185 features": ("dncimm", _set("n_features", 185), "n_features is 185"),
@@ -214,6 +215,20 @@ def test_the_hook_refuses_a_broken_file_with_an_input_error(case, tmp_path):
     with pytest.raises(InputError, match="is a direct classifier"):
         DNCIMMListener(model=_make_direct(tmp_path), out=tmp_path / "run", conn=object())
     assert not (tmp_path / "run").exists()
+
+
+def test_the_command_line_prints_one_line_for_a_pickle_that_would_run_code(data, tmp_path):
+    """As a user sees it: a process of its own, where torch's warning about the foreign
+    pickle would reach stderr too, and nothing is run."""
+    import subprocess
+    import sys
+
+    bad = _make("a pickle that would run code", tmp_path)
+    proc = subprocess.run([sys.executable, "-m", "sumo_dncimm.cli", "evaluate", str(data), "--model", str(bad)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "would run code" in proc.stderr, proc.stderr
+    assert "this should never run" not in proc.stdout
 
 
 def test_evaluate_out_that_is_a_folder_is_refused_before_the_run(data, tmp_path, capsys):
