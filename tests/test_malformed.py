@@ -323,3 +323,34 @@ def test_the_readme_lists_every_range_as_the_code_has_it():
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert ranges_markdown() in readme
+
+
+# --- a damaged import folder (evaluate and cosim read it) ----------------------------------------
+DAMAGED = {
+    "tracks.parquet": lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]),
+    "recording.json": lambda p: p.write_text("{"),
+    "road.json": lambda p: p.write_text('{"x_min": 0}'),
+    "events.csv": lambda p: p.write_bytes(b"\xff\xfe\x00garbage"),
+}
+
+
+@pytest.fixture(scope="module")
+def imported(base, tmp_path_factory) -> Path:
+    from highd_import.importer import import_recordings
+
+    work = tmp_path_factory.mktemp("imported")
+    import_recordings(base, work)
+    return work
+
+
+@pytest.mark.parametrize("name", list(DAMAGED))
+def test_a_damaged_import_is_named_in_one_line(name, imported, tmp_path, capsys):
+    work = tmp_path / "work"
+    shutil.copytree(imported, work)
+    DAMAGED[name](work / "01" / name)
+    out = tmp_path / "out"
+    rc = main(["evaluate", str(work / "01"), "--model", str(pretrained_path()), "--out", str(out / "m.json")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.count("\n") == 1 and f"{work / '01' / name}: not readable" in err, err
+    assert not out.exists()

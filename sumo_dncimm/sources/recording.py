@@ -69,18 +69,29 @@ def _is_imported(folder: Path) -> bool:
     return (folder / "tracks.parquet").exists() and (folder / "road.json").exists()
 
 
+def _read_imported(path: Path, read):
+    """One file of an imported recording; a damaged one is named (one line, exit 2)."""
+    try:
+        return read(path)
+    except Exception as exc:
+        raise InputError(f"not readable ({type(exc).__name__}: {str(exc).splitlines()[0][:120] if str(exc) else ''})",
+                         file=path, expected="the output of 'sumo-dncimm import' (import the recording again)") from None
+
+
 def load_imported(folder: Path) -> RecordingData:
     folder = Path(folder)
     for name in ("tracks.parquet", "road.json", "events.csv", "recording.json"):
         if not (folder / name).exists():
             raise InputError("missing from an imported recording", file=folder / name,
                              expected="the output of 'sumo-dncimm import'")
-    info = json.loads((folder / "recording.json").read_text())
+    info = _read_imported(folder / "recording.json", lambda p: json.loads(p.read_text()))
+    rid = _read_imported(folder / "recording.json", lambda p: str(info["recording"]))
+    frame_rate = _read_imported(folder / "recording.json", lambda p: int(info["meta"]["frameRate"]))
+    road = _read_imported(folder / "road.json", lambda p: RoadGeometry.from_dict(json.loads(p.read_text())))
     return RecordingData(
-        rid=info["recording"], table=pd.read_parquet(folder / "tracks.parquet"),
-        events=pd.read_csv(folder / "events.csv"),
-        road=RoadGeometry.from_dict(json.loads((folder / "road.json").read_text())),
-        frame_rate=int(info["meta"]["frameRate"]), folder=folder)
+        rid=rid, table=_read_imported(folder / "tracks.parquet", pd.read_parquet),
+        events=_read_imported(folder / "events.csv", pd.read_csv),
+        road=road, frame_rate=frame_rate, folder=folder)
 
 
 def load_raw(folder: Path, rid: str) -> RecordingData:
@@ -130,10 +141,9 @@ def fingerprint(path: str | Path, rid: str) -> str:
 
     path = Path(path)
     kind, _ = available(path)
-    if kind == "single":
-        meta = json.loads((path / "recording.json").read_text())["meta"]
-    elif kind == "imported":
-        meta = json.loads((path / rid / "recording.json").read_text())["meta"]
+    if kind in ("single", "imported"):
+        where = path / "recording.json" if kind == "single" else path / rid / "recording.json"
+        meta = _read_imported(where, lambda p: dict(json.loads(p.read_text())["meta"]))
     else:
         meta = read_recording_meta(path / f"{rid}_recordingMeta.csv")
     text = "|".join(f"{k}={meta.get(k)}" for k in _FINGERPRINT_KEYS)
