@@ -183,8 +183,10 @@ def _training_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=settings.SEED, help="seed of sampling, initialisation and batches")
     p.add_argument("--recordings", metavar="LIST", help="training recordings, e.g. 01-43")
     p.add_argument("--val", metavar="LIST", help="validation recordings, e.g. 44-48")
-    p.add_argument("--lk-ratio", type=_positive_float, default=settings.LK_RATIO,
-                   help="LK samples per LC sample per recording and horizon")
+    p.add_argument("--lk-ratio", type=_positive_float, default=settings.TRAIN_LK_RATIO,
+                   help="LK training samples per LC sample per recording and horizon, drawn across "
+                   f"all lane-keeping frames (default {settings.TRAIN_LK_RATIO:g}; scoring always "
+                   f"uses the published {settings.LK_RATIO:g})")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -59,6 +59,10 @@ LAMBDA_INVALID = 0.5
 TRAIN_WINDOW_S = 1.0  # [s] the calibrated IMM is unrolled over this window ending at the sample
 LK_RATIO = 0.5  # [-] LK samples per LC sample per recording and horizon: LK = (LCL + LCR) / 2
 LK_MARGIN_S = 5.0  # [s] LK samples never lie within this time before a crossing
+SETTLE_AFTER_S = 3.0  # [s] after a crossing the manoeuvre is still ending: not lane keeping
+TRAIN_LK_RATIO = 3.0  # [-] LK training samples per LC sample, drawn across all lane-keeping frames
+LK_LOSS_SHARE = 1.0  # [-] total loss weight of the LK samples relative to that of the LC samples
+LAMBDA_LK_PATH = 1.0  # [-] weight of -log mu[LK] on every step of the LK samples' windows
 SPLIT = (43, 5, 12)  # train / validation / test recordings, as proportions
 SEED = 0
 TRAIN_THREADS = None  # [-] torch threads for training (None: every core)

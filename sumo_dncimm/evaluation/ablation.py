@@ -38,7 +38,7 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
 
 
 def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = settings.SEED,
-           recordings: str | None = None, val: str | None = None, lk_ratio: float = settings.LK_RATIO,
+           recordings: str | None = None, val: str | None = None, lk_ratio: float = settings.TRAIN_LK_RATIO,
            data_label: str | None = None) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

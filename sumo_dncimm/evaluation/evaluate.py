@@ -15,10 +15,9 @@ import pandas as pd
 
 from .. import settings
 from ..sources.recording import RecordingData
-from ..training.samples import recording_samples
+from ..training.samples import lane_keeping_rows, recording_samples
 from .metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
 
-SETTLE_AFTER_S = 3.0  # [s] after a crossing the manoeuvre is still ending: not lane keeping
 PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set beside ours
     "DNC-IMM": (0.9726, 0.9567, 0.8804),
     "Likelihood-only": (0.9600, 0.9500, 0.8767),
@@ -26,28 +25,6 @@ PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set besid
     "No Neural IMM": (0.5335, 0.5430, 0.4487),
 }
 ECE_BINS = 10
-
-
-def lane_keeping_rows(rec: RecordingData) -> np.ndarray:
-    """[N] rows that count as lane keeping for false alarms: not within LK_MARGIN_S before
-    a crossing of the track, nor within SETTLE_AFTER_S after one."""
-    n = len(rec.table)
-    lk = np.ones(n, bool)
-    if len(rec.events) == 0:
-        return lk
-    before = int(round(settings.LK_MARGIN_S * rec.frame_rate))
-    after = int(round(SETTLE_AFTER_S * rec.frame_rate))
-    tracks = rec.tracks
-    k, _ = tracks.track_of(rec.events["id"].to_numpy())
-    fr, ff, lr = tracks.first[k], tracks.first_frame[k], tracks.last[k]
-    cross = rec.events["crossFrame"].to_numpy()
-    # Mark per event the rows of its track in [c - before, c + after) with a difference array.
-    lo = np.clip(fr + (cross - before - ff), fr, lr + 1)
-    hi = np.clip(fr + (cross + after - ff), fr, lr + 1)
-    diff = np.zeros(n + 1, np.int64)
-    np.add.at(diff, lo, 1)
-    np.add.at(diff, hi, -1)
-    return np.cumsum(diff[:-1]) == 0
 
 
 def event_windows(rec: RecordingData, max_frames: int) -> tuple[np.ndarray, np.ndarray]:

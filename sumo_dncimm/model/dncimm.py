@@ -112,14 +112,15 @@ class DNCIMM(Normalised):
         models = self.models_as(z.dtype)
         return imm_init(z, models.log_mu_initial(), models.P0_diag)
 
-    def unroll(self, z: Tensor, g: Tensor, targets: Tensor) -> tuple[Tensor, Tensor]:
+    def unroll(self, z: Tensor, g: Tensor, targets: Tensor, path: bool = False):
         """Run the calibrated IMM over windows of B vehicles.
 
         z [B, T, 4] measurements, g [B, T, 186] raw features, targets [B, T, 3] lateral
         targets. The IMM starts at step 0 from z[:, 0] (with the entry probabilities, as a
         vehicle entering the simulation) and is calibrated at steps 1..T-1. Returns the
         posterior log-probabilities at the last step [B, 3] and the calibration signals
-        Delta of all calibrated steps [B, T-1, 3, 3] (for the Delta penalty).
+        Delta of all calibrated steps [B, T-1, 3, 3] (for the Delta penalty); with ``path``
+        also the posterior log-probabilities of every calibrated step [B, T-1, 3].
         """
         B, T, _ = z.shape
         dtype = z.dtype
@@ -132,8 +133,14 @@ class DNCIMM(Normalised):
             return list(t.reshape(B, T - 1, *t.shape[1:]).unbind(1))
         log_Pis = per_step(cal.log_Pi) if cal.log_Pi.dim() == 3 else [cal.log_Pi] * (T - 1)
         corrections = per_step(cal.correction)
+        steps = []
         for k in range(1, T):
             res = imm_step(state, z[:, k], None, targets[:, k], models, log_Pis[k - 1],
                            corrections[k - 1])
             state = res.state
-        return state.log_mu, cal.delta.reshape(B, T - 1, 3, 3)
+            if path:
+                steps.append(state.log_mu)
+        delta = cal.delta.reshape(B, T - 1, 3, 3)
+        if path:
+            return state.log_mu, delta, torch.stack(steps, dim=1)
+        return state.log_mu, delta

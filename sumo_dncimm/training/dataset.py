@@ -36,6 +36,7 @@ class WindowSet:
     horizon: np.ndarray
     label: np.ndarray
     samples: pd.DataFrame
+    weights: np.ndarray | None = None  # [S] loss weight of each sample (None: all 1)
 
     def __len__(self) -> int:
         return len(self.label)

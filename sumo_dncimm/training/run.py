@@ -16,7 +16,7 @@ from ..model.modelfile import save_model
 from ..progress import say
 from ..sources.recording import fingerprint, open_recordings, recording_ids
 from .dataset import build_windows, window_frames
-from .samples import recording_samples, split_recordings
+from .samples import split_recordings, training_samples
 from .train import TrainConfig, TrainResult, train
 
 
@@ -49,7 +49,7 @@ def choose_split(data: Path, recordings: str | None, val: str | None, seed: int)
 
 
 def samples_of(recs, lk_ratio: float, seed: int) -> pd.DataFrame:
-    frames = [recording_samples(r, lk_ratio, seed) for r in recs]
+    frames = [training_samples(r, lk_ratio, seed) for r in recs]
     frames = [f for f in frames if len(f)]
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
@@ -94,7 +94,7 @@ def model_info(cfg: TrainConfig, split: dict, result: TrainResult, data: Path, l
 
 def train_model(data: Path, out: Path, variant: str = "full", epochs: int = settings.EPOCHS,
                 seed: int = settings.SEED, recordings: str | None = None, val: str | None = None,
-                lk_ratio: float = settings.LK_RATIO, split: dict | None = None,
+                lk_ratio: float = settings.TRAIN_LK_RATIO, split: dict | None = None,
                 sets=None) -> tuple[Path, TrainResult, dict]:
     split = split or choose_split(data, recordings, val, seed)
     say(f"recordings: train {','.join(split['train'])} | validation {','.join(split['val'])} | "

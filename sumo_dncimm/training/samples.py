@@ -3,10 +3,17 @@
 * LC samples: 1, 2 and 3 s (25, 50, 75 frames) before each crossing, each with a full
   1 s history inside the track, all of it (and everything up to the crossing) in the
   lane the vehicle leaves.
-* LK samples: from tracks that keep their lane, or from changing tracks at least 5 s
-  before their first crossing; never within 5 s before any crossing; each with 1 s of
-  history. Per recording and horizon there are ``lk_ratio`` x (LCL + LCR) of them
-  (default 0.5: the three classes are about equal), spread over distinct tracks.
+* LK samples for scoring (the published protocol): from tracks that keep their lane, or
+  from changing tracks at least 5 s before their first crossing; never within 5 s before
+  any crossing; each with 1 s of history. Per recording and horizon there are
+  ``lk_ratio`` x (LCL + LCR) of them (default 0.5: the three classes are about equal),
+  spread over distinct tracks (:func:`recording_samples`).
+* LK samples for training (:func:`training_samples`): lane keeping is a class of its own
+  that a live simulation meets on almost every frame, so they are drawn across *all*
+  lane-keeping frames (:func:`lane_keeping_rows`: not within 5 s before a crossing nor
+  3 s after one; wander and abandoned manoeuvres included), stratified so that every
+  part of every track is covered in proportion to its length, ``TRAIN_LK_RATIO`` per LC
+  sample.
 * Splits are by recording, never by sample.
 """
 from __future__ import annotations
@@ -54,6 +61,65 @@ def lc_samples(rec: RecordingData, horizons=settings.HORIZONS_S) -> pd.DataFrame
                                  "frame": frame[ok], "row": row[ok], "horizon": hi,
                                  "label": label[ok], "crossFrame": ev["crossFrame"].to_numpy()[ok]}))
     return pd.concat(out, ignore_index=True)[list(SAMPLE_COLUMNS)]
+
+
+def lane_keeping_rows(rec: RecordingData) -> np.ndarray:
+    """[N] rows that count as lane keeping (for false alarms and training): not within
+    LK_MARGIN_S before a crossing of the track, nor within SETTLE_AFTER_S after one."""
+    n = len(rec.table)
+    lk = np.ones(n, bool)
+    if len(rec.events) == 0:
+        return lk
+    before = int(round(settings.LK_MARGIN_S * rec.frame_rate))
+    after = int(round(settings.SETTLE_AFTER_S * rec.frame_rate))
+    tracks = rec.tracks
+    k, _ = tracks.track_of(rec.events["id"].to_numpy())
+    fr, ff, lr = tracks.first[k], tracks.first_frame[k], tracks.last[k]
+    cross = rec.events["crossFrame"].to_numpy()
+    # Mark per event the rows of its track in [c - before, c + after) with a difference array.
+    lo = np.clip(fr + (cross - before - ff), fr, lr + 1)
+    hi = np.clip(fr + (cross + after - ff), fr, lr + 1)
+    diff = np.zeros(n + 1, np.int64)
+    np.add.at(diff, lo, 1)
+    np.add.at(diff, hi, -1)
+    return np.cumsum(diff[:-1]) == 0
+
+
+def stratified_rows(candidates: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` of the sorted row indices ``candidates``, one drawn at random from each of
+    ``n`` equal consecutive strata (all of them when there are fewer): rows sorted by
+    track then frame, so every track and every part of it is covered in proportion."""
+    if n >= len(candidates):
+        return candidates.copy()
+    edges = np.linspace(0, len(candidates), n + 1)
+    lo = np.ceil(edges[:-1]).astype(np.int64)
+    hi = np.maximum(np.ceil(edges[1:]).astype(np.int64), lo + 1)
+    return candidates[lo + (rng.random(n) * (hi - lo)).astype(np.int64)]
+
+
+def training_samples(rec: RecordingData, lk_ratio: float = settings.TRAIN_LK_RATIO,
+                     seed: int = settings.SEED) -> pd.DataFrame:
+    """LC samples and ``lk_ratio`` x (LCL + LCR) LK samples per horizon drawn across all
+    lane-keeping frames with 1 s of history (see the module docstring)."""
+    lc = lc_samples(rec)
+    hist = int(round(settings.HISTORY_S * _frames_per_s(rec)))
+    frames = rec.table["frame"].to_numpy()
+    cand = np.flatnonzero(lane_keeping_rows(rec) & (frames - hist >= frames[rec.track_start()]))
+    ids = rec.table["id"].to_numpy()
+    out = [lc]
+    for hi in range(len(settings.HORIZONS_S)):
+        n = int(round(lk_ratio * (lc["horizon"] == hi).sum()))
+        if n == 0 or len(cand) == 0:
+            continue
+        rng = np.random.default_rng([seed, zlib.crc32(str(rec.rid).encode()), hi, 1])
+        picked = stratified_rows(cand, n, rng)
+        out.append(pd.DataFrame({"recording": rec.rid, "id": ids[picked], "frame": frames[picked],
+                                 "row": picked, "horizon": hi, "label": LABELS["LK"], "crossFrame": -1}))
+    out = [f for f in out if len(f)]
+    if not out:
+        return pd.DataFrame(columns=list(SAMPLE_COLUMNS))
+    return pd.concat(out, ignore_index=True)[list(SAMPLE_COLUMNS)].sort_values(
+        ["horizon", "row"], kind="stable").reset_index(drop=True)
 
 
 def lk_candidates(rec: RecordingData) -> np.ndarray:

@@ -2,10 +2,16 @@
 
 Loss (the paper's Eq. 13), on the posterior at the sample time of each window:
 
-    L = L_post + lambda_Delta L_Delta + lambda_invalid L_invalid
-    L_post    = -log mu_t[true mode]                        posterior alignment
+    L = L_post + lambda_Delta L_Delta + lambda_invalid L_invalid + lambda_LK L_LK
+    L_post    = sum_i w_i (-log mu_t[true mode of i]) / sum_i w_i      posterior alignment
     L_Delta   = mean of Delta^2 over the window's steps      keeps corrections small
     L_invalid = mu_t[LCL] (no left lane) + mu_t[LCR] (no right lane)
+    L_LK      = mean over the LK samples' windows of -log mu_k[LK] at every step k
+                (lane keeping is lane keeping on every frame, not only at the sample)
+
+The weights ``w`` give the LK samples (drawn across all lane-keeping frames, several per
+LC sample) a total weight of LK_LOSS_SHARE x that of the LC samples: many and diverse
+lane-keeping frames without tilting the posterior towards LK.
 
 Gradients flow through every IMM step of the window (TRAIN_WINDOW_S, 1 s by default:
 the IMM starts at the window's first frame and is calibrated at the 25 frames up to the
@@ -40,6 +46,8 @@ class TrainConfig:
     weight_decay: float = settings.WEIGHT_DECAY
     lambda_delta: float = settings.LAMBDA_DELTA
     lambda_invalid: float = settings.LAMBDA_INVALID
+    lk_loss_share: float = settings.LK_LOSS_SHARE
+    lambda_lk_path: float = settings.LAMBDA_LK_PATH
     seed: int = settings.SEED
 
 
@@ -61,15 +69,37 @@ def normalisation(train: WindowSet) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
 
 
+def sample_weights(label: np.ndarray, lk_loss_share: float) -> np.ndarray:
+    """[S] loss weight of each sample: 1 for LC samples, and for LK samples what gives
+    them a total of ``lk_loss_share`` x the LC samples' total."""
+    lk = label == 0
+    n_lk, n_lc = int(lk.sum()), int((~lk).sum())
+    w = np.ones(len(label), np.float32)
+    if n_lk and n_lc:
+        w[lk] = lk_loss_share * n_lc / n_lk
+    return w
+
+
 def losses(model: DNCIMM, ws: WindowSet, idx: np.ndarray, cfg: TrainConfig):
     z, g, targets, lanes_valid = (torch.from_numpy(np.ascontiguousarray(a)) for a in ws.inputs(idx))
-    log_mu, delta = model.unroll(z, g, targets)
-    label = torch.from_numpy(ws.label[idx])
-    post = -log_mu.gather(1, label[:, None]).mean()
+    label_np = ws.label[idx]
+    path = cfg.lambda_lk_path > 0 and bool((label_np == 0).any())
+    if path:
+        log_mu, delta, steps = model.unroll(z, g, targets, path=True)
+    else:
+        log_mu, delta = model.unroll(z, g, targets)
+    label = torch.from_numpy(label_np)
+    w = torch.from_numpy(ws.weights[idx]) if ws.weights is not None else torch.ones(len(idx))
+    post = (w * -log_mu.gather(1, label[:, None])[:, 0]).sum() / w.sum()
     mu = log_mu.exp()
     invalid = (mu * (~lanes_valid).float()).sum(dim=1).mean()
     dpen = (delta ** 2).mean() if model.use_delta else delta.new_zeros(())
     total = post + cfg.lambda_delta * dpen + cfg.lambda_invalid * invalid
+    if path:
+        lk = torch.from_numpy(label_np == 0)
+        # weighted like L_post: the LK share of the batch's weight
+        lk_path = -steps[lk][:, :, 0].mean() * (w[lk].sum() / w.sum())
+        total = total + cfg.lambda_lk_path * lk_path
     return total, post, dpen, invalid, log_mu
 
 
@@ -116,6 +146,7 @@ def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainR
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     mean, std = normalisation(train_set)
+    train_set.weights = sample_weights(train_set.label, cfg.lk_loss_share)
     direct = cfg.variant == "direct"
     model = DirectClassifier() if direct else DNCIMM(variant=cfg.variant)
     model.set_normalisation(mean, std)
