@@ -42,6 +42,10 @@ PI_BASE_LC_TO_LK = 0.02  # [-] base probability per step of LCx -> LK
 PI_BASE_LC_TO_LC = 0.002  # [-] base probability per step of LCL <-> LCR
 MU_INITIAL = (0.98, 0.01, 0.01)  # [-] mode probabilities of a vehicle entering
 
+# --- decision rule of dncimm.intention (model/decision.py) ------------------------
+DECISION_CONFIRM_FRAMES = 5  # [frames] a lane change is declared after this many frames as argmax (0.2 s)
+DECISION_P_ON = 0.5  # [-] ... each with at least this posterior
+
 # --- neural calibration (the paper's values) --------------------------------------
 HIDDEN = 64  # [-] width of h_t
 ENCODER_HIDDEN = 128  # [-] width of the encoder's first layer

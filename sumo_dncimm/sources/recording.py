@@ -7,6 +7,7 @@ validated in memory by :mod:`highd_import`) or a work folder written by
 from __future__ import annotations
 
 import json
+import zlib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -21,6 +22,7 @@ from highd_import.roadframe import RoadGeometry
 from ..common.errors import InputError
 from ..common.selection import discover_recordings, parse_selection
 from ..common.tracks import TrackIndex
+from ..sensor import add_position_noise
 from ..snapshot import LaneTable, Snapshot
 
 
@@ -63,6 +65,24 @@ class RecordingData:
             truck=t["truck"].to_numpy(), **geo)
         start = self.track_start()
         return snap, start, snap.s[start]
+
+
+def with_position_noise(rec: RecordingData, sd: float, seed: int = 0) -> RecordingData:
+    """The recording as a sensor with position noise ``sd`` [m] per axis and frame would
+    report it (:mod:`sumo_dncimm.sensor`): the vehicle centres' image x, y perturbed, s and d
+    recomputed from them; velocities, lanes of the file (laneId) and labels unchanged.
+    The same (recording, sd, seed) gives the same noise."""
+    if sd == 0:
+        return rec
+    rng = np.random.default_rng([seed, zlib.crc32(str(rec.rid).encode()), int(round(sd * 1e6))])
+    t = rec.table.copy()
+    x, y = add_position_noise(t["x"].to_numpy(), t["y"].to_numpy(), sd, rng)
+    direction = t["direction"].to_numpy()
+    t["x"], t["y"] = x, y
+    t["s"] = rec.road.s_of_x(direction, x)
+    t["d"] = rec.road.d_of_y(direction, y)
+    return RecordingData(rid=rec.rid, table=t, events=rec.events, road=rec.road,
+                         frame_rate=rec.frame_rate, folder=rec.folder)
 
 
 def _is_imported(folder: Path) -> bool:
