@@ -7,7 +7,8 @@
 * ``XX.rou.xml``, ``XX.sumocfg``: one vType and vehicle per track, replay settings;
 * ``events.csv``: the lane-change labels (``id,crossFrame,fromLane,toLane,cls``);
 * ``tracks.parquet``: the road-frame table (:mod:`highd_import.roadtable`);
-* ``road.json``, ``recording.json``: the road geometry and the recording's meta data.
+* ``road.json``, ``recording.json``: the road geometry (with where each lane exists,
+  :mod:`highd_import.lanes`) and the recording's meta data.
 
 Every recording is read and validated before anything of it is written, and all of
 them are written to a staging folder first: a failure leaves ``WORK`` as it was.

@@ -1,6 +1,7 @@
 """The one stage from a validated recording to what everything downstream reads.
 
-``prepare(rec)`` gives the road geometry cut to the recorded section, the road-frame
+``prepare(rec)`` gives the road geometry cut to the recorded section (and where each
+lane exists along it, :mod:`.lanes`), the road-frame
 table (:mod:`.roadtable`) and the lane-change events (:mod:`.events`). ``import``
 writes them to disk; the plugin's raw-folder source (``sumo_dncimm.sources.recording``)
 calls the same function in memory, so an imported recording and its raw folder give the
@@ -14,13 +15,14 @@ from typing import NamedTuple
 import pandas as pd
 
 from .events import find_lane_changes
+from .lanes import lane_extents
 from .reader import Recording
 from .roadframe import RoadGeometry
 from .roadtable import road_table
 
 
 class Prepared(NamedTuple):
-    road: RoadGeometry  # geometry of both carriageways over the recorded section
+    road: RoadGeometry  # geometry of both carriageways over the recorded section, lane extents included
     table: pd.DataFrame  # the road-frame table, sorted by (id, frame)
     events: pd.DataFrame  # lane crossings: id, crossFrame, fromLane, toLane, cls
 
@@ -33,6 +35,8 @@ def section_extent(rec: Recording) -> tuple[float, float]:
 
 
 def prepare(rec: Recording) -> Prepared:
-    """Road geometry of the recorded section, road-frame table and events of ``rec``."""
+    """Road geometry of the recorded section (with where each lane exists,
+    :mod:`.lanes`), road-frame table and events of ``rec``."""
     road = rec.road.with_section(*section_extent(rec))
+    road = road.with_lanes(lane_extents(road, rec.tracks))
     return Prepared(road, road_table(rec, road), find_lane_changes(rec.tracks, rec.tracks_meta))

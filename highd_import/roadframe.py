@@ -19,10 +19,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .lanes import LaneExtents
+
 # Section geometry and the SUMO edge that carries it.
 LEAD_IN = 300.0  # [m] road before the recorded section: vehicles enter there
 LEAD_OUT = 100.0  # [m] road after the recorded section: vehicles leave there
 EDGE_IDS = {1: "d1", 2: "d2"}  # one SUMO edge per carriageway (ids must not contain '_')
+SEGMENT_SUFFIXES = "abcdefgh"  # edges of a carriageway split where its outer lane begins / ends
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One SUMO edge of a carriageway: s in [s_from, s_to); its lane index k is the
+    carriageway's lane k + lane_offset (the outer lane is missing where offset is 1)."""
+
+    edge: str
+    direction: int
+    s_from: float
+    s_to: float
+    lane_offset: int
+    n_lanes: int
 
 
 @dataclass(frozen=True)
@@ -107,6 +123,7 @@ class RoadGeometry:
     lead_in: float = LEAD_IN
     lead_out: float = LEAD_OUT
     extra: dict = field(default_factory=dict, compare=False)
+    lanes: LaneExtents | None = None  # where each lane exists (None: every lane everywhere)
 
     @classmethod
     def from_markings(cls, upper_markings, lower_markings, x_min: float = 0.0,
@@ -122,6 +139,57 @@ class RoadGeometry:
     def with_section(self, x_min: float, x_max: float) -> "RoadGeometry":
         return RoadGeometry(self.upper, self.lower, float(x_min), float(x_max), self.lead_in,
                             self.lead_out)
+
+    def with_lanes(self, lanes: LaneExtents) -> "RoadGeometry":
+        """The same road with lane extents (see :mod:`highd_import.lanes`)."""
+        return RoadGeometry(self.upper, self.lower, self.x_min, self.x_max, self.lead_in,
+                            self.lead_out, lanes=lanes)
+
+    @property
+    def lane_extents(self) -> LaneExtents:
+        return self.lanes if self.lanes is not None else \
+            LaneExtents.full((self.upper.n_lanes, self.lower.n_lanes))
+
+    def lane_exists(self, direction, lane, s) -> np.ndarray:
+        """Whether lane ``lane`` (from the right) of carriageway ``direction`` exists at
+        road-frame ``s`` [m]; vectorised (see :meth:`LaneExtents.lane_exists`)."""
+        return self.lane_extents.lane_exists(direction, lane, s)
+
+    def lane_end_s(self, direction, lane) -> np.ndarray:
+        """s [m] where the lane ends (``+inf``: it does not end on this road); vectorised."""
+        return self.lane_extents.lane_end_s(direction, lane)
+
+    def segments(self, direction: int) -> list[Segment]:
+        """The SUMO edges of a carriageway in the direction of travel: one edge, or three
+        where its outer lane begins and ends inside the road (two if one end is open)."""
+        cw = self.carriageway(direction)
+        partial = self.lane_extents.partial(direction)
+        if partial is None:
+            return [Segment(cw.edge_id, direction, 0.0, self.edge_length, 0, cw.n_lanes)]
+        begin, end = partial
+        cuts = [(0.0, 0 if np.isneginf(begin) else 1)]
+        if np.isfinite(begin):
+            cuts.append((begin, 0))
+        if np.isfinite(end):
+            cuts.append((end, 1))
+        out = []
+        for k, (s0, off) in enumerate(cuts):
+            s1 = cuts[k + 1][0] if k + 1 < len(cuts) else self.edge_length
+            out.append(Segment(f"{cw.edge_id}{SEGMENT_SUFFIXES[k]}", direction, s0, s1, off,
+                               cw.n_lanes - off))
+        return out
+
+    def edge_at(self, direction: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """SUMO edge id at road-frame ``s`` of each row's carriageway (vectorised)."""
+        direction, s = np.asarray(direction), np.asarray(s, dtype=np.float64)
+        out = np.empty(np.broadcast(direction, s).shape, dtype=object)
+        for d in (1, 2):
+            segs = self.segments(d)
+            starts = np.array([g.s_from for g in segs[1:]])
+            k = np.searchsorted(starts, s, side="right")
+            ids = np.array([g.edge for g in segs], dtype=object)
+            out = np.where(direction == d, ids[k], out)
+        return out
 
     def carriageway(self, direction: int) -> Carriageway:
         return self.upper if direction == 1 else self.lower
@@ -160,12 +228,19 @@ class RoadGeometry:
 
     def to_dict(self) -> dict:
         """Plain-JSON description (road.json): what the plugin needs to know of the road."""
+        ext = self.lane_extents
+
         def cw(c: Carriageway) -> dict:
+            segs = self.segments(c.direction)
             return {"direction": c.direction, "edge": c.edge_id, "markings_y": c.markings.tolist(),
                     "lane_ids": list(c.lane_ids), "lane_widths": c.widths.tolist(),
                     "lane_centres_d": c.centres.tolist(), "boundaries_d": c.boundaries.tolist(),
                     "edge_start_x": self.edge_start_x(c.direction),
-                    "travel": "-x" if c.direction == 1 else "+x"}
+                    "travel": "-x" if c.direction == 1 else "+x",
+                    # where each lane (from the right) exists: [begin s, end s], null = open
+                    "lane_extents_s": ext.to_lists(c.direction, c.n_lanes),
+                    "edges": [{"edge": g.edge, "s": [g.s_from, g.s_to], "lane_offset": g.lane_offset,
+                               "lanes": g.n_lanes} for g in segs]}
         return {"x_min": self.x_min, "x_max": self.x_max, "lead_in": self.lead_in,
                 "lead_out": self.lead_out, "edge_length": self.edge_length,
                 "carriageways": [cw(self.upper), cw(self.lower)]}
@@ -173,5 +248,8 @@ class RoadGeometry:
     @classmethod
     def from_dict(cls, data: dict) -> "RoadGeometry":
         cws = {c["direction"]: c for c in data["carriageways"]}
-        return cls.from_markings(cws[1]["markings_y"], cws[2]["markings_y"], data["x_min"],
+        road = cls.from_markings(cws[1]["markings_y"], cws[2]["markings_y"], data["x_min"],
                                  data["x_max"], data["lead_in"], data["lead_out"])
+        if all("lane_extents_s" in c for c in cws.values()):
+            road = road.with_lanes(LaneExtents.from_lists({d: c["lane_extents_s"] for d, c in cws.items()}))
+        return road

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from lxml import etree
 
@@ -51,16 +52,24 @@ def write_routes(table: pd.DataFrame, tracks_meta: pd.DataFrame, road: RoadGeome
                          length=f"{float(length):.3f}", width=f"{float(width):.3f}",
                          minGap="0", maxSpeed=f"{max(top, 10.0):.3f}",
                          speedFactor=f"{max(1.0, top / speed):.4f}", speedDev="0")
-    for cw in (road.upper, road.lower):
-        etree.SubElement(root, "route", id=f"r{cw.edge_id}", edges=cw.edge_id)
+    # One route per carriageway and edge it may start on (a carriageway split where its
+    # outer lane begins or ends is a chain of edges: a track starts on the edge of its
+    # first front-bumper position).
+    segs = {cw.direction: road.segments(cw.direction) for cw in (road.upper, road.lower)}
+    for d, chain in segs.items():
+        for k, g in enumerate(chain):
+            etree.SubElement(root, "route", id=f"r{g.edge}", edges=" ".join(c.edge for c in chain[k:]))
     centres = {cw.direction: cw.centres for cw in (road.upper, road.lower)}
     for row in first.itertuples(index=False):
         lane = int(row.lane)
         pos_lat = row.d - centres[int(row.direction)][lane]
+        front = row.s + 0.5 * row.length
+        chain = segs[int(row.direction)]
+        g = chain[max(int(np.searchsorted([c.s_from for c in chain], front, side="right")) - 1, 0)]
         etree.SubElement(root, "vehicle", id=str(int(row.id)), type=vtype_id(row.id),
-                         route=f"r{road.carriageway(int(row.direction)).edge_id}",
+                         route=f"r{g.edge}",
                          depart=f"{(row.frame - 1) / frame_rate:.2f}",
-                         departLane=str(lane), departPos=f"{row.s + 0.5 * row.length:.3f}",
+                         departLane=str(max(lane - g.lane_offset, 0)), departPos=f"{front - g.s_from:.3f}",
                          departPosLat=f"{round(pos_lat, 3) + 0.0:.3f}",
                          departSpeed=f"{max(float(row.v_s), 0.0):.3f}",
                          insertionChecks="none")

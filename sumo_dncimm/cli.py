@@ -18,6 +18,8 @@ PROG = "sumo-dncimm"
 # A 2+2 road at the demand that suits a 3+3 one is congested: by default it gets 2/3 of it.
 DEMAND_2LANE_SHARE = 2.0 / 3.0
 DEMO_DIR = Path("dncimm-demo")  # relative to the working directory
+# From free flow through capacity into stop-and-go on highway3x3-bottleneck.
+SWEEP_DEMANDS = (1000.0, 2000.0, 3000.0, 3500.0, 4000.0, 5000.0)  # [veh/h per carriageway]
 
 
 # --- handlers --------------------------------------------------------------------
@@ -54,11 +56,18 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from .sensor import check_noise_sd
 
     noise = _option_value(check_noise_sd, args.position_noise, "--position-noise")
-    demand = {"3": args.demand, "2": args.demand_2lane if args.demand_2lane else
-              args.demand * DEMAND_2LANE_SHARE}
+    if args.locations is not None:
+        if args.lanes is not None or args.demand_2lane is not None:
+            raise InputError("--locations chooses the roads: leave out --lanes and --demand-2lane",
+                             column="--locations", expected="either --locations or --lanes")
+        demand = args.demand  # None: each location's own demand range
+    else:
+        base = args.demand if args.demand is not None else 3000.0
+        demand = {"3": base, "2": args.demand_2lane if args.demand_2lane else base * DEMAND_2LANE_SHARE}
     with Progress(args.recordings, "generate", "recordings") as bar:
         stats = generate(Path(args.out), recordings=args.recordings, minutes=args.minutes,
-                         lanes=args.lanes, demand=demand, seed=args.seed, position_noise=noise,
+                         lanes=args.lanes or "mixed", demand=demand, seed=args.seed, position_noise=noise,
+                         locations=args.locations, traffic=args.traffic,
                          progress=lambda line: bar.update())
     print(format_stats(stats))
     print(f"wrote {len(stats)} highD-format recording(s) to {Path(args.out).resolve()}")
@@ -168,6 +177,20 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _minutes(text: str) -> float | str:
+    return "highd" if text == "highd" else _positive_float(text)
+
+
+def _locations(text: str) -> str:
+    from .generator.locations import parse_locations
+
+    try:
+        parse_locations(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -209,17 +232,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recordings", metavar="LIST", help="e.g. 01-05,09 (default: all in DATA)")
     p.set_defaults(func=cmd_import)
 
-    p = sub.add_parser("generate", help="highD-format recordings from SUMO free simulation",
-                       description="Simulate traffic on the shipped 2+2 / 3+3 highways with SUMO's "
-                       "sublane model and record the 420 m section at 25 Hz in highD's exact format.")
+    p = sub.add_parser("generate", help="highD-format recordings from SUMO simulation",
+                       description="Simulate traffic with SUMO's sublane model on the shipped 2+2 / 3+3 "
+                       "highways or at highD's six locations (cross-sections drawn per recording within "
+                       "highD's envelope, location 6 with its merging lane), free or congested, and record "
+                       "the 420 m section at 25 Hz in highD's exact format.")
     p.add_argument("out", type=Path, metavar="OUT", help="output folder")
     p.add_argument("--recordings", type=_positive_int, default=3, metavar="N", help="how many recordings (default 3)")
-    p.add_argument("--minutes", type=_positive_float, default=5.0, metavar="M",
-                   help="recorded minutes per recording")
-    p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed",
-                   help="lanes per carriageway; mixed alternates 3+3 and 2+2 (default)")
-    p.add_argument("--demand", type=_positive_float, default=3000.0, metavar="VEH_PER_H",
-                   help="vehicles per hour per carriageway (of a 3+3 road)")
+    p.add_argument("--minutes", type=_minutes, default=5.0, metavar="M",
+                   help="recorded minutes per recording, or 'highd': drawn over highD's 389-1251 s")
+    p.add_argument("--lanes", choices=("2", "3", "mixed"), default=None,
+                   help="lanes per carriageway of the shipped highways; mixed alternates 3+3 and 2+2 (default)")
+    p.add_argument("--locations", type=_locations, metavar="LIST",
+                   help="highD locations instead of --lanes: 1-6, 1,3,6, 6 or mixed (drawn in proportion "
+                   "to highD's recordings per location); lane widths, median, speed limit and truck share "
+                   "drawn per recording within the location's envelope")
+    p.add_argument("--traffic", choices=("free", "congested", "mixed"), default="free",
+                   help="congested: a downstream bottleneck and a demand above it (queues, stop-and-go); "
+                   "mixed: per recording, with the location's share of congested highD recordings")
+    p.add_argument("--demand", type=_positive_float, default=None, metavar="VEH_PER_H",
+                   help="vehicles per hour per carriageway (of a 3+3 road; default 3000, with --locations "
+                   "each location's own range)")
     p.add_argument("--demand-2lane", type=_positive_float, metavar="VEH_PER_H",
                    help="vehicles per hour per carriageway of a 2+2 road (default 2/3 of --demand)")
     p.add_argument("--seed", type=int, default=settings.SEED, help="seed: the same seed gives the same files")
@@ -284,9 +317,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="free traffic at several demands: table and plot against density",
                        description="One free co-simulation per demand; writes sweep.csv, sweep.md and sweep.png.")
-    p.add_argument("--demands", type=_demands, default=[1000.0, 2000.0, 3000.0, 4000.0], metavar="LIST",
-                   help="comma-separated demands [veh/h per carriageway] (default 1000,2000,3000,4000)")
-    p.add_argument("--network", default="highway3x3", help="a network of networks/ by name or path")
+    p.add_argument("--demands", type=_demands, default=list(SWEEP_DEMANDS), metavar="LIST",
+                   help="comma-separated demands [veh/h per carriageway] (default "
+                   + ",".join(f"{d:g}" for d in SWEEP_DEMANDS) + ": free flow to stop-and-go on the default network)")
+    p.add_argument("--network", default="highway3x3-bottleneck",
+                   help="a network of networks/ by name or path (default highway3x3-bottleneck: highway3x3 whose "
+                   "outer lane zips into its neighbour 150 m after the section, 90 km/h there; jams form above "
+                   "its capacity)")
     p.add_argument("--minutes", type=_positive_float, default=5.0, help="simulated minutes per demand, after warm-up")
     p.add_argument("--model", type=Path, help="model file (default: the shipped model)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="one run folder per demand, and the sweep files")

@@ -280,7 +280,7 @@ def test_tracks_meta_agrees_with_tracks(generated, rid):
     assert np.allclose(m["traveledDistance"], travelled, rtol=0.01, atol=0.05)
 
 
-@pytest.mark.parametrize("name", sorted(LAYOUTS))
+@pytest.mark.parametrize("name", ["highway2x2", "highway3x3"])  # one edge per carriageway
 def test_networks_match_layout(name):
     import sumolib
 

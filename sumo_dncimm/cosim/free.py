@@ -30,7 +30,8 @@ from .hook import DNCIMMListener
 from .log import read_log
 
 WARMUP_S = 120.0  # [s] SUMO alone before the hook starts: the road fills
-LATERAL_RESOLUTION = 0.25  # [m] sublane width (divides the shipped lane widths)
+LATERAL_RESOLUTION = 0.25  # [m] sublane width of a layout that names none
+SECTION_FILE = "section.parquet"
 
 
 def resolve_network(name: str | Path) -> tuple[str, dict]:
@@ -51,7 +52,7 @@ def free_command(layout: dict, routes: Path, seed: int, end: float, sublane: boo
            "--collision.action", "warn", "--time-to-teleport", "-1", "--no-step-log", "true",
            "--duration-log.disable", "true", "--no-warnings", "true"]
     if sublane:
-        cmd += ["--lateral-resolution", f"{LATERAL_RESOLUTION}"]
+        cmd += ["--lateral-resolution", f"{layout.get('lateralResolution', LATERAL_RESOLUTION)}"]
     if gui:
         cmd += ["--start", "true", "--quit-on-end", "true", "--delay", "0"]
     if fcd:
@@ -70,7 +71,10 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
     end = warmup + minutes * 60.0
     routes = out / "routes.rou.xml"
-    fleet = draw_fleet_and_write_routes(rng, demand, end, routes)
+    ramps = layout.get("ramps", {})
+    fleet = draw_fleet_and_write_routes(
+        rng, demand, end, routes, routes={1: layout["edges"]["upper"], 2: layout["edges"]["lower"]},
+        ramp=(ramps["upper"], RAMP_SHARE) if "upper" in ramps else None)
     if gui:
         import traci as conn
     else:
@@ -86,11 +90,14 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
         hook = DNCIMMListener(model, out, conn, log_format=log_format, colour=gui, sumo_intention=True,
                               meta={"mode": "free", "network": name, "demand_veh_per_h": demand,
                                     "minutes": minutes, "seed": seed, "sublane": sublane,
-                                    "warmup_s": warmup, "vehicles_drawn": len(fleet), "command": cmd})
+                                    "warmup_s": warmup, "vehicles_drawn": len(fleet), "command": cmd,
+                                    "score_section_only": "bottleneck" in layout})
         conn.addStepListener(hook)
+        section = SectionDetector(conn, layout, fleet)
         bar = Progress(steps, f"free {name} {demand:g} veh/h", "steps") if progress else None
         for _ in range(steps):
             conn.simulationStep()
+            section.step()
             if bar:
                 bar.update()
         if bar:
@@ -107,7 +114,80 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     mean_vehicles = summary.get("vehicle_steps", 0) / max(summary.get("steps", 1), 1)
     summary.update(wall_seconds=wall, network=name, demand=demand, mean_vehicles=mean_vehicles,
                    density_veh_per_km_lane=mean_vehicles / (road_km * lanes / 2))
+    if "section" in locals():
+        summary.update(section.write(out / SECTION_FILE, score_section_only="bottleneck" in layout))
     return summary
+
+
+RAMP_SHARE = 0.12  # [-] of the upper carriageway's vehicles entering by an on-ramp (location 6)
+
+
+class SectionDetector:
+    """The vehicles whose centre is in the recorded section, every step (subscriptions:
+    one batched read per step): frame, vehicle, speed, carriageway."""
+
+    def __init__(self, conn, layout: dict, fleet):
+        from traci.constants import VAR_POSITION, VAR_SPEED
+
+        self.conn, self.vars = conn, (VAR_POSITION, VAR_SPEED)
+        self.x0, self.x1 = layout["sectionX"]
+        self.half = 0.5 * fleet.length
+        self.sign = np.where(fleet.direction == 2, 1.0, -1.0)
+        self.direction = fleet.direction
+        self.lanes = sum(len(w) for w in layout["laneWidths"].values())
+        self.rows: list[tuple[np.ndarray, ...]] = []
+        self.steps = 0
+        for vid in conn.vehicle.getIDList():
+            conn.vehicle.subscribe(vid, self.vars)
+
+    def step(self) -> None:
+        v = self.conn.vehicle
+        for vid in self.conn.simulation.getDepartedIDList():
+            v.subscribe(vid, self.vars)
+        self.steps += 1
+        res = v.getAllSubscriptionResults()
+        if not res:
+            return
+        idx = np.fromiter(map(int, res.keys()), np.int64, len(res))
+        vals = list(res.values())
+        pos, speed = self.vars
+        xc = np.fromiter((r[pos][0] for r in vals), float, len(vals)) - self.sign[idx] * self.half[idx]
+        inside = (xc >= self.x0) & (xc <= self.x1)
+        frame = int(round(self.conn.simulation.getTime() / settings.DT))
+        sp = np.fromiter((r[speed] for r in vals), float, len(vals))
+        self.rows.append((np.full(int(inside.sum()), frame, np.int64), idx[inside], sp[inside]))
+
+    def write(self, path: Path, score_section_only: bool) -> dict:
+        """Write the rows; return the section's density [veh/km/lane], space-mean speed [m/s]
+        and flow [veh/h/lane] over the run."""
+        cols = [np.concatenate(c) if self.rows else np.zeros(0) for c in zip(*self.rows)] \
+            if self.rows else [np.zeros(0, np.int64)] * 2 + [np.zeros(0)]
+        frame, vehicle, speed = cols
+        pd.DataFrame({"frame": frame, "vehicle": vehicle.astype(str), "speed": speed,
+                      "direction": self.direction[vehicle.astype(np.int64)].astype(np.int8)
+                      }).to_parquet(path, index=False)
+        km_lanes = (self.x1 - self.x0) / 1000.0 * self.lanes
+        density = len(frame) / max(self.steps, 1) / km_lanes
+        mean_speed = float(np.mean(speed)) if len(speed) else float("nan")
+        return {"section_density_veh_per_km_lane": density, "section_speed_m_s": mean_speed,
+                "section_flow_veh_per_h_lane": density * mean_speed * 3.6,
+                "section_min_speed_m_s": float(np.min(speed)) if len(speed) else float("nan"),
+                "section_slow_share": float(np.mean(speed < 5.0)) if len(speed) else float("nan"),
+                "score_section_only": bool(score_section_only)}
+
+
+def _section_rows(run: Path):
+    """(frame:vehicle) keys of the rows in the section, if this run scores only those."""
+    import json
+
+    meta = run / "run.json"
+    if not (run / SECTION_FILE).exists() or not meta.exists():
+        return None
+    info = json.loads(meta.read_text())
+    if not info.get("score_section_only"):
+        return None
+    sec = pd.read_parquet(run / SECTION_FILE, columns=["frame", "vehicle"])
+    return set((sec["frame"].astype(str) + ":" + sec["vehicle"].astype(str)).tolist())
 
 
 def layout_length_km(layout: dict) -> float:
@@ -129,6 +209,10 @@ class FreeRunLog(NamedTuple):
 def run_as_recording(run: Path, horizons=settings.HORIZONS_S) -> FreeRunLog:
     """The free run's log as a recording (see :class:`FreeRunLog`)."""
     log = read_log(run)
+    section = _section_rows(run)
+    if section is not None:  # score only what a highD recording of the section would hold
+        key = log["frame"].astype(np.int64).astype(str) + ":" + log["vehicle"].astype(str)
+        log = log[key.isin(section)]
     if len(log) == 0:
         raise InputError("the run logged no vehicles", file=run, expected="a longer or busier run")
     log = log.sort_values(["vehicle", "frame", "horizon"], kind="stable")

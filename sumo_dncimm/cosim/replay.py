@@ -50,7 +50,8 @@ class ReplayPlan:
         self.y = -t["y"].to_numpy()
         self.angle = np.where(forward, 90.0, 270.0)
         self.speed = np.maximum(t["v_s"].to_numpy(), 0.0)
-        self.edge = np.where(forward, rec.road.lower.edge_id, rec.road.upper.edge_id)
+        # edge hint: the edge under the front bumper (a carriageway may be a chain of edges)
+        self.edge = rec.road.edge_at(direction, t["s"].to_numpy() + half)
         self.vid = ids.astype(str)
         order = np.argsort(frames, kind="stable")
         self.frame_sorted = frames[order]

@@ -109,29 +109,48 @@ def cosim_free(network: str, demand: float, minutes: float, model=None, out: Pat
 
 def sweep(network: str, demands: list[float], minutes: float, model=None, out: Path = Path("sweep"),
           seed: int = settings.SEED, sublane: bool = True) -> pd.DataFrame:
-    """One free run per demand; a table (CSV, Markdown) and a PNG plot against density."""
+    """One free run per demand; a table (CSV, Markdown) and a PNG plot against density.
+
+    Density, space-mean speed and flow are measured in the network's 420 m section (on a
+    network with a downstream bottleneck, such as the default ``highway3x3-bottleneck``,
+    the queue reaches back through it at high demand: free flow, capacity, stop-and-go);
+    the figure marks where free flow ends (the density of the largest flow)."""
+    from ..plots.sweep import free_flow_end
+
     out = Path(out)
     rows = []
     for demand in demands:
         say(f"--- demand {demand:g} veh/h per carriageway ---")
         m = cosim_free(network, demand, minutes, model, out / f"demand-{demand:g}", seed, sublane, quiet=True)
-        row = {"demand_veh_per_h": demand, "density_veh_per_km_lane": m["run"]["density_veh_per_km_lane"],
-               "mean_vehicles": m["run"]["mean_vehicles"], "lane_changes": int(m["horizons"]["1"]["support"]["LCL"]
-                                                                            + m["horizons"]["1"]["support"]["LCR"])}
+        run = m["run"]
+        row = {"demand_veh_per_h": demand,
+               # the section's density where measured (the whole road's otherwise)
+               "density_veh_per_km_lane": run.get("section_density_veh_per_km_lane", run["density_veh_per_km_lane"]),
+               "road_density_veh_per_km_lane": run["density_veh_per_km_lane"],
+               "mean_vehicles": run["mean_vehicles"], "lane_changes": int(m["horizons"]["1"]["support"]["LCL"]
+                                                                     + m["horizons"]["1"]["support"]["LCR"])}
+        for key in ("section_speed_m_s", "section_flow_veh_per_h_lane", "section_min_speed_m_s",
+                    "section_slow_share"):
+            if key in run:
+                row[key] = run[key]
         for h, mh in m["horizons"].items():
             row[f"macro_f1_{h}s"] = mh["macro_f1"]
-            row[f"robust_time_{h}s"] = mh["robust_prediction_time_s"]["median"]
             row[f"false_alarms_per_h_{h}s"] = mh["false_alarms_per_hour"]
+            row[f"robust_time_{h}s"] = mh["robust_prediction_time_s"]["median"]
             row[f"sumo_wish_macro_f1_{h}s"] = m["sumo_own_wish"]["horizons"][h]["macro_f1"]
         rows.append(row)
     table = pd.DataFrame(rows)
     out.mkdir(parents=True, exist_ok=True)
     with atomic_write(out / "sweep.csv") as tmp:
         table.to_csv(tmp, index=False)
-    write_text(out / "sweep.md", table.to_markdown(index=False, floatfmt=".3f") + "\n"
-               if _has_tabulate() else table.to_string(index=False) + "\n")
-    plot_sweep(table, out / "sweep.png")
+    k_end = free_flow_end(table)
+    note = (f"Free flow ends at {k_end:.1f} veh/km/lane (the density of the largest flow; denser runs are "
+            "congested).\n" if k_end is not None else "Free flow never ended in this sweep.\n")
+    write_text(out / "sweep.md", (table.to_markdown(index=False, floatfmt=".3f") + "\n"
+                                  if _has_tabulate() else table.to_string(index=False) + "\n") + "\n" + note)
+    plot_sweep(table, out / "sweep.png", k_end)
     print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    say(note.strip())
     say(f"wrote {out / 'sweep.csv'}, sweep.md and sweep.png")
     from ..reports.builders import sweep_report
 
@@ -145,26 +164,36 @@ def _has_tabulate() -> bool:
     return importlib.util.find_spec("tabulate") is not None
 
 
-def plot_sweep(table: pd.DataFrame, path: Path) -> None:
+def plot_sweep(table: pd.DataFrame, path: Path, free_flow_end: float | None = None) -> None:
+    """The quick PNG beside sweep.csv: macro F1, false alarms per hour, robust time and
+    (where measured) the section's speed against density; free flow's end marked."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     x = table["density_veh_per_km_lane"]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    traffic = "section_speed_m_s" in table
+    fig, axes = plt.subplots(1, 4 if traffic else 3, figsize=(17 if traffic else 13, 3.8), constrained_layout=True)
     for h in settings.HORIZONS_S:
         axes[0].plot(x, table[f"macro_f1_{h}s"], "o-", label=f"{h} s")
-        axes[1].plot(x, table[f"robust_time_{h}s"], "o-", label=f"{h} s")
-        axes[2].plot(x, table[f"false_alarms_per_h_{h}s"], "o-", label=f"{h} s")
+        axes[1].plot(x, table[f"false_alarms_per_h_{h}s"], "o-", label=f"{h} s")
+        axes[2].plot(x, table[f"robust_time_{h}s"], "o-", label=f"{h} s")
     axes[0].set_ylabel("macro F1")
     axes[0].set_ylim(0, 1.02)
-    axes[1].set_ylabel("robust prediction time, median [s]")
-    axes[2].set_ylabel("false alarms per hour of lane keeping")
+    axes[1].set_ylabel("false alarms per hour of lane keeping")
+    axes[2].set_ylabel("robust prediction time, median [s]")
+    if traffic:
+        axes[3].plot(x, table["section_speed_m_s"], "ko-")
+        axes[3].set_ylabel("space-mean speed in the section [m/s]")
+        axes[3].set_ylim(0, None)
     for ax in axes:
         ax.set_xlabel("traffic density [veh/km/lane]")
         ax.grid(alpha=0.3)
-        ax.legend(title="horizon", fontsize=8)
+        if free_flow_end is not None:
+            ax.axvline(free_flow_end, color="#b2182b", ls=":", label="free flow ends")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(title="horizon" if ax is not axes[-1] or not traffic else None, fontsize=8)
     fig.suptitle("DNC-IMM in free SUMO traffic against density")
     with atomic_write(path) as tmp:
         fig.savefig(tmp, dpi=120)

@@ -17,10 +17,12 @@ def main(argv: list[str] | None = None) -> int:
                                 description="Generate highD-format recordings by SUMO free simulation.")
     p.add_argument("out", type=Path, help="output folder")
     p.add_argument("--recordings", type=int, default=1)
-    p.add_argument("--minutes", type=float, default=5.0, help="recorded minutes per recording")
+    p.add_argument("--minutes", default="5.0", help="recorded minutes per recording, or 'highd'")
     p.add_argument("--lanes", choices=("2", "3", "mixed"), default="mixed")
-    p.add_argument("--demand", type=float, default=3000.0,
-                   help="vehicles per hour per carriageway (default 3000)")
+    p.add_argument("--locations", default=None, help="highD locations instead of --lanes: 1-6, 6, mixed")
+    p.add_argument("--traffic", choices=("free", "congested", "mixed"), default="free")
+    p.add_argument("--demand", type=float, default=None,
+                   help="vehicles per hour per carriageway (default 3000; with --locations their own)")
     p.add_argument("--demand-2lane", type=float, default=None, metavar="VEH_PER_H",
                    help="demand of 2+2 recordings when it should differ from --demand")
     p.add_argument("--seed", type=int, default=0)
@@ -30,10 +32,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     try:
-        demand = args.demand if args.demand_2lane is None else {"2": args.demand_2lane, "3": args.demand}
+        minutes = args.minutes if args.minutes == "highd" else float(args.minutes)
+        demand = args.demand
+        if args.locations is None:
+            demand = 3000.0 if demand is None else demand
+            demand = demand if args.demand_2lane is None else {"2": args.demand_2lane, "3": demand}
         noise = check_noise_sd(args.position_noise)
-        stats = generate(args.out, recordings=args.recordings, minutes=args.minutes, lanes=args.lanes,
+        stats = generate(args.out, recordings=args.recordings, minutes=minutes, lanes=args.lanes,
                          demand=demand, seed=args.seed, workers=args.workers, position_noise=noise,
+                         locations=args.locations, traffic=args.traffic,
                          progress=lambda line: print(line, file=sys.stderr, flush=True))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

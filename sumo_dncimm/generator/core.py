@@ -23,7 +23,10 @@ from highd_import.columns import (RECORDING_META_COLUMNS, RECORDING_META_FILE, T
 
 from ..common.files import partial_path
 from ..sensor import POSITION_NOISE_SD, add_position_noise, check_noise_sd
-from .networks import LANES_TO_LAYOUT, load_layout
+from .demand import TRUCK_SHARE
+from .locations import parse_locations
+from .networks import LANES_TO_LAYOUT
+from .recipes import plan_recordings, recipe_layout, recipe_name
 from .simulate import STEP_LENGTH, run_simulation, worker_env
 from .stats import RecordingStats, recording_stats
 from .tracks import POS_DECIMALS, build_tables
@@ -102,24 +105,30 @@ def apply_sensor(tracks: dict, sd: float, rng: np.random.Generator) -> None:
 
 def generate_recording(out_dir: str | Path, index: int, layout_name: str, minutes: float,
                        demand: float, seed: int, stats: bool = True,
-                       position_noise: float = POSITION_NOISE_SD) -> RecordingStats | dict:
+                       position_noise: float = POSITION_NOISE_SD,
+                       recipe: dict | None = None) -> RecordingStats | dict:
     """Simulate and write recording number ``index`` (1-based) into ``out_dir``.
 
     Runs libsumo in the calling process: call it in a fresh process (``generate``
     does) unless nothing else in this process uses libsumo. With ``stats=False``
     returns only the wall time and the count of nudged rows.
     ``position_noise`` [m]: sd of the sensor's position error (:mod:`sumo_dncimm.sensor`).
+    ``recipe`` (see :mod:`.recipes`) overrides layout, minutes and demand: a highD
+    location with a drawn cross-section, congestion, truck and ramp shares.
     """
     t0 = time.perf_counter()
     worker_env()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rid = f"{index:02d}"
-    layout = load_layout(layout_name)
+    recipe = recipe or {"layout": layout_name, "minutes": minutes, "demand": demand}
     rng, sumo_seed = _recording_seeds(seed, index)
     meta_rng = np.random.default_rng(np.random.SeedSequence([seed, index, 1]))
-    run = run_simulation(layout, minutes, demand, rng, sumo_seed, workdir=out)
-    tables = build_tables(run, layout)
+    with recipe_layout(recipe, out) as layout:
+        run = run_simulation(layout, float(recipe["minutes"]), float(recipe["demand"]), rng, sumo_seed,
+                             workdir=out, truck_share=float(recipe.get("truckShare", TRUCK_SHARE)),
+                             ramp_share=float(recipe.get("rampShare", 0.0)))
+        tables = build_tables(run, layout)
     apply_sensor(tables.tracks, position_noise,
                  np.random.default_rng(np.random.SeedSequence([seed, index, NOISE_STREAM])))
     write_table(out / TRACKS_FILE.format(rid=rid), TRACKS_COLUMNS, tables.tracks)
@@ -133,10 +142,10 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     info = {"seconds": seconds, "nudged_rows": tables.nudged_rows,
             "overlap_rows": tables.overlap_rows, "drawn": len(run.fleet),
             "departed": run.departed, "mean_depart_delay": run.mean_depart_delay,
-            "collisions": run.collisions}
+            "collisions": run.collisions, "congested": bool(recipe.get("congested", False))}
     if not stats:
         return info
-    return recording_stats(out, rid, layout_name, **info)
+    return recording_stats(out, rid, recipe_name(recipe), **info)
 
 
 def _worker_command(job: dict) -> list[str]:
@@ -210,7 +219,7 @@ def _run_workers(jobs: list[dict], n_workers: int, progress) -> list[RecordingSt
                 raise RuntimeError(f"recording {job['index']:02d} failed (exit {proc.returncode}): "
                                    f"{stderr.strip()[-2000:]}")
             info = json.loads(stdout.strip().splitlines()[-1])
-            st = recording_stats(Path(job["out_dir"]), f"{job['index']:02d}", job["layout_name"], **info)
+            st = recording_stats(Path(job["out_dir"]), f"{job['index']:02d}", recipe_name(job["recipe"]), **info)
             results.append(st)
             if progress is not None:
                 progress(st.line())
@@ -243,10 +252,11 @@ def _demand_per_layout(demand) -> dict[str, float]:
     return out
 
 
-def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
-             lanes: str = "mixed", demand: float | Mapping[str, float] = 3000.0, seed: int = 0,
+def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.0,
+             lanes: str = "mixed", demand: float | Mapping[str, float] | None = 3000.0, seed: int = 0,
              progress: Callable[[str], None] | None = None,
-             workers: int | None = None, position_noise: float = POSITION_NOISE_SD) -> list[RecordingStats]:
+             workers: int | None = None, position_noise: float = POSITION_NOISE_SD,
+             locations: str | list[int] | None = None, traffic: str = "free") -> list[RecordingStats]:
     """Generate ``recordings`` highD-format recordings into ``out_dir``.
 
     Writes ``XX_recordingMeta.csv``, ``XX_tracksMeta.csv``, ``XX_tracks.csv`` for
@@ -254,12 +264,21 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
     (id, frame of the first row in the new lane, SUMO fromLane/toLane index,
     direction left/right).
 
-    minutes: recorded minutes per recording (after a warm-up that is not recorded).
+    minutes: recorded minutes per recording (after a warm-up that is not recorded),
+    or ``"highd"``: drawn per recording over highD's 389-1,251 s.
     lanes: ``"2"`` (2+2 road), ``"3"`` (3+3) or ``"mixed"`` (alternating, the first
     drawn from the seed). demand: vehicles per hour *per carriageway* (each
     direction gets that flow), or a mapping ``{"2": ..., "3": ...}`` by lanes per
     direction. A 2+2 road of this model is near capacity at 3000: its cars slow
     to ~24 m/s; ~2000 gives free traffic like highD's 2-lane roads.
+    locations: instead of ``lanes``, highD locations (``"1-6"``, ``"6"``, ``[1, 3]`` or
+    ``"mixed"``: drawn in proportion to highD's recordings per location), each
+    recording with its own cross-section drawn within the location's envelope
+    (:mod:`.locations`); ``demand=None`` takes each location's own demand range.
+    traffic: ``"free"``, ``"congested"`` (a downstream bottleneck and a demand above
+    its capacity: queues and stop-and-go through the section) or ``"mixed"``
+    (per recording, with the location's share of congested highD recordings; on
+    ``lanes`` layouts half of them).
     seed: the same arguments give byte-identical files. progress: called with one
     line per finished recording. workers: parallel processes (default: CPU count).
     position_noise: sd [m] of the sensor's independent Gaussian error on the written x
@@ -269,25 +288,37 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float = 5.0,
     """
     if not isinstance(recordings, (int, np.integer)) or not 1 <= recordings <= MAX_RECORDINGS:
         raise ValueError(f"recordings must be a whole number in 1..{MAX_RECORDINGS}, got {recordings!r}")
-    if not minutes > 0:
-        raise ValueError(f"minutes must be positive, got {minutes!r}")
+    if minutes != "highd" and (isinstance(minutes, str) or not minutes > 0):
+        raise ValueError(f"minutes must be positive or 'highd', got {minutes!r}")
     if lanes not in ("2", "3", "mixed"):
         raise ValueError(f"lanes must be '2', '3' or 'mixed', got {lanes!r}")
-    per_layout = _demand_per_layout(demand)
     noise = check_noise_sd(position_noise)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative whole number, got {seed!r}")
-    if minutes * 60.0 / STEP_LENGTH < 1:
+    if minutes != "highd" and minutes * 60.0 / STEP_LENGTH < 1:
         raise ValueError(f"minutes={minutes!r} is shorter than one frame")
-    names = layouts_for(int(recordings), lanes, int(seed))
-    missing = sorted({n for n in names if per_layout[n] != per_layout[n]})
-    if missing:
-        raise ValueError(f"no demand given for {missing}")
+    if locations is not None:
+        ids = parse_locations(locations) if isinstance(locations, str) else list(locations)
+        if demand is not None:
+            demand = _demand_per_layout(demand)[LANES_TO_LAYOUT["3"]]  # one number for every location
+            if demand != demand:
+                raise ValueError("with locations, demand is one number or None (each location's own)")
+        plans = plan_recordings(int(recordings), int(seed), traffic, minutes, locations=ids,
+                                demand_of=lambda _: demand)
+    else:
+        per_layout = _demand_per_layout(3000.0 if demand is None else demand)
+        names = layouts_for(int(recordings), lanes, int(seed))
+        missing = sorted({n for n in names if per_layout[n] != per_layout[n]})
+        if missing:
+            raise ValueError(f"no demand given for {missing}")
+        plans = plan_recordings(int(recordings), int(seed), traffic, minutes, layouts=names,
+                                demand_of=per_layout.__getitem__)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [{"out_dir": str(out), "index": i + 1, "layout_name": names[i], "minutes": float(minutes),
-             "demand": per_layout[names[i]], "seed": int(seed), "position_noise": noise}
-            for i in range(recordings)]
+    jobs = [{"out_dir": str(out), "index": i + 1, "layout_name": plans[i].get("layout") or
+             f"location{plans[i]['location']}", "minutes": float(plans[i]["minutes"]),
+             "demand": float(plans[i]["demand"]), "seed": int(seed), "position_noise": noise,
+             "recipe": plans[i]} for i in range(recordings)]
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     results = _run_workers(jobs, n_workers, progress)
     return sorted(results, key=lambda s: s.recording)

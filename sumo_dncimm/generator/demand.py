@@ -61,6 +61,15 @@ MIN_GAP_LAT = 0.6  # [m] lateral safety gap (SUMO default)
 # drivers waiting for a gap to open.
 LC_SUBLANE = 10.0  # [-] eagerness to return to the lane centre (SUMO default 1)
 LC_LANE_DISCIPLINE = 1.0  # [-] reluctance to straddle a marking for speed gain (default 0)
+# Drivers entering by an on-ramp must merge before their lane ends. With the eagerness
+# above, a truck that reached the end of a merging lane at standstill waited for good
+# (SUMO's drivers on the next lane do not open a gap for it) and the ramp backed up:
+# ramp drivers accept shorter gaps the longer they are blocked (lcImpatience, reached
+# within lcTimeToImpatience) and push in more assertively (measured on location 6 at
+# 2,200 veh/h: 0 of ~300 d1b vehicle-seconds below 5 m/s, against 5-58 %).
+RAMP_IMPATIENCE = 1.0  # [-] lcImpatience of ramp drivers
+RAMP_TIME_TO_IMPATIENCE = 5.0  # [s] lcTimeToImpatience
+RAMP_ASSERTIVE = 3.0  # [-] lcAssertive
 CAR_FOLLOW_MODEL = "IDM"
 ACTION_STEP_LENGTH = 0.2  # [s] how often drivers decide: a reaction time, and 2.5x faster than every step
 
@@ -90,9 +99,15 @@ def _lognormal(rng: np.random.Generator, spec: tuple[float, float], n: int) -> n
 
 
 def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end: float,
-                                route_file: Path) -> Fleet:
+                                route_file: Path, truck_share: float = TRUCK_SHARE,
+                                routes: dict[int, str] | None = None,
+                                ramp: tuple[str, float] | None = None) -> Fleet:
     """Draw Poisson arrivals on both carriageways up to ``sim_end`` [s] and write
-    one vType and one vehicle per arrival to ``route_file``."""
+    one vType and one vehicle per arrival to ``route_file``.
+
+    ``routes``: the edges of each direction's route (default one edge, ``d1`` / ``d2``);
+    ``ramp``: (edges, share): that share of direction 1's vehicles enters by the
+    on-ramp route instead (the layout's merging lane)."""
     rate = demand / 3600.0  # [1/s] per carriageway
     times, dirs = [], []
     for direction in (1, 2):
@@ -108,7 +123,7 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
     depart, direction = depart[order], direction[order]
     n = len(depart)
 
-    truck = rng.random(n) < TRUCK_SHARE
+    truck = rng.random(n) < truck_share
     semi = rng.random(n) < SEMI_SHARE
     length = np.where(truck, np.where(semi, _normal(rng, SEMI_LENGTH, n), _normal(rng, RIGID_LENGTH, n)),
                       _normal(rng, CAR_LENGTH, n))
@@ -125,14 +140,24 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
     speed_gain = np.where(truck, _lognormal(rng, TRUCK_SPEED_GAIN, n), _lognormal(rng, CAR_SPEED_GAIN, n))
     keep_right = np.where(truck, _lognormal(rng, TRUCK_KEEP_RIGHT, n), _lognormal(rng, CAR_KEEP_RIGHT, n))
     assertive = _lognormal(rng, CAR_ASSERTIVE, n)
+    impatience = ""
 
     # Every vehicle enters on the lane with the most room, at the speed of the last
     # vehicle there: a fixed lane, or entering at the highest safe speed, is often
     # refused, and SUMO then holds back every later vehicle of that edge (a
     # backlog that drops vehicles). The lead-in sorts speeds and lanes out;
     # trucks move to the outer lane within it (their lcKeepRight is high).
+    route = direction.astype(str)
+    edges = {1: "d1", 2: "d2", **(routes or {})}
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<routes>",
-             '    <route id="r1" edges="d1"/>', '    <route id="r2" edges="d2"/>']
+             f'    <route id="r1" edges="{edges[1]}"/>', f'    <route id="r2" edges="{edges[2]}"/>']
+    if ramp is not None:  # drawn last: the other draws stay those of a layout without a ramp
+        on_ramp = (direction == 1) & (rng.random(n) < ramp[1])
+        route = np.where(on_ramp, "1ramp", route)
+        assertive = np.where(on_ramp, RAMP_ASSERTIVE, assertive)
+        impatience = np.where(on_ramp, f' lcImpatience="{RAMP_IMPATIENCE}" '
+                                       f'lcTimeToImpatience="{RAMP_TIME_TO_IMPATIENCE}"', "")
+        lines.append(f'    <route id="r1ramp" edges="{ramp[0]}"/>')
     for i in range(n):  # writing XML is inherently per vehicle
         vclass = "truck" if truck[i] else "passenger"
         lines.append(
@@ -144,9 +169,9 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
             f'lcSpeedGain="{speed_gain[i]:.3f}" lcKeepRight="{keep_right[i]:.3f}" '
             f'lcAssertive="{assertive[i]:.3f}" minGapLat="{MIN_GAP_LAT:.2f}" '
             f'lcSublane="{LC_SUBLANE}" lcLaneDiscipline="{LC_LANE_DISCIPLINE}" '
-            f'latAlignment="center"/>')
+            f'latAlignment="center"{impatience[i] if len(impatience) else ""}/>')
         lines.append(
-            f'    <vehicle id="{i}" type="t{i}" route="r{direction[i]}" depart="{depart[i]:.2f}" '
+            f'    <vehicle id="{i}" type="t{i}" route="r{route[i]}" depart="{depart[i]:.2f}" '
             f'departLane="free" departSpeed="last" departPosLat="center" '
             f'speedFactor="{speed_factor[i]:.4f}"/>')
     lines.append("</routes>")

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 from traci.constants import (VAR_ACCELERATION, VAR_LANE_INDEX, VAR_LANEPOSITION_LAT,
-                             VAR_POSITION, VAR_SPEED, VAR_SPEED_LAT)
+                             VAR_POSITION, VAR_ROAD_ID, VAR_SPEED, VAR_SPEED_LAT)
 
 from ..common.sumo_home import sumo_home
 
-from .demand import Fleet, draw_fleet_and_write_routes
+from .demand import TRUCK_SHARE, Fleet, draw_fleet_and_write_routes
 from .networks import SECTION_X_MAX, SECTION_X_MIN
 
 STEP_LENGTH = 0.04  # [s] one step = one highD frame (25 Hz)
@@ -32,7 +32,13 @@ MAX_DEPART_DELAY = 60.0  # [s] a vehicle that cannot enter within this is droppe
 
 # Read batched through subscriptions.
 SUBSCRIBED = (VAR_POSITION, VAR_LANE_INDEX, VAR_LANEPOSITION_LAT, VAR_SPEED,
-              VAR_SPEED_LAT, VAR_ACCELERATION)
+              VAR_SPEED_LAT, VAR_ACCELERATION, VAR_ROAD_ID)
+
+
+def lane_offsets(layout: dict) -> dict[str, int]:
+    """Per SUMO edge: the carriageway lane of its lane index 0 (a carriageway split into
+    several edges, where its outer lane begins or ends, numbers its lanes per edge)."""
+    return {edge: int(seg["laneOffset"]) for edge, seg in layout.get("segments", {}).items()}
 
 
 @dataclass
@@ -43,7 +49,7 @@ class RawRun:
     frame: np.ndarray  # 0 = the last warm-up step (history only), 1.. recorded frames
     vehicle: np.ndarray  # index into the fleet arrays (= int(SUMO id))
     x_front: np.ndarray  # [m] image x of the front-bumper centre
-    lane: np.ndarray  # SUMO lane index, 0 = outer (rightmost) lane
+    lane: np.ndarray  # lane of the carriageway from the right, 0 = outer lane (SUMO's index + edge offset)
     pos_lat: np.ndarray  # [m] lateral offset of the vehicle from its lane centre, + = left
     speed: np.ndarray  # [m/s] along the lane
     speed_lat: np.ndarray  # [m/s] lateral speed of the last step, + = left
@@ -72,8 +78,8 @@ def _sumo_args(net: str, routes: Path, lc_file: Path, seed: int, lateral_resolut
     ]
 
 
-def _read_lane_changes(lc_file: Path, warmup_steps: int) -> np.ndarray:
-    """SUMO's own log of lane changes as (vehicle, frame, from, to).
+def _read_lane_changes(lc_file: Path, warmup_steps: int, offsets: dict[str, int]) -> np.ndarray:
+    """SUMO's own log of lane changes as (vehicle, frame, from, to), lanes of the carriageway.
 
     SUMO logs a change with the time at the start of the step that made it; the
     vehicle is first seen in the new lane in the state after that step, one frame
@@ -83,17 +89,22 @@ def _read_lane_changes(lc_file: Path, warmup_steps: int) -> np.ndarray:
     for _, el in ET.iterparse(lc_file):
         if el.tag == "change":
             step = int(round(float(el.get("time")) / STEP_LENGTH)) + 1
-            frm = int(el.get("from").rsplit("_", 1)[1])
-            to = int(el.get("to").rsplit("_", 1)[1])
+            frm_edge, frm = el.get("from").rsplit("_", 1)
+            to_edge, to = el.get("to").rsplit("_", 1)
+            frm = int(frm) + offsets.get(frm_edge, 0)
+            to = int(to) + offsets.get(to_edge, 0)
             out.append((int(el.get("id")), step - warmup_steps, frm, to))
             el.clear()
     return np.array(out, dtype=np.int64).reshape(-1, 4)
 
 
 def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.Generator,
-                   sumo_seed: int, workdir: Path | None = None) -> RawRun:
+                   sumo_seed: int, workdir: Path | None = None, truck_share: float = TRUCK_SHARE,
+                   ramp_share: float = 0.0) -> RawRun:
     """Simulate ``WARMUP`` + ``minutes`` on the layout's network and return the
-    vehicle-steps near the section. ``rng`` draws the demand; ``sumo_seed`` seeds SUMO."""
+    vehicle-steps near the section. ``rng`` draws the demand; ``sumo_seed`` seeds SUMO.
+    ``ramp_share`` of the upper carriageway's vehicles enter by its on-ramp (layouts
+    with a merging lane)."""
     sumo_home()
     import libsumo  # imported here: one simulation per process
 
@@ -103,7 +114,12 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
     with tempfile.TemporaryDirectory(prefix=".sumo-run-", dir=workdir) as tmp:
         routes = Path(tmp) / "routes.rou.xml"
         lc_file = Path(tmp) / "lanechanges.xml"
-        fleet = draw_fleet_and_write_routes(rng, demand, sim_end, routes)
+        ramps = layout.get("ramps", {})
+        ramp = (ramps["upper"], ramp_share) if ramp_share > 0 and "upper" in ramps else None
+        fleet = draw_fleet_and_write_routes(
+            rng, demand, sim_end, routes, truck_share=truck_share,
+            routes={1: layout["edges"]["upper"], 2: layout["edges"]["lower"]}, ramp=ramp)
+        offsets = lane_offsets(layout)
         half_len = 0.5 * fleet.length
         sign = np.where(fleet.direction == 2, 1.0, -1.0)  # image x of travel
         lo, hi = SECTION_X_MIN - WINDOW_MARGIN, SECTION_X_MAX + WINDOW_MARGIN
@@ -139,7 +155,9 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
                 sel = [vals[k] for k in keep]
                 chunks.append((
                     np.full(len(keep), frame, dtype=np.int64), idx[keep], x_front[keep],
-                    np.fromiter((v[VAR_LANE_INDEX] for v in sel), dtype=np.int64, count=len(sel)),
+                    np.fromiter((v[VAR_LANE_INDEX] + offsets.get(v[VAR_ROAD_ID], 0) for v in sel)
+                                if offsets else (v[VAR_LANE_INDEX] for v in sel),
+                                dtype=np.int64, count=len(sel)),
                     np.fromiter((v[VAR_LANEPOSITION_LAT] for v in sel), dtype=float, count=len(sel)),
                     np.fromiter((v[VAR_SPEED] for v in sel), dtype=float, count=len(sel)),
                     np.fromiter((v[VAR_SPEED_LAT] for v in sel), dtype=float, count=len(sel)),
@@ -147,7 +165,7 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
                 ))
         finally:
             libsumo.close()
-        lane_changes = _read_lane_changes(lc_file, warmup_steps)
+        lane_changes = _read_lane_changes(lc_file, warmup_steps, offsets)
     cols = [np.concatenate(c) if chunks else np.zeros(0) for c in zip(*chunks)] if chunks else \
         [np.zeros(0, dtype=np.int64)] * 2 + [np.zeros(0)] + [np.zeros(0, dtype=np.int64)] + [np.zeros(0)] * 4
     return RawRun(fleet, *cols, lane_changes=lane_changes, frames=frames, departed=departed,

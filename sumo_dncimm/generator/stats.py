@@ -22,6 +22,7 @@ HORIZONS = (1, 2, 3)  # [s] before the crossing
 HISTORY_SHORT = 1.0  # [s] history the project's protocol needs before a sample
 HISTORY_LONG = 2.0  # [s] longer history asked for by downstream feature windows
 INSERTED_WARN = 0.97  # [-] warn when fewer of the drawn vehicles could enter
+SLOW_SPEED = 5.0  # [m/s] rows slower than this count as stop-and-go
 
 
 def lane_change_events(tracks: pd.DataFrame) -> pd.DataFrame:
@@ -104,20 +105,31 @@ class RecordingStats:
     departed: int = 0  # vehicles SUMO could insert (fewer: demand above capacity)
     mean_depart_delay: float = 0.0  # [s]
     collisions: int = 0
+    congested: bool = False  # made with a downstream bottleneck and a demand above it
+    mean_speed: float = 0.0  # [m/s] mean over tracks of their mean speed (highD's "mean speed per recording")
+    slowest: float = 0.0  # [m/s] lowest speed in any row
+    slow_share: float = 0.0  # [-] rows below SLOW_SPEED
+    duration: float = 0.0  # [s] recorded
     events: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
+
+    @property
+    def lane_changes_per_track(self) -> float:
+        return self.lane_changes / max(self.tracks, 1)
 
     def line(self) -> str:
         """One human-readable line."""
         e = lane_change_summary(self.events)
         return (f"{self.recording} {self.layout}: {self.tracks} tracks ({self.cars} cars, "
                 f"{self.trucks} trucks), {self.rows} rows; mean speed cars {self.car_speed:.1f} "
-                f"/ trucks {self.truck_speed:.1f} m/s; {100 * self.lc_vehicle_share:.1f}% change "
+                f"/ trucks {self.truck_speed:.1f} / all {self.mean_speed:.1f} m/s, slowest "
+                f"{self.slowest:.1f} m/s, {100 * self.slow_share:.1f}% of rows below {SLOW_SPEED:g} m/s; "
+                f"{100 * self.lc_vehicle_share:.1f}% change "
                 f"lanes ({self.lane_changes} changes); " + format_lane_change_summary(e)
                 + f"; {self.seconds:.1f} s" + self._warnings())
 
     def _warnings(self) -> str:
         notes = []
-        if self.drawn and self.departed < INSERTED_WARN * self.drawn:
+        if self.drawn and self.departed < INSERTED_WARN * self.drawn and not self.congested:
             notes.append(f"only {self.departed} of {self.drawn} vehicles could enter: demand above capacity")
         if self.collisions:
             notes.append(f"{self.collisions} collisions")
@@ -169,11 +181,14 @@ def recording_stats(out_dir: Path, rid: str, layout: str, **diagnostics) -> Reco
     changed = np.r_[False, (tid[1:] == tid[:-1]) & (lane[1:] != lane[:-1])]
     changes = pd.Series(changed.astype(int)).groupby(tid).sum()
     events = lane_change_events(tracks)
+    frames = tracks["frame"].max() - tracks["frame"].min() + 1 if len(tracks) else 0
     return RecordingStats(
         recording=rid, layout=layout, tracks=len(meta), rows=len(tracks),
         cars=int((meta["class"] == "Car").sum()), trucks=int((meta["class"] == "Truck").sum()),
         car_speed=float(speed[cls == "Car"].mean()), truck_speed=float(speed[cls == "Truck"].mean()),
         lc_vehicle_share=float((changes > 0).mean()), lane_changes=int(changes.sum()),
+        mean_speed=float(meta["meanXVelocity"].mean()), slowest=float(tracks["xVelocity"].abs().min()),
+        slow_share=float((tracks["xVelocity"].abs() < SLOW_SPEED).mean()), duration=frames / FRAME_RATE,
         events=events, **diagnostics)
 
 

@@ -1,11 +1,14 @@
 """Macro F1, robust prediction time and false alarms per hour against traffic density,
 from a sweep folder's ``sweep.csv`` (``sumo-dncimm sweep``) or any table with its columns
-(a batch's ``batch.csv`` of free runs)."""
+(a batch's ``batch.csv`` of free runs); with the section's speed and flow measured, a
+fourth panel shows the speed-density relation and every panel marks where free flow
+ends (:func:`free_flow_end`)."""
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from matplotlib.lines import Line2D
 
@@ -38,6 +41,27 @@ def read_sweep(path: Path) -> tuple[pd.DataFrame, Path]:
     return table.sort_values("density_veh_per_km_lane").reset_index(drop=True), csv
 
 
+CONGESTED_SPEED_SHARE = 0.7  # [-] of the free-flow speed: slower runs are congested
+
+
+def free_flow_end(table: pd.DataFrame) -> float | None:
+    """Density [veh/km/lane] where free flow ends: that of the run with the largest flow
+    (q = k v, the capacity point), provided a denser run is congested (its space-mean
+    speed below ``CONGESTED_SPEED_SHARE`` of the free-flow speed, that of the sparsest
+    run); None when the sweep never leaves free flow or the speed was not measured."""
+    if not {"section_flow_veh_per_h_lane", "section_speed_m_s"} <= set(table):
+        return None
+    t = table.dropna(subset=["section_flow_veh_per_h_lane", "section_speed_m_s"])
+    t = t.sort_values("density_veh_per_km_lane")
+    if len(t) < 2:
+        return None
+    free_speed = float(t["section_speed_m_s"].iloc[0])
+    k_cap = float(t.loc[t["section_flow_veh_per_h_lane"].idxmax(), "density_veh_per_km_lane"])
+    denser = t[t["density_veh_per_km_lane"] > k_cap]
+    congested = (denser["section_speed_m_s"] < CONGESTED_SPEED_SHARE * free_speed).any()
+    return k_cap if congested else None
+
+
 def _settings_of(csv: Path) -> str:
     """Network, minutes and seed from the sweep's run folders, when there."""
     for run in sorted(csv.parent.glob("demand-*/run.json")):
@@ -57,8 +81,9 @@ def plot_sweep(path: Path | pd.DataFrame, out: Path, name: str = "sweep-density"
         table, csv = read_sweep(path)
     label = label or (_settings_of(csv) if csv is not None else "")
     x = table["density_veh_per_km_lane"].to_numpy()
-    fig = new_figure(14, 4.8)
-    axes = fig.subplots(1, 3)
+    traffic = "section_speed_m_s" in table
+    fig = new_figure(18.5 if traffic else 14, 4.8)
+    axes = fig.subplots(1, 4 if traffic else 3)
     wish = all(f"sumo_wish_macro_f1_{h}s" in table for h in settings.HORIZONS_S)
     for h in settings.HORIZONS_S:
         # Horizons often coincide: decreasing marker sizes keep every one visible.
@@ -77,14 +102,31 @@ def plot_sweep(path: Path | pd.DataFrame, out: Path, name: str = "sweep-density"
     axes[1].set_title("(b) lead time of the lane changes", fontsize=10)
     axes[2].set_ylabel("false alarms per hour of lane keeping [1/h]")
     axes[2].set_title("(c) LCL/LCR onsets while keeping the lane", fontsize=10)
+    k_end = free_flow_end(table)
+    if traffic:
+        ax = axes[3]
+        ax.plot(x, table["section_speed_m_s"], color="k", marker="o", lw=1.6, label="space-mean speed")
+        ax.set_ylabel("speed in the section [m/s]")
+        ax.set_ylim(0, max(40.0, float(np.nanmax(table["section_speed_m_s"])) * 1.1))
+        ax.set_title("(d) traffic state: speed and flow", fontsize=10)
+        flow = ax.twinx()
+        flow.plot(x, table["section_flow_veh_per_h_lane"], color="0.55", marker="s", ls="--", lw=1.2)
+        flow.set_ylabel("flow q = k v [veh/h/lane]", color="0.4")
+        flow.set_ylim(0, None)
     for ax in axes:
         ax.set_xlabel("traffic density [veh/km/lane]")
         ax.grid(alpha=0.3)
+        if k_end is not None:
+            ax.axvline(k_end, color="#b2182b", ls=":", lw=1.4)
+            ax.axvspan(k_end, max(float(np.nanmax(x)), k_end) * 1.02, color="#b2182b", alpha=0.06, lw=0)
     handles = [Line2D([], [], color=HORIZON_COLOURS[h], marker=HORIZON_MARKERS[h], label=f"{h} s horizon IMM")
                for h in settings.HORIZONS_S]
     handles.append(Line2D([], [], color="0.3", label="solid: DNC-IMM"))
     if wish:
         handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0, label="dashed: SUMO's own lane-change wish"))
+    if k_end is not None:
+        handles.append(Line2D([], [], color="#b2182b", ls=":", label=f"free flow ends ({k_end:.1f} veh/km/lane, "
+                                                                     "max flow); shaded: congested"))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9, frameon=False)
     if "demand_veh_per_h" in table:  # the demand that gave each density, on top of (a)
         top = axes[0].secondary_xaxis("top")
@@ -94,5 +136,10 @@ def plot_sweep(path: Path | pd.DataFrame, out: Path, name: str = "sweep-density"
     caption = (f"Macro F1, median robust prediction time and false alarms per hour of lane keeping against "
                f"the mean traffic density, one free co-simulation per demand ({label}); lines per horizon IMM"
                + ("; dashed in (a): SUMO's own lane-change wish scored as a predictor." if
-                  "sumo_wish_macro_f1_1s" in table else ".") + f" Points: {len(table)}.")
-    return save(fig, out, name, "sweep", caption, {"csv": str(csv) if csv else None, "points": int(len(table))})
+                  "sumo_wish_macro_f1_1s" in table else ".")
+               + (" (d): space-mean speed and flow in the 420 m section." if traffic else "")
+               + (f" Free flow ends at {k_end:.1f} veh/km/lane, the density of the largest flow (denser runs "
+                  f"are slower than {CONGESTED_SPEED_SHARE:.0%} of the free-flow speed)." if k_end is not None else "")
+               + f" Points: {len(table)}.")
+    return save(fig, out, name, "sweep", caption, {"csv": str(csv) if csv else None, "points": int(len(table)),
+                                                   "free_flow_end_veh_per_km_lane": k_end})

@@ -254,9 +254,10 @@ def sweep_report(out: Path, table, network: str, minutes: float, model_path, see
     out = Path(out)
     rep = Report(f"DNC-IMM in free SUMO traffic against density ({network})")
     rep.section("Results per demand (this run)")
-    cols = ["demand_veh_per_h", "density_veh_per_km_lane", "mean_vehicles", "lane_changes"] + \
-        [f"macro_f1_{h}s" for h in settings.HORIZONS_S] + [f"robust_time_{h}s" for h in settings.HORIZONS_S] + \
-        [f"false_alarms_per_h_{h}s" for h in settings.HORIZONS_S]
+    cols = ["demand_veh_per_h", "density_veh_per_km_lane", "section_speed_m_s", "section_flow_veh_per_h_lane",
+            "mean_vehicles", "lane_changes"] + \
+        [f"macro_f1_{h}s" for h in settings.HORIZONS_S] + [f"false_alarms_per_h_{h}s" for h in settings.HORIZONS_S] + \
+        [f"robust_time_{h}s" for h in settings.HORIZONS_S]
     cols = [c for c in cols if c in table]
     rows = []
     for _, r in table.iterrows():
@@ -264,9 +265,14 @@ def sweep_report(out: Path, table, network: str, minutes: float, model_path, see
         link = f"[report]({run}/report.html)" if (out / run / "report.html").exists() else "-"
         rows.append([fmt(r[c], 3) if isinstance(r[c], (float, np.floating)) else r[c] for c in cols] + [link])
     rep.table(cols + ["run"], rows)
-    rep.text("Columns: macro F1 of the scored samples, median robust prediction time [s] and false alarms per "
-             "hour of lane keeping, per horizon IMM. Each run's own report has its confusion matrices and "
-             "mode-probability figure.")
+    rep.text("Columns: density, space-mean speed [m/s] and flow [veh/h/lane] in the 420 m section; macro F1 of "
+             "the scored samples, false alarms per hour of lane keeping and median robust prediction time [s], "
+             "per horizon IMM. Each run's own report has its confusion matrices and mode-probability figure.")
+    from ..plots.sweep import free_flow_end
+
+    k_end = free_flow_end(table)
+    rep.text(f"Free flow ends at {k_end:.1f} veh/km/lane (the density of the largest flow; the denser runs are "
+             "congested)." if k_end is not None else "Free flow did not end within this sweep.")
     rep.paper_reference(["DNC-IMM"])
     rep.section("Figures")
     _draw(rep, out, "sweep", plot_sweep, out / "sweep.csv", out / FIGURES, "sweep-density")

@@ -16,6 +16,12 @@ Neighbours come by geometry (the same function the offline path uses: exact on t
 straight highways of ``networks/`` and of imported recordings, where one edge carries
 a carriageway) or, for arbitrary networks, from SUMO's getLeader / getFollower /
 getNeighbors (``neighbours="sumo"``).
+
+A carriageway built as a chain of edges (its outer lane begins or ends on the road:
+location 6's merging lane) names each edge's place in it with the edge parameters
+``dncimm.carriageway``, ``dncimm.s0`` (s of the edge's start) and ``dncimm.laneOffset``
+(carriageway lane of the edge's lane 0); all its edges then form one group with the
+carriageway's lane boundaries, and s and d are the carriageway's.
 """
 from __future__ import annotations
 
@@ -40,8 +46,9 @@ class SumoWorld:
         self._static: dict[str, tuple] = {}  # vid -> key, length, width, truck, minGap
         self._steps = 0
         self._table: LaneTable | None = None
-        self._edges: dict[str, tuple[int, np.ndarray]] = {}  # edge -> (group, lane boundaries)
-        self._lanes: dict[str, tuple[int, float]] = {}  # lane -> (group, d of its centre)
+        self._edges: dict[str, tuple[int, np.ndarray, float, int]] = {}  # edge -> (group, boundaries, s0, lane offset)
+        self._groups: dict[object, tuple[int, np.ndarray]] = {}  # carriageway or edge -> (group, boundaries)
+        self._lanes: dict[str, tuple[int, float, float]] = {}  # lane -> (group, d of its centre, s0)
 
     # --- caches ---------------------------------------------------------------------
     def _vehicle(self, vid: str) -> tuple[int, float, float, bool, float]:
@@ -63,23 +70,48 @@ class SumoWorld:
         for vid in [v for v in self._static if v not in present]:
             del self._static[vid]
 
-    def _edge(self, edge: str) -> tuple[int, np.ndarray]:
+    def _edge(self, edge: str) -> tuple[int, np.ndarray, float, int]:
+        """(group, lane boundaries of its carriageway, s of its start, lane offset) of an edge."""
         geo = self._edges.get(edge)
         if geo is None:
             c = self.conn
             n = c.edge.getLaneNumber(edge)
             widths = np.array([c.lane.getWidth(f"{edge}_{k}") for k in range(n)])
-            geo = self._edges[edge] = (len(self._edges), np.r_[0.0, np.cumsum(widths)])
+            carriageway = c.edge.getParameter(edge, "dncimm.carriageway")
+            if carriageway:  # one edge of a chain: the carriageway's frame
+                offset = int(c.edge.getParameter(edge, "dncimm.laneOffset") or 0)
+                s0 = float(c.edge.getParameter(edge, "dncimm.s0") or 0.0)
+                key = ("carriageway", carriageway)
+                bounds = self._carriageway_bounds(carriageway) if key not in self._groups else None
+            else:
+                offset, s0, key, bounds = 0, 0.0, edge, np.r_[0.0, np.cumsum(widths)]
+            if key not in self._groups:
+                self._groups[key] = (len(self._groups), bounds)
+            g, b = self._groups[key]
+            geo = self._edges[edge] = (g, b, s0, offset)
         return geo
 
-    def _lane(self, lane_id: str) -> tuple[int, float]:
-        """(edge group, d of the lane centre) of a lane, cached."""
+    def _carriageway_bounds(self, carriageway: str) -> np.ndarray:
+        """Lane boundaries of a carriageway from all its edges (the widest lane set)."""
+        c = self.conn
+        widths: dict[int, float] = {}
+        for e in c.edge.getIDList():
+            if e.startswith(":") or c.edge.getParameter(e, "dncimm.carriageway") != carriageway:
+                continue
+            off = int(c.edge.getParameter(e, "dncimm.laneOffset") or 0)
+            for k in range(c.edge.getLaneNumber(e)):
+                widths.setdefault(k + off, c.lane.getWidth(f"{e}_{k}"))
+        w = np.array([widths[k] for k in sorted(widths)])
+        return np.r_[0.0, np.cumsum(w)]
+
+    def _lane(self, lane_id: str) -> tuple[int, float, float]:
+        """(group, d of the lane centre, s of its edge's start) of a lane, cached."""
         hit = self._lanes.get(lane_id)
         if hit is None:
             edge, _, idx = lane_id.rpartition("_")
-            g, bounds = self._edge(edge)
-            k = min(int(idx) if idx.isdigit() else 0, len(bounds) - 2)
-            hit = self._lanes[lane_id] = (g, 0.5 * (bounds[k] + bounds[k + 1]))
+            g, bounds, s0, offset = self._edge(edge)
+            k = min((int(idx) if idx.isdigit() else 0) + offset, len(bounds) - 2)
+            hit = self._lanes[lane_id] = (g, 0.5 * (bounds[k] + bounds[k + 1]), s0)
         return hit
 
     # --- one step ---------------------------------------------------------------------
@@ -93,11 +125,11 @@ class SumoWorld:
         static, lanes = self._static, self._lanes
         st = np.array([static.get(x) or self._vehicle(x) for x in ids], np.float64).reshape(n, 5)
         lane_ids = [v.getLaneID(x) for x in ids]
-        ln = np.array([lanes.get(x) or self._lane(x) for x in lane_ids], np.float64).reshape(n, 2)
+        ln = np.array([lanes.get(x) or self._lane(x) for x in lane_ids], np.float64).reshape(n, 3)
         keys, length, width, truck = st[:, 0].astype(np.int64), st[:, 1], st[:, 2], st[:, 3] > 0.5
         group = ln[:, 0].astype(np.int64)
         d = ln[:, 1] + np.array([v.getLateralLanePosition(x) for x in ids], np.float64)
-        s = np.array([v.getLanePosition(x) for x in ids], np.float64) - 0.5 * length
+        s = np.array([v.getLanePosition(x) for x in ids], np.float64) + ln[:, 2] - 0.5 * length
         speed = np.array([v.getSpeed(x) for x in ids], np.float64)
         self._steps += 1
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
@@ -109,8 +141,8 @@ class SumoWorld:
         return ids, snap, nb
 
     def _lanes_table(self) -> LaneTable:
-        if self._table is None or self._table.groups != len(self._edges):
-            bounds = [b for _, b in sorted(self._edges.values(), key=lambda e: e[0])]
+        if self._table is None or self._table.groups != len(self._groups):
+            bounds = [b for _, b in sorted(self._groups.values(), key=lambda e: e[0])]
             self._table = LaneTable(bounds)
         return self._table
 
