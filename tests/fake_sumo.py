@@ -78,6 +78,9 @@ class _Edge:
     def getLaneNumber(self, edge):
         return 3
 
+    def getParameter(self, edge, key):  # one edge per carriageway: no chain parameters
+        return ""
+
 
 class _Lane:
     def getWidth(self, lane):
