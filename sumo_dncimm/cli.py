@@ -12,6 +12,7 @@ from pathlib import Path
 
 from . import settings
 from .common.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_RUNS_FAILED, InputError
+from .generator.drivers import ABANDON_RATE, DEFAULT_LATERAL, WANDER_SD
 from .sensor import POSITION_NOISE_SD
 
 PROG = "sumo-dncimm"
@@ -52,10 +53,14 @@ def _option_value(check, text: str, option: str):
 
 def cmd_generate(args: argparse.Namespace) -> int:
     from .generator import format_stats, generate
+    from .generator.drivers import LateralOptions, check_abandon_rate, check_model, check_wander
     from .progress import Progress
     from .sensor import check_noise_sd
 
     noise = _option_value(check_noise_sd, args.position_noise, "--position-noise")
+    lateral = LateralOptions(_option_value(check_model, args.lateral, "--lateral"),
+                             _option_value(check_wander, args.wander, "--wander"),
+                             _option_value(check_abandon_rate, args.abandon_rate, "--abandon-rate"))
     if args.locations is not None:
         if args.lanes is not None or args.demand_2lane is not None:
             raise InputError("--locations chooses the roads: leave out --lanes and --demand-2lane",
@@ -67,7 +72,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     with Progress(args.recordings, "generate", "recordings") as bar:
         stats = generate(Path(args.out), recordings=args.recordings, minutes=args.minutes,
                          lanes=args.lanes or "mixed", demand=demand, seed=args.seed, position_noise=noise,
-                         locations=args.locations, traffic=args.traffic,
+                         locations=args.locations, traffic=args.traffic, lateral=lateral,
                          progress=lambda line: bar.update())
     print(format_stats(stats))
     print(f"wrote {len(stats)} highD-format recording(s) to {Path(args.out).resolve()}")
@@ -260,6 +265,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"sd [m] of the sensor's independent Gaussian error on the written x and y of every "
                    f"frame (default {POSITION_NOISE_SD}: highD's error, typically below 10 cm; 0: exact "
                    "positions). Velocities, laneId, neighbours and gaps stay from the true motion")
+    p.add_argument("--lateral", default=DEFAULT_LATERAL, metavar="MODEL",
+                   help="drivers' lateral behaviour: sublane (default: SUMO's sublane model with 4-8 s "
+                   "manoeuvres, lane wander and abandoned manoeuvres), synthetic (SUMO's LC2013 traffic, our "
+                   "min-jerk lane changes, wander and excursions: a second driver model), or sumo (SUMO's "
+                   "own drivers as in earlier versions; with --position-noise 0 their files byte for byte)")
+    p.add_argument("--wander", default=str(WANDER_SD), metavar="SD",
+                   help=f"lane wander in lane keeping [m], each driver's drawn around it (default {WANDER_SD}; "
+                   "sublane: SUMO's lcSigma, synthetic: sd of our wander; 0: none)")
+    p.add_argument("--abandon-rate", default=str(ABANDON_RATE), metavar="PER_H",
+                   help=f"abandoned manoeuvres per vehicle-hour of lane keeping (default {ABANDON_RATE}; 0: none)")
     p.set_defaults(func=cmd_generate)
 
     variants = ("full", "likelihood-only", "transition-only", "no-neural", "direct")

@@ -20,12 +20,13 @@ from .pretrained import pretrained_path
 from .progress import say
 
 DEMO_SEED = 2026  # the shipped model was trained on seeds 1.. (see README): this set is unseen
-# Exact positions, as the shipped model's training data (the generator's default adds highD's
-# sensor noise); the model-side decision on realistic demo data is the lead's.
+# SUMO's own drivers and exact positions, as the shipped model's training data (the
+# generator's defaults add lane wander, abandoned manoeuvres and highD's sensor noise);
+# the model-side decision on realistic demo data is the lead's.
 DEMO_SET = dict(recordings=2, minutes=3.0, lanes="mixed", demand={"3": 3000.0, "2": 2000.0}, seed=DEMO_SEED,
-                position_noise=0.0)
+                position_noise=0.0, lateral="sumo")
 QUICK_SET = dict(recordings=1, minutes=1.0, lanes="3", demand={"3": 3000.0, "2": 2000.0}, seed=DEMO_SEED,
-                 position_noise=0.0)
+                 position_noise=0.0, lateral="sumo")
 
 
 def run_demo(out: Path, quick: bool = False) -> int:

@@ -1,8 +1,9 @@
 """Free traffic: SUMO's own drivers on a shipped highway at a chosen demand, hook on.
 
 The drivers are the generator's (one vType each: sizes, desired speeds, car following
-and sublane lane-change behaviour drawn per vehicle), so free mode and the generated
-recordings are the same traffic. After a warm-up the hook is attached; ground truth
+and sublane lane-change behaviour drawn per vehicle; the lateral model of
+``generator/drivers.py`` with its abandoned-manoeuvre controller), so free mode and the
+generated recordings are the same traffic. After a warm-up the hook is attached; ground truth
 comes from the lane crossings observed in the run (the lane of the vehicle centre
 changes), and SUMO's own lane-change wish (``getLaneChangeState``) is logged and
 scored beside the model's.
@@ -23,6 +24,8 @@ from .. import settings
 from ..common.errors import InputError
 from ..common.sumo_home import sumo_binary
 from ..generator.demand import draw_fleet_and_write_routes
+from ..generator.drivers import AbandonController, LateralOptions, lateral_rng
+from ..generator.simulate import lane_centre_distance
 from ..generator.networks import NETWORKS_DIR, load_layout
 from ..progress import Progress
 from ..sources.recording import RecordingData
@@ -63,8 +66,18 @@ def free_command(layout: dict, routes: Path, seed: int, end: float, sublane: boo
 
 def free(network: str, demand: float, minutes: float, model=None, out: str | Path = "run",
          seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
-         gui: bool = False, fcd: bool = False, warmup: float = WARMUP_S, progress: bool = True) -> dict:
-    """Run free traffic with the hook; returns the run summary (see :func:`score_free`)."""
+         gui: bool = False, fcd: bool = False, warmup: float = WARMUP_S, progress: bool = True,
+         lateral: LateralOptions | None = None) -> dict:
+    """Run free traffic with the hook; returns the run summary (see :func:`score_free`).
+
+    The drivers are the generator's (``generator.drivers``): ``lateral`` defaults to the
+    ``sublane`` model, abandoned manoeuvres sent by the same controller (not with
+    ``sublane=False``: SUMO's plain model has no lateral positions to move).
+    """
+    lateral = (lateral or LateralOptions()).checked()
+    if lateral.model == "synthetic":
+        raise InputError("the synthetic lateral model rewrites recordings after the run", column="lateral",
+                         expected="sublane or sumo in co-simulation")
     name, layout = resolve_network(network)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -74,7 +87,10 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     ramps = layout.get("ramps", {})
     fleet = draw_fleet_and_write_routes(
         rng, demand, end, routes, routes={1: layout["edges"]["upper"], 2: layout["edges"]["lower"]},
-        ramp=(ramps["upper"], RAMP_SHARE) if "upper" in ramps else None)
+        ramp=(ramps["upper"], RAMP_SHARE) if "upper" in ramps else None,
+        lateral=lateral, lateral_seed=[seed, 1, 3], lane_width=lane_centre_distance(layout))
+    controller = AbandonController(lateral.abandon_rate if sublane and lateral.model == "sublane" else 0.0,
+                                   lateral_rng([seed, 1, 3, 1]), settings.DT)
     if gui:
         import traci as conn
     else:
@@ -87,9 +103,11 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     try:
         for _ in range(warm_steps):
             conn.simulationStep()
+            controller.step(conn)
         hook = DNCIMMListener(model, out, conn, log_format=log_format, colour=gui, sumo_intention=True,
                               meta={"mode": "free", "network": name, "demand_veh_per_h": demand,
                                     "minutes": minutes, "seed": seed, "sublane": sublane,
+                                    "lateral": lateral.as_dict(),
                                     "warmup_s": warmup, "vehicles_drawn": len(fleet), "command": cmd,
                                     "score_section_only": "bottleneck" in layout})
         conn.addStepListener(hook)
@@ -98,6 +116,7 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
         for _ in range(steps):
             conn.simulationStep()
             section.step()
+            controller.step(conn)
             if bar:
                 bar.update()
         if bar:

@@ -25,8 +25,17 @@ for drawing only. The recorded centre is that footprint's centre, so highD's
 laneId (lane of the centre between the markings) equals SUMO's lane index in
 every row; see :mod:`.tracks` for the rare rows on a marking.
 """
-from .core import TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, generate, generate_recording, layouts_for
-from .stats import RecordingStats, format_stats, lane_change_events, lane_change_summary
+from importlib import import_module
 
-__all__ = ["generate", "generate_recording", "layouts_for", "RecordingStats", "format_stats",
-           "lane_change_events", "lane_change_summary", "TRUTH_COLUMNS", "TRUTH_DIR", "TRUTH_FILE"]
+_FROM = {"generate": "core", "generate_recording": "core", "layouts_for": "core", "TRUTH_COLUMNS": "core",
+         "TRUTH_DIR": "core", "TRUTH_FILE": "core", "RecordingStats": "stats", "format_stats": "stats",
+         "lane_change_events": "stats", "lane_change_summary": "stats"}
+__all__ = list(_FROM)
+
+
+def __getattr__(name: str):
+    """The public names, imported on first use: ``generator.drivers`` (the command line's
+    defaults) loads without pandas and the simulation code."""
+    if name in _FROM:
+        return getattr(import_module(f".{_FROM[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

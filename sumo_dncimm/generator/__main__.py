@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..sensor import POSITION_NOISE_SD, check_noise_sd
 from .core import generate
+from .drivers import ABANDON_RATE, DEFAULT_LATERAL, LATERAL_MODELS, WANDER_SD, LateralOptions
 from .stats import format_stats
 
 
@@ -29,6 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: CPUs)")
     p.add_argument("--position-noise", default=str(POSITION_NOISE_SD), metavar="SD",
                    help=f"sd [m] of the sensor's Gaussian position error per frame (default {POSITION_NOISE_SD})")
+    p.add_argument("--lateral", default=DEFAULT_LATERAL, help=f"one of {', '.join(LATERAL_MODELS)}")
+    p.add_argument("--wander", default=str(WANDER_SD), help=f"lane wander [m] (default {WANDER_SD})")
+    p.add_argument("--abandon-rate", default=str(ABANDON_RATE),
+                   help=f"abandoned manoeuvres per vehicle-hour (default {ABANDON_RATE})")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     try:
@@ -38,9 +43,10 @@ def main(argv: list[str] | None = None) -> int:
             demand = 3000.0 if demand is None else demand
             demand = demand if args.demand_2lane is None else {"2": args.demand_2lane, "3": demand}
         noise = check_noise_sd(args.position_noise)
+        lateral = LateralOptions(args.lateral, args.wander, args.abandon_rate).checked()
         stats = generate(args.out, recordings=args.recordings, minutes=minutes, lanes=args.lanes,
                          demand=demand, seed=args.seed, workers=args.workers, position_noise=noise,
-                         locations=args.locations, traffic=args.traffic,
+                         locations=args.locations, traffic=args.traffic, lateral=lateral,
                          progress=lambda line: print(line, file=sys.stderr, flush=True))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -24,11 +24,13 @@ from highd_import.columns import (RECORDING_META_COLUMNS, RECORDING_META_FILE, T
 from ..common.files import partial_path
 from ..sensor import POSITION_NOISE_SD, add_position_noise, check_noise_sd
 from .demand import TRUCK_SHARE
+from .drivers import LateralOptions
 from .locations import parse_locations
 from .networks import LANES_TO_LAYOUT
 from .recipes import plan_recordings, recipe_layout, recipe_name
 from .simulate import STEP_LENGTH, run_simulation, worker_env
 from .stats import RecordingStats, recording_stats
+from .synthetic import synthesise
 from .tracks import POS_DECIMALS, build_tables
 from .writer import write_rows, write_table
 
@@ -46,8 +48,9 @@ WEEKDAYS = ("Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun")  # locale-independe
 
 
 # Streams of one recording, all from SeedSequence([seed, index, tag]): demand and SUMO
-# ([seed, index]), recordingMeta (tag 1), sensor noise (2).
-NOISE_STREAM = 2
+# ([seed, index]), recordingMeta (tag 1), sensor noise (2), the drivers' lateral
+# behaviour (3, see drivers.lateral_rng) and the synthetic model's post-processing (4).
+NOISE_STREAM, LATERAL_STREAM, SYNTHETIC_STREAM = 2, 3, 4
 
 
 def _recording_seeds(seed: int, index: int) -> tuple[np.random.Generator, int]:
@@ -106,7 +109,8 @@ def apply_sensor(tracks: dict, sd: float, rng: np.random.Generator) -> None:
 def generate_recording(out_dir: str | Path, index: int, layout_name: str, minutes: float,
                        demand: float, seed: int, stats: bool = True,
                        position_noise: float = POSITION_NOISE_SD,
-                       recipe: dict | None = None) -> RecordingStats | dict:
+                       recipe: dict | None = None,
+                       lateral: LateralOptions | None = None) -> RecordingStats | dict:
     """Simulate and write recording number ``index`` (1-based) into ``out_dir``.
 
     Runs libsumo in the calling process: call it in a fresh process (``generate``
@@ -115,6 +119,7 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     ``position_noise`` [m]: sd of the sensor's position error (:mod:`sumo_dncimm.sensor`).
     ``recipe`` (see :mod:`.recipes`) overrides layout, minutes and demand: a highD
     location with a drawn cross-section, congestion, truck and ramp shares.
+    ``lateral``: the drivers' lateral model (default: ``sublane`` with its defaults).
     """
     t0 = time.perf_counter()
     worker_env()
@@ -124,11 +129,17 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     recipe = recipe or {"layout": layout_name, "minutes": minutes, "demand": demand}
     rng, sumo_seed = _recording_seeds(seed, index)
     meta_rng = np.random.default_rng(np.random.SeedSequence([seed, index, 1]))
+    options = (lateral if lateral is not None else LateralOptions()).checked()
+    synthetic = None
     with recipe_layout(recipe, out) as layout:
         run = run_simulation(layout, float(recipe["minutes"]), float(recipe["demand"]), rng, sumo_seed,
                              workdir=out, truck_share=float(recipe.get("truckShare", TRUCK_SHARE)),
-                             ramp_share=float(recipe.get("rampShare", 0.0)))
-        tables = build_tables(run, layout)
+                             ramp_share=float(recipe.get("rampShare", 0.0)), lateral=options,
+                             lateral_seed=[seed, index, LATERAL_STREAM])
+        if options.model == "synthetic":
+            synthetic = synthesise(run, layout, np.random.default_rng(
+                np.random.SeedSequence([seed, index, SYNTHETIC_STREAM])), options.abandon_rate)
+        tables = build_tables(run, layout, speed_from_positions=options.model != "sumo")
     apply_sensor(tables.tracks, position_noise,
                  np.random.default_rng(np.random.SeedSequence([seed, index, NOISE_STREAM])))
     write_table(out / TRACKS_FILE.format(rid=rid), TRACKS_COLUMNS, tables.tracks)
@@ -142,7 +153,9 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     info = {"seconds": seconds, "nudged_rows": tables.nudged_rows,
             "overlap_rows": tables.overlap_rows, "drawn": len(run.fleet),
             "departed": run.departed, "mean_depart_delay": run.mean_depart_delay,
-            "collisions": run.collisions, "congested": bool(recipe.get("congested", False))}
+            "collisions": run.collisions, "congested": bool(recipe.get("congested", False)),
+            "abandons_sent": run.abandons_sent + (synthetic.excursions if synthetic else 0),
+            "clipped_lane_changes": synthetic.clipped if synthetic else 0}
     if not stats:
         return info
     return recording_stats(out, rid, recipe_name(recipe), **info)
@@ -256,7 +269,8 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
              lanes: str = "mixed", demand: float | Mapping[str, float] | None = 3000.0, seed: int = 0,
              progress: Callable[[str], None] | None = None,
              workers: int | None = None, position_noise: float = POSITION_NOISE_SD,
-             locations: str | list[int] | None = None, traffic: str = "free") -> list[RecordingStats]:
+             locations: str | list[int] | None = None, traffic: str = "free",
+             lateral: LateralOptions | str | None = None) -> list[RecordingStats]:
     """Generate ``recordings`` highD-format recordings into ``out_dir``.
 
     Writes ``XX_recordingMeta.csv``, ``XX_tracksMeta.csv``, ``XX_tracks.csv`` for
@@ -284,6 +298,9 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
     position_noise: sd [m] of the sensor's independent Gaussian error on the written x
     and y of every row (default 0.03, see :mod:`sumo_dncimm.sensor`); velocities,
     accelerations, laneId, neighbours and gaps stay from the true motion (0: none).
+    lateral: the drivers' lateral model, a :class:`.drivers.LateralOptions` or a model
+    name (``"sublane"`` default, ``"synthetic"``, ``"sumo"``: SUMO's own as before; with
+    ``position_noise=0`` the files of earlier versions).
     Returns the per-recording figures, computed from the written files.
     """
     if not isinstance(recordings, (int, np.integer)) or not 1 <= recordings <= MAX_RECORDINGS:
@@ -293,6 +310,7 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
     if lanes not in ("2", "3", "mixed"):
         raise ValueError(f"lanes must be '2', '3' or 'mixed', got {lanes!r}")
     noise = check_noise_sd(position_noise)
+    options = (LateralOptions(lateral) if isinstance(lateral, str) else lateral or LateralOptions()).checked()
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative whole number, got {seed!r}")
     if minutes != "highd" and minutes * 60.0 / STEP_LENGTH < 1:
@@ -318,7 +336,7 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
     jobs = [{"out_dir": str(out), "index": i + 1, "layout_name": plans[i].get("layout") or
              f"location{plans[i]['location']}", "minutes": float(plans[i]["minutes"]),
              "demand": float(plans[i]["demand"]), "seed": int(seed), "position_noise": noise,
-             "recipe": plans[i]} for i in range(recordings)]
+             "recipe": plans[i], "lateral": options.as_dict()} for i in range(recordings)]
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     results = _run_workers(jobs, n_workers, progress)
     return sorted(results, key=lambda s: s.recording)

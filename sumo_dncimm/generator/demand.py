@@ -10,10 +10,12 @@ carriageway each receive that flow, as independent Poisson arrivals).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .drivers import DriverDraw, LateralOptions, draw_lateral, lateral_rng
 
 TRUCK_SHARE = 0.18  # [-] share of trucks in the demand (highD: at least 70% cars)
 
@@ -40,7 +42,8 @@ TRUCK_DECEL = (2.0, 0.2, 1.5, 2.5)  # [m/s^2]
 TRUCK_TAU = (1.7, 0.25, 1.2, 2.3)  # [s]
 MIN_GAP = 2.5  # [m] standstill gap
 
-# Lateral behaviour (sublane model SL2015). SUMO moves laterally at up to
+# Lateral behaviour of the ``sumo`` lateral model (sublane model SL2015; the other
+# lateral models draw theirs in drivers.py, from their own stream). SUMO moves laterally at up to
 # maxSpeedLat, reached and left with lcAccelLat: a low lateral acceleration makes
 # the lateral speed ramp up and down over seconds, close to real drivers' bell
 # profile, and the per-vehicle spread widens the range of durations.
@@ -83,6 +86,7 @@ class Fleet:
     truck: np.ndarray  # bool
     length: np.ndarray  # [m], 2 decimals
     width: np.ndarray  # [m], 2 decimals
+    lateral: dict = field(default_factory=dict)  # per-vehicle lateral parameters (drivers.DriverDraw.params)
 
     def __len__(self) -> int:
         return len(self.depart)
@@ -101,13 +105,20 @@ def _lognormal(rng: np.random.Generator, spec: tuple[float, float], n: int) -> n
 def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end: float,
                                 route_file: Path, truck_share: float = TRUCK_SHARE,
                                 routes: dict[int, str] | None = None,
-                                ramp: tuple[str, float] | None = None) -> Fleet:
+                                ramp: tuple[str, float] | None = None,
+                                lateral: LateralOptions | None = None,
+                                lateral_seed: list[int] | None = None, lane_width: float = 3.75) -> Fleet:
     """Draw Poisson arrivals on both carriageways up to ``sim_end`` [s] and write
     one vType and one vehicle per arrival to ``route_file``.
 
     ``routes``: the edges of each direction's route (default one edge, ``d1`` / ``d2``);
     ``ramp``: (edges, share): that share of direction 1's vehicles enters by the
-    on-ramp route instead (the layout's merging lane)."""
+    on-ramp route instead (the layout's merging lane).
+    ``lateral``: the drivers' lateral model (default: the ``sumo`` model, SUMO's own);
+    its per-vehicle values come from a stream of their own seeded by ``lateral_seed``
+    (``rng`` draws exactly the same numbers whatever the model). ``lane_width`` [m]:
+    the narrowest distance between lane centres of the road.
+    """
     rate = demand / 3600.0  # [1/s] per carriageway
     times, dirs = [], []
     for direction in (1, 2):
@@ -141,6 +152,9 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
     keep_right = np.where(truck, _lognormal(rng, TRUCK_KEEP_RIGHT, n), _lognormal(rng, CAR_KEEP_RIGHT, n))
     assertive = _lognormal(rng, CAR_ASSERTIVE, n)
     impatience = ""
+    options = lateral if lateral is not None else LateralOptions("sumo")
+    drawn: DriverDraw = draw_lateral(options, lateral_rng(lateral_seed or [0]), truck, speed_lat, accel_lat,
+                                     lane_width)
 
     # Every vehicle enters on the lane with the most room, at the speed of the last
     # vehicle there: a fixed lane, or entering at the highest safe speed, is often
@@ -165,7 +179,7 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
             f'length="{length[i]:.2f}" width="{width[i]:.2f}" minGap="{MIN_GAP:.1f}" '
             f'maxSpeed="{max_speed[i]:.3f}" accel="{accel[i]:.3f}" decel="{decel[i]:.3f}" '
             f'emergencyDecel="9.0" tau="{tau[i]:.3f}" '
-            f'maxSpeedLat="{speed_lat[i]:.3f}" lcAccelLat="{accel_lat[i]:.3f}" '
+            f'{drawn.attributes[i]} '
             f'lcSpeedGain="{speed_gain[i]:.3f}" lcKeepRight="{keep_right[i]:.3f}" '
             f'lcAssertive="{assertive[i]:.3f}" minGapLat="{MIN_GAP_LAT:.2f}" '
             f'lcSublane="{LC_SUBLANE}" lcLaneDiscipline="{LC_LANE_DISCIPLINE}" '
@@ -176,4 +190,5 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
             f'speedFactor="{speed_factor[i]:.4f}"/>')
     lines.append("</routes>")
     Path(route_file).write_text("\n".join(lines) + "\n")
-    return Fleet(depart=depart, direction=direction, truck=truck, length=length, width=width)
+    return Fleet(depart=depart, direction=direction, truck=truck, length=length, width=width,
+                 lateral=drawn.params)

@@ -23,6 +23,7 @@ from traci.constants import (VAR_ACCELERATION, VAR_LANE_INDEX, VAR_LANEPOSITION_
 from ..common.sumo_home import sumo_home
 
 from .demand import TRUCK_SHARE, Fleet, draw_fleet_and_write_routes
+from .drivers import AbandonController, LateralOptions, lateral_rng, sumo_lateral_args
 from .networks import SECTION_X_MAX, SECTION_X_MIN
 
 STEP_LENGTH = 0.04  # [s] one step = one highD frame (25 Hz)
@@ -59,14 +60,16 @@ class RawRun:
     departed: int = 0  # vehicles SUMO inserted
     collisions: int = 0  # vehicle-steps in a collision (SUMO's count; should be 0)
     mean_depart_delay: float = 0.0  # [s] insertion delay behind the drawn departure
+    abandons_sent: int = 0  # abandoned manoeuvres the sublane controller commanded
+    abandon_commands: np.ndarray | None = None  # (frame, vehicle, target offset [m]) of each command
 
 
-def _sumo_args(net: str, routes: Path, lc_file: Path, seed: int, lateral_resolution: float,
+def _sumo_args(net: str, routes: Path, lc_file: Path, seed: int, lateral_args: list[str],
                end: float) -> list[str]:
     return [
         "sumo", "-n", net, "-r", str(routes),
         "--step-length", f"{STEP_LENGTH}",
-        "--lateral-resolution", f"{lateral_resolution}",
+        *lateral_args,
         "--seed", str(seed),
         "--end", f"{end:.2f}",
         "--lanechange-output", str(lc_file),
@@ -98,13 +101,21 @@ def _read_lane_changes(lc_file: Path, warmup_steps: int, offsets: dict[str, int]
     return np.array(out, dtype=np.int64).reshape(-1, 4)
 
 
+def lane_centre_distance(layout: dict) -> float:
+    """[m] the narrowest distance between adjacent lane centres of the layout."""
+    widths = [np.asarray(w, dtype=float) for w in layout["laneWidths"].values()]
+    return float(min(np.min(0.5 * (w[1:] + w[:-1])) if len(w) > 1 else w[0] for w in widths))
+
+
 def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.Generator,
                    sumo_seed: int, workdir: Path | None = None, truck_share: float = TRUCK_SHARE,
-                   ramp_share: float = 0.0) -> RawRun:
+                   ramp_share: float = 0.0, lateral: LateralOptions | None = None,
+                   lateral_seed: list[int] | None = None) -> RawRun:
     """Simulate ``WARMUP`` + ``minutes`` on the layout's network and return the
     vehicle-steps near the section. ``rng`` draws the demand; ``sumo_seed`` seeds SUMO.
     ``ramp_share`` of the upper carriageway's vehicles enter by its on-ramp (layouts
-    with a merging lane)."""
+    with a merging lane). ``lateral`` is the drivers' lateral model (default SUMO's own,
+    ``sumo``), whose draws and controller use streams seeded by ``lateral_seed``."""
     sumo_home()
     import libsumo  # imported here: one simulation per process
 
@@ -116,21 +127,27 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
         lc_file = Path(tmp) / "lanechanges.xml"
         ramps = layout.get("ramps", {})
         ramp = (ramps["upper"], ramp_share) if ramp_share > 0 and "upper" in ramps else None
+        options = lateral if lateral is not None else LateralOptions("sumo")
         fleet = draw_fleet_and_write_routes(
             rng, demand, sim_end, routes, truck_share=truck_share,
-            routes={1: layout["edges"]["upper"], 2: layout["edges"]["lower"]}, ramp=ramp)
+            routes={1: layout["edges"]["upper"], 2: layout["edges"]["lower"]}, ramp=ramp,
+            lateral=options, lateral_seed=lateral_seed, lane_width=lane_centre_distance(layout))
         offsets = lane_offsets(layout)
+        controller = AbandonController(options.abandon_rate if options.model == "sublane" else 0.0,
+                                       lateral_rng(list(lateral_seed or [0]) + [1]), STEP_LENGTH)
         half_len = 0.5 * fleet.length
         sign = np.where(fleet.direction == 2, 1.0, -1.0)  # image x of travel
         lo, hi = SECTION_X_MIN - WINDOW_MARGIN, SECTION_X_MAX + WINDOW_MARGIN
         chunks: list[tuple] = []
         departed, collisions, delay = 0, 0, 0.0
         libsumo.start(_sumo_args(layout["netPath"], routes, lc_file, sumo_seed,
-                                 float(layout["lateralResolution"]), sim_end + STEP_LENGTH))
+                                 sumo_lateral_args(options.model, float(layout["lateralResolution"])),
+                                 sim_end + STEP_LENGTH))
         try:
             vehicle_api = libsumo.vehicle
             for step in range(1, warmup_steps + frames + 1):
                 libsumo.simulationStep()
+                controller.step(libsumo)
                 new = libsumo.simulation.getDepartedIDList()
                 for vid in new:
                     vehicle_api.subscribe(vid, SUBSCRIBED)
@@ -169,7 +186,10 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
     cols = [np.concatenate(c) if chunks else np.zeros(0) for c in zip(*chunks)] if chunks else \
         [np.zeros(0, dtype=np.int64)] * 2 + [np.zeros(0)] + [np.zeros(0, dtype=np.int64)] + [np.zeros(0)] * 4
     return RawRun(fleet, *cols, lane_changes=lane_changes, frames=frames, departed=departed,
-                  collisions=collisions, mean_depart_delay=delay / max(departed, 1))
+                  collisions=collisions, mean_depart_delay=delay / max(departed, 1),
+                  abandons_sent=controller.sent,
+                  abandon_commands=np.array([(step - warmup_steps, int(v), target)
+                                             for step, v, target in controller.commands]).reshape(-1, 3))
 
 
 def worker_env() -> None:

@@ -121,10 +121,17 @@ def _neighbour_lane(group, target_group, valid, s, half, ids):
     return out
 
 
-def build_tables(run: RawRun, layout: dict) -> Tables:
+def build_tables(run: RawRun, layout: dict, speed_from_positions: bool = False) -> Tables:
     """Turn a :class:`RawRun` into highD's tracks and tracksMeta columns and SUMO's
     lane changes (``truth``), checking that the laneId column changes exactly where
-    SUMO changed lanes."""
+    SUMO changed lanes.
+
+    ``speed_from_positions``: the lateral speed is the change of the true lateral
+    position over the last step (as highD's comes from its trajectories) rather than
+    SUMO's reported lateral speed, which with ``lcSigma`` now and then stays at its last
+    value while a blocked vehicle does not move (rows without a previous step keep
+    SUMO's; they are never written).
+    """
     fleet = run.fleet
     veh, frame = run.vehicle, run.frame
     length, width = fleet.length[veh], fleet.width[veh]
@@ -146,6 +153,10 @@ def build_tables(run: RawRun, layout: dict) -> Tables:
     order = np.lexsort((frame, veh))
     veh, frame = veh[order], frame[order]
     prev_ok = np.r_[False, (veh[1:] == veh[:-1]) & (frame[1:] == frame[:-1] + 1)]
+    if speed_from_positions:
+        yc_o = yc[order]
+        vy_pos = np.r_[0.0, np.diff(yc_o)] / STEP_LENGTH
+        vy[order] = np.where(prev_ok, vy_pos, vy[order])
     vy_o = vy[order]
     ay = np.zeros(len(order))
     ay[1:] = (vy_o[1:] - vy_o[:-1]) / STEP_LENGTH
