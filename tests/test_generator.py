@@ -389,6 +389,14 @@ def test_noisy_recording_differs_only_in_positions(generated, tmp_path):
         assert (tmp_path / "noisy" / f).read_bytes() == (out / f).read_bytes(), f
     t = TRUTH_DIR + "/" + TRUTH_FILE.format(rid="01")
     assert (tmp_path / "noisy" / t).read_bytes() == (out / t).read_bytes()
+    # the importer reads the noisy files and finds exactly SUMO's lane changes (from laneId)
+    from highd_import import read_recording
+    from highd_import.events import find_lane_changes
+
+    rec = read_recording(tmp_path / "noisy", "01")
+    events = find_lane_changes(rec.tracks, rec.tracks_meta)
+    truth = pd.read_csv(tmp_path / "noisy" / t)
+    assert set(zip(events["id"], events["crossFrame"])) == set(zip(truth["id"], truth["frame"]))
 
 
 @pytest.mark.parametrize("bad", ["-0.5", "abc", "nan"])

@@ -300,6 +300,14 @@ def test_synthetic_recording_is_exact_smooth_and_deterministic(synthetic_set, tm
     dv = np.abs(np.diff(t["yVelocity"].to_numpy()))[same[1:]]
     assert dv.max() < 0.06  # no step in lateral speed anywhere (rounded to mm/s)
     np.testing.assert_allclose(t["y"].diff()[same], (t["yVelocity"] / 25)[same], atol=2e-3)
+    # the importer reads it (every plausibility check) and finds exactly SUMO's lane changes
+    from highd_import import read_recording
+    from highd_import.events import find_lane_changes
+
+    rec = read_recording(out, "01")
+    events = find_lane_changes(rec.tracks, rec.tracks_meta)
+    truth = pd.read_csv(out / "sumo_truth" / "01_laneChanges.csv")
+    assert set(zip(events["id"], events["crossFrame"])) == set(zip(truth["id"], truth["frame"]))
     again = generate(tmp_path / "again", **GEN, lateral="synthetic")
     assert (tmp_path / "again" / TRACKS_FILE.format(rid="01")).read_bytes() == \
         (out / TRACKS_FILE.format(rid="01")).read_bytes()
