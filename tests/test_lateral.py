@@ -204,6 +204,9 @@ class _Vehicle:
     def getIDList(self):
         return list(self.t)
 
+    def getIDCount(self):
+        return len(self.t)
+
     def getSpeed(self, v):
         return self.t[v]["speed"]
 

@@ -18,6 +18,11 @@ from those arrays with numpy (:mod:`.tracks`).
 ``demand`` is vehicles per hour per carriageway: each direction receives that
 Poisson flow. A 2+2 road gets congested near 3000; about 2000 keeps it free.
 
+The drivers' lateral behaviour (``--lateral sublane|synthetic|sumo``, lane wander,
+abandoned manoeuvres) is defined in :mod:`.drivers`, shared with free co-simulation; the
+synthetic model's trajectories are written by :mod:`.synthetic`, the sensor's position
+noise by :mod:`sumo_dncimm.sensor`.
+
 Lane index vs centre: SUMO's sublane model keeps each vehicle's footprint
 aligned with the lane; its lateral position decides the lane (lane *i* while
 ``|posLat| <= width/2``), and the angle it reports is tilted by the lateral speed

@@ -241,11 +241,12 @@ class AbandonController:
         self.steps += 1
         if self.p <= 0.0:
             return 0
-        ids = conn.vehicle.getIDList()
-        k = int(self.rng.binomial(len(ids), self.p)) if ids else 0
+        count = conn.vehicle.getIDCount()
+        k = int(self.rng.binomial(count, self.p)) if count else 0
         if k == 0:
             return 0
-        chosen = self.rng.choice(len(ids), size=k, replace=False)
+        ids = conn.vehicle.getIDList()  # only on the rare steps that send someone
+        chosen = self.rng.choice(count, size=k, replace=False)
         side_draw = self.rng.random(k)
         reach = self.rng.uniform(*ABANDON_REACH, k)
         sent = 0
