@@ -80,7 +80,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from .training.run import train_model
+    from .commands.train import train_model
 
     train_model(args.data, args.out, args.variant, args.epochs, args.seed, args.recordings,
                 args.val, args.lk_ratio)
@@ -88,7 +88,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from .evaluation.run import evaluate_model
+    from .commands.evaluate import evaluate_model
 
     evaluate_model(args.data, args.model, args.out, args.recordings)
     if args.out:
@@ -97,7 +97,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_ablate(args: argparse.Namespace) -> int:
-    from .evaluation.ablation import ablate
+    from .commands.ablate import ablate
 
     ablate(args.data, args.out, args.epochs, args.seed, args.recordings, args.val, args.lk_ratio)
     print(f"wrote {Path(args.out).resolve() / 'ablation.md'} and ablation.json")
@@ -115,7 +115,7 @@ def _demands(text: str) -> list[float]:
 
 
 def cmd_cosim(args: argparse.Namespace) -> int:
-    from .cosim.run import cosim_free, cosim_replay
+    from .commands.cosim import cosim_free, cosim_replay
 
     if args.free:
         if args.recording is not None:
@@ -133,27 +133,27 @@ def cmd_cosim(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .cosim.run import sweep
+    from .commands.cosim import sweep
 
     sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane)
     return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import run_bench
+    from .commands.bench import run_bench
 
     run_bench(args.out, args.cache, args.quick, tuple(args.skip or ()))
     return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
+    from .commands.demo import run_demo
 
     return run_demo(Path(args.out), quick=args.quick)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plots.commands import plot_command
+    from .commands.plot import plot_command
 
     for fig in plot_command(args.kind, args.args):
         print(f"wrote {fig.png} and {fig.svg.name}")
@@ -161,7 +161,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from .batch import run_batch
+    from .commands.batch import run_batch
 
     if args.workers is not None and args.scheduler:
         raise InputError("give either --workers or --scheduler, not both", column="--workers",

@@ -73,7 +73,7 @@ def _check(result, out: Path) -> pd.DataFrame:
 def test_serial_and_dask_give_identical_metrics_and_a_failure_is_retried_once(spec, capsys):
     from distributed import LocalCluster
 
-    from sumo_dncimm.batch import run_batch
+    from sumo_dncimm.commands.batch import run_batch
 
     t0 = time.perf_counter()
     serial = run_batch(spec, workers=1, out=spec.parent / "serial")

@@ -514,7 +514,7 @@ def test_from_constants_overrides(m64):
 
 
 def test_bench_returns_timings():
-    from sumo_dncimm.imm.bench import time_imm_step
+    from sumo_dncimm.imm.timing import time_imm_step
 
     r = time_imm_step(30, repeats=3)
     assert set(r) == {"B", "us_per_step", "us_per_track", "us_per_vehicle", "cpu_us_per_step"}

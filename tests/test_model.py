@@ -197,7 +197,7 @@ def test_training_is_reproducible_for_a_seed(imported, trained, tmp_path):
 
 def test_training_beats_the_base_imm(imported, trained):
     """Two epochs already move the posterior toward the truth at the samples."""
-    from sumo_dncimm.evaluation.evaluate import score
+    from sumo_dncimm.evaluation.score import score
     from sumo_dncimm.evaluation.offline import run_recording
 
     recs = open_recordings(imported, "01,02")
@@ -212,7 +212,7 @@ def test_evaluation_by_default_skips_only_recordings_the_model_has_seen(imported
     """Another data set that reuses the ids 01, 02, ... is not 'seen' (fingerprints differ)."""
     import shutil
 
-    from sumo_dncimm.evaluation.run import test_recordings
+    from sumo_dncimm.commands.evaluate import test_recordings
 
     _, info = load_model(trained)
     assert test_recordings(imported, info, None) == "04"

@@ -194,7 +194,7 @@ def test_bad_plot_input_is_one_line_and_exit_2(demo, tmp_path, capsys):
 def test_ablation_report_from_variant_models(demo, tmp_path):
     """The ablate command's report, fed with the shipped variants scored on the demo data
     (training them here would cost minutes; ablate's own run is tested elsewhere)."""
-    from sumo_dncimm.evaluation.run import evaluate_model
+    from sumo_dncimm.commands.evaluate import evaluate_model
     from sumo_dncimm.plots.ablation import default_variant_paths, variant_models
     from sumo_dncimm.reports.builders import ablation_report
     from sumo_dncimm.torch_threads import one_thread

@@ -3,7 +3,7 @@
 - :mod:`.motion`: per-mode motion models (exact discretisation), base transition.
 - :mod:`.kalman`: Gaussian state, Kalman predict / update (``H = [I | 0]``).
 - :mod:`.imm`: the IMM cycle with the neural calibration hooks.
-- :mod:`.bench`: timings of :func:`imm_step`.
+- :mod:`.timing`: timings of :func:`imm_step`.
 """
 from .imm import (
     IMMState,

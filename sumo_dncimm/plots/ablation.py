@@ -11,7 +11,7 @@ from matplotlib.lines import Line2D
 
 from .. import settings
 from ..common.errors import InputError
-from ..evaluation.run import VARIANT_NAMES
+from ..commands.evaluate import VARIANT_NAMES
 from ..model.dncimm import VARIANTS
 from .cases import Case, choose_lane_change, ensure_lane_change_posteriors
 from .common import VARIANT_COLOURS, VARIANT_STYLES, FigureFile, new_figure, save, short_hash, threshold_and_crossing

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import settings
-from ..evaluation.evaluate import event_windows
+from ..evaluation.score import event_windows
 from ..evaluation.metrics import robust_prediction_time
 from ..training.samples import lc_samples
 from .sources import Posteriors, Source

@@ -113,7 +113,7 @@ def from_data(data: Path, model_path: Path, recordings: str | None = None, model
     """Recordings of ``data`` (raw highD or imported) and a model; nothing run yet
     (figures call :func:`run_tracks` for what they need). Default recordings: the
     model's test split."""
-    from ..evaluation.run import test_recordings
+    from ..commands.evaluate import test_recordings
 
     if model is None:
         model, info = load_model_file(Path(model_path))

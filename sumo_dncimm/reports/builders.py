@@ -124,7 +124,7 @@ def evaluation_report(out_json: Path, metrics: dict, recs, log_mus, model, model
 def ablation_report(out: Path, results: dict, split: dict, data: Path, label: str, epochs: int, seed: int,
                     lk_ratio: float) -> Path:
     """``report.md`` / ``.html`` in the ``ablate`` output folder."""
-    from ..evaluation.run import VARIANT_NAMES
+    from ..commands.evaluate import VARIANT_NAMES
     from ..plots.ablation import plot_ablation, variant_models
     from ..plots.confusion import plot_confusion
 

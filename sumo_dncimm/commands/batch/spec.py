@@ -3,7 +3,7 @@
 Every key is checked: an unknown section or key, a wrong type, a missing recording,
 network or model file stops the batch before anything runs, with an
 :class:`~sumo_dncimm.common.errors.InputError` naming the file, the key and what was expected.
-Relative paths are relative to the spec file. See :mod:`sumo_dncimm.batch` for the format.
+Relative paths are relative to the spec file. See :mod:`sumo_dncimm.commands.batch` for the format.
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..common.errors import InputError
+from ...common.errors import InputError
 
 SECTIONS = {"batch", "models", "replay", "free"}
 BATCH_KEYS = {"name", "out", "retries", "timeout_minutes", "threads_per_run"}
@@ -108,7 +108,7 @@ def _resolve(base: Path, text: str) -> Path:
 
 
 def _models(path: Path, table) -> dict[str, Path]:
-    from ..pretrained import pretrained_path
+    from ...pretrained import pretrained_path
 
     if table is None:
         return {SHIPPED: pretrained_path().resolve()}
@@ -140,8 +140,8 @@ def _chosen_models(c: _Checker, models: dict[str, Path]) -> list[str]:
 
 
 def _replay_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float) -> list[Job]:
-    from ..common.selection import parse_selection
-    from ..sources.recording import available
+    from ...common.selection import parse_selection
+    from ...sources.recording import available
 
     c = _Checker(path, f"[[replay]] #{k}", table, REPLAY_KEYS)
     data = _resolve(path.parent, c.get("data", (str,), required=True,
@@ -179,7 +179,7 @@ def _replay_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float
 
 
 def _free_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float) -> list[Job]:
-    from ..cosim.free import resolve_network
+    from ...cosim.free import resolve_network
 
     c = _Checker(path, f"[[free]] #{k}", table, FREE_KEYS)
     if "network" in c.table and "networks" in c.table:

@@ -16,7 +16,7 @@ from pathlib import Path
 from .. import settings
 from ..common.errors import InputError
 from ..progress import say
-from .common import FigureFile
+from ..plots.common import FigureFile
 
 KINDS = ("modes", "ablation", "calibration", "confusion", "sweep", "all")
 PROG = "sumo-dncimm plot"
@@ -103,30 +103,30 @@ def plot_command(kind: str, argv: list[str]) -> list[FigureFile]:
     args = kind_parser(kind).parse_args(argv)
     if kind == "all":
         return plot_all(args.dir, args.models, args.out, args.horizon)
-    from .sources import open_source
+    from ..plots.sources import open_source
 
     if kind == "modes":
-        from .modes import plot_modes
+        from ..plots.modes import plot_modes
 
         figs = [plot_modes(open_source(args.source, args.model, args.recordings, args.recording),
                            _default_out(args.source, args.out), args.horizon)]
     elif kind == "calibration":
-        from .calibration import plot_calibration
+        from ..plots.calibration import plot_calibration
 
         figs = [plot_calibration(open_source(args.source, args.model, args.recordings, args.recording),
                                  _default_out(args.source, args.out), args.cls, args.horizon)]
     elif kind == "ablation":
-        from .ablation import default_variant_paths, plot_ablation, variant_models
+        from ..plots.ablation import default_variant_paths, plot_ablation, variant_models
 
         models = variant_models(args.models or default_variant_paths())
         figs = [plot_ablation(args.data, models, args.out or Path("figures"), args.cls, args.recordings,
                               args.horizon)]
     elif kind == "confusion":
-        from .confusion import plot_confusion
+        from ..plots.confusion import plot_confusion
 
         figs = [plot_confusion(args.metrics, _default_out(args.metrics, args.out))]
     else:
-        from .sweep import plot_sweep
+        from ..plots.sweep import plot_sweep
 
         sweep = Path(args.sweep)
         out = args.out or (sweep / "figures" if sweep.is_dir() else _default_out(sweep, None))
@@ -152,12 +152,12 @@ def _demo_layout(folder: Path) -> dict:
 def plot_all(folder: Path, models=None, out: Path | None = None, h: int = settings.HEADLINE_HORIZON_S
              ) -> list[FigureFile]:
     """Every figure that the folder's contents allow (see the module docstring)."""
-    from .ablation import default_variant_paths, plot_ablation, variant_models
-    from .calibration import plot_calibration
-    from .confusion import plot_confusion
-    from .modes import plot_modes
-    from .sources import from_data, from_run, run_model_path
-    from .sweep import plot_sweep
+    from ..plots.ablation import default_variant_paths, plot_ablation, variant_models
+    from ..plots.calibration import plot_calibration
+    from ..plots.confusion import plot_confusion
+    from ..plots.modes import plot_modes
+    from ..plots.sources import from_data, from_run, run_model_path
+    from ..plots.sweep import plot_sweep
 
     folder = Path(folder)
     lay = _demo_layout(folder)

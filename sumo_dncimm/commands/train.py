@@ -15,9 +15,9 @@ from ..common.selection import parse_selection
 from ..model.modelfile import save_model
 from ..progress import say
 from ..sources.recording import fingerprint, open_recordings, recording_ids
-from .dataset import build_windows, window_frames
-from .samples import recording_samples, split_recordings
-from .train import TrainConfig, TrainResult, train
+from ..training.dataset import build_windows, window_frames
+from ..training.samples import recording_samples, split_recordings
+from ..training.train import TrainConfig, TrainResult, train
 
 
 def choose_split(data: Path, recordings: str | None, val: str | None, seed: int) -> dict:

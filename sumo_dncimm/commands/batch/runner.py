@@ -1,7 +1,7 @@
 """Fan a batch's runs out over local processes or a Dask cluster, retry failures once,
 merge the results.
 
-Both executors run :func:`sumo_dncimm.batch.jobs.execute` (each attempt its own
+Both executors run :func:`sumo_dncimm.commands.batch.jobs.execute` (each attempt its own
 ``python -m sumo_dncimm.cli cosim`` subprocess). Locally a thread pool of ``workers``
 threads starts the subprocesses (the threads only wait on them); with ``scheduler`` the
 same function is submitted to ``dask.distributed.Client(scheduler)``, one task per
@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from .. import settings
-from ..common.files import atomic_write, write_json, write_text
-from ..progress import LINE_INTERVAL, Progress
+from ... import settings
+from ...common.files import atomic_write, write_json, write_text
+from ...progress import LINE_INTERVAL, Progress
 from .jobs import execute
 from .spec import BatchSpec, load_spec
 
@@ -59,7 +59,7 @@ class DaskExecutor:
     def __init__(self, address: str):
         from distributed import Client
 
-        from ..common.errors import InputError
+        from ...common.errors import InputError
 
         try:
             self.client = Client(address, timeout="30s")
@@ -135,7 +135,7 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
     out folder; return the result. Failed runs are in the table with status 'failed'."""
     if not isinstance(spec, BatchSpec):
         spec = load_spec(Path(spec), out)
-    from ..common.errors import InputError
+    from ...common.errors import InputError
 
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}", column="--workers", expected="1 or more")

@@ -9,8 +9,8 @@ from ..common.files import write_json
 from ..model.modelfile import load_model
 from ..progress import Progress
 from ..sources.recording import fingerprint, open_recordings, recording_ids
-from .evaluate import format_report, score
-from .offline import run_recording
+from ..evaluation.score import format_report, score
+from ..evaluation.offline import run_recording
 
 VARIANT_NAMES = {"full": "DNC-IMM", "likelihood-only": "Likelihood-only",
                  "transition-only": "Transition-only", "no-neural": "No Neural IMM",

@@ -8,7 +8,7 @@ import pandas as pd
 
 from .. import settings
 from ..common.files import atomic_write, write_json, write_text
-from ..evaluation.evaluate import format_report, score
+from ..evaluation.score import format_report, score
 from ..model.modelfile import load_model
 from ..pretrained import pretrained_path
 from ..progress import say
@@ -25,7 +25,7 @@ def _model(model):
 def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: str = "parquet",
                  gui: bool = False, fcd: bool = False, compare_offline: bool = False,
                  neighbours: str = "geometry") -> dict:
-    from .replay import replay, replay_log_posteriors
+    from ..cosim.replay import replay, replay_log_posteriors
 
     rec = load_imported(folder)  # checks the folder before SUMO starts
     path, loaded, info = _model(model)
@@ -83,7 +83,7 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
                gui: bool = False, fcd: bool = False, quiet: bool = False) -> dict:
-    from .free import free, resolve_network, run_as_recording
+    from ..cosim.free import free, resolve_network, run_as_recording
 
     resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)

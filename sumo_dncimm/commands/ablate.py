@@ -8,9 +8,9 @@ from .. import settings
 from ..common.files import write_json, write_text
 from ..model.dncimm import VARIANTS
 from ..progress import say
-from ..training.run import choose_split, prepare, train_model
-from .evaluate import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
-from .run import VARIANT_NAMES, evaluate_model
+from .train import choose_split, prepare, train_model
+from ..evaluation.score import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
+from .evaluate import VARIANT_NAMES, evaluate_model
 
 ABLATION = VARIANTS + ("direct",)
 

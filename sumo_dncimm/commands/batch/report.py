@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from .. import settings
-from ..common.files import write_text
-from ..progress import say
-from ..reports.builders import FIGURES, _draw, _versions_settings
-from ..reports.report import Report, command_line, fmt, md_table
+from ... import settings
+from ...common.files import write_text
+from ...progress import say
+from ...reports.builders import FIGURES, _draw, _versions_settings
+from ...reports.report import Report, command_line, fmt, md_table
 
 SUMMARY_COLUMNS = (["job", "status", "attempts", "wall_s", "density_veh_per_km_lane"] +
                    [f"macro_f1_{h}s" for h in settings.HORIZONS_S] + ["mean_macro_f1"] +
@@ -52,7 +52,7 @@ def density_groups(table: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
 
 def batch_report(spec, result) -> Path:
     """Write ``batch.md`` and ``report.md`` / ``report.html`` in the batch's out folder."""
-    from ..plots.sweep import plot_sweep
+    from ...plots.sweep import plot_sweep
 
     out = spec.out
     table = result.table

@@ -1,6 +1,6 @@
 """Timings of :func:`sumo_dncimm.imm.imm_step` (and of FilterPy's IMMEstimator, for scale).
 
-``python -m sumo_dncimm.imm.bench [B ...] [--threads N] [--dtype float32|float64]``
+``python -m sumo_dncimm.imm.timing [B ...] [--threads N] [--dtype float32|float64]``
 prints, per batch size, the median time of one ``imm_step`` of a running filter with a
 per-track calibrated transition and likelihood correction and 1 % missing measurements:
 in us per step, per track (one batch row) and per vehicle (``TRACKS_PER_VEHICLE`` = 3
