@@ -2,7 +2,7 @@
 
 ``from sumo_dncimm import DNCIMMListener`` gives the step hook for your own SUMO script.
 """
-__version__ = "0.1.0"
+from .common.version import __version__  # noqa: F401 (the package's version)
 
 
 def __getattr__(name):  # lazy: importing the package stays cheap (no torch, no libsumo)

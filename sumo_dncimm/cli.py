@@ -133,7 +133,7 @@ def cmd_cosim(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .commands.cosim import sweep
+    from .commands.sweep import sweep
 
     sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane)
     return 0

@@ -6,6 +6,8 @@ import sys
 import time
 from typing import Iterable, Iterator, TypeVar
 
+from tqdm import tqdm
+
 T = TypeVar("T")
 
 LINE_INTERVAL = 10.0  # [s] between plain progress lines when stderr is not a terminal
@@ -29,8 +31,6 @@ class Progress:
         self._interval = interval
         self._bar = None
         if getattr(self.stream, "isatty", lambda: False)():
-            from tqdm import tqdm
-
             self._bar = tqdm(total=total, desc=desc, unit=unit, file=self.stream,
                              dynamic_ncols=True, leave=True)
 

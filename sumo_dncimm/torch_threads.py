@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
+import torch
+
 
 @contextmanager
 def torch_threads(n: int):
@@ -12,8 +14,6 @@ def torch_threads(n: int):
     where waking intra-op threads on a busy machine costs ~100x the work (3 ms vs 17 us
     per op measured on 2 cores), so they use one.
     """
-    import torch
-
     before = torch.get_num_threads()
     torch.set_num_threads(max(1, int(n)))
     try:

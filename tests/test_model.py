@@ -16,7 +16,8 @@ from sumo_dncimm.model.bank import IntentionBank
 from sumo_dncimm.model.dncimm import DNCIMM
 from sumo_dncimm.model.modelfile import load_model, save_model
 from sumo_dncimm.sources.recording import open_recordings
-from sumo_dncimm.training.samples import lk_candidates, recording_samples, split_recordings
+from sumo_dncimm.training.samples import lk_candidates, recording_samples
+from sumo_dncimm.training.split import split_recordings
 
 
 def _random_model(variant="full", seed=0):
@@ -212,7 +213,7 @@ def test_evaluation_by_default_skips_only_recordings_the_model_has_seen(imported
     """Another data set that reuses the ids 01, 02, ... is not 'seen' (fingerprints differ)."""
     import shutil
 
-    from sumo_dncimm.commands.evaluate import test_recordings
+    from sumo_dncimm.training.split import test_recordings
 
     _, info = load_model(trained)
     assert test_recordings(imported, info, None) == "04"

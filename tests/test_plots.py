@@ -73,14 +73,14 @@ def _lead_time_walk(pred: np.ndarray, lane: np.ndarray, frames: np.ndarray, cros
 
 
 def test_mode_figure_cases_follow_the_written_rule(demo, figures):
-    from sumo_dncimm.plots.sources import from_run
+    from sumo_dncimm.commands.figures import run_source
     from sumo_dncimm.training.samples import lc_samples
 
     sel = json.loads((figures / "modes-h2.json").read_text())["selection"]
     h = sel["horizon_s"]
     assert h == settings.HEADLINE_HORIZON_S
     hi = settings.HORIZONS_S.index(h)
-    item = from_run(demo / "run").items[0]
+    item = run_source(demo / "run").items[0]
     rec, t = item.rec, item.rec.table
     pred = np.nan_to_num(item.log_mu[:, hi], nan=-np.inf).argmax(axis=1)
     samples = lc_samples(rec)
@@ -124,7 +124,8 @@ def test_ablation_and_calibration_show_the_same_rule_case(figures):
 def test_subset_runs_equal_the_offline_evaluation(demo):
     from sumo_dncimm.evaluation.offline import run_recording
     from sumo_dncimm.model.modelfile import load_model
-    from sumo_dncimm.plots.sources import empty_posteriors, run_tracks
+    from sumo_dncimm.commands.figures import compute_tracks
+    from sumo_dncimm.plots.sources import Posteriors
     from sumo_dncimm.pretrained import pretrained_path
     from sumo_dncimm.sources.recording import load_imported
     from sumo_dncimm.torch_threads import one_thread
@@ -133,9 +134,9 @@ def test_subset_runs_equal_the_offline_evaluation(demo):
     rec = load_imported(next(p for p in (demo / "work").iterdir() if (p / "road.json").exists()))
     with one_thread():
         full = run_recording(model, rec, keep_signals=True)
-    item = empty_posteriors(rec)
+    item = Posteriors.empty(rec)
     tracks = rec.events["id"].unique()[:3]
-    run_tracks(model, item, tracks)
+    compute_tracks(model, item, tracks)
     rows = np.isin(rec.table["id"].to_numpy(), tracks)
     # float32, other batch sizes (and one torch thread): equal up to summation order
     np.testing.assert_allclose(item.log_mu[rows], full.log_mu[rows], atol=1e-4)
@@ -195,8 +196,8 @@ def test_ablation_report_from_variant_models(demo, tmp_path):
     """The ablate command's report, fed with the shipped variants scored on the demo data
     (training them here would cost minutes; ablate's own run is tested elsewhere)."""
     from sumo_dncimm.commands.evaluate import evaluate_model
-    from sumo_dncimm.plots.ablation import default_variant_paths, variant_models
-    from sumo_dncimm.reports.builders import ablation_report
+    from sumo_dncimm.commands.ablate import write_ablation_report
+    from sumo_dncimm.commands.figures import default_variant_paths, variant_models
     from sumo_dncimm.torch_threads import one_thread
 
     work = demo / "work"
@@ -207,7 +208,7 @@ def test_ablation_report_from_variant_models(demo, tmp_path):
             m = evaluate_model(work, path, tmp_path / f"{variant}.metrics.json", rid, quiet=True, report=False)
             results[variant] = {"metrics": m, "train_seconds": 0.0, "best_epoch": 0, "model": str(path)}
     assert not (tmp_path / "report.md").exists()  # report=False: ablate writes its own
-    md = ablation_report(tmp_path, results, {"train": ["-"], "val": ["-"], "test": [rid]}, work, "the demo data",
+    md = write_ablation_report(tmp_path, results, {"train": ["-"], "val": ["-"], "test": [rid]}, work, "the demo data",
                          1, 0, 0.5).read_text()
     ours, _, paper = md.partition("Reference only: the paper's results on real highD")
     assert ours.count("(this run) |") == 4 and "paper" not in ours.split("## Macro F1")[1]

@@ -6,11 +6,16 @@ from pathlib import Path
 
 from .. import settings
 from ..common.files import write_json, write_text
-from ..model.dncimm import VARIANTS
+from ..model.dncimm import VARIANT_NAMES, VARIANTS
+from ..plots.common import FigureFile
+from ..plots.confusion import plot_confusion
 from ..progress import say
-from .train import choose_split, prepare, train_model
-from ..evaluation.score import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
-from .evaluate import VARIANT_NAMES, evaluate_model
+from ..reports.builders import FIGURES, ablation_report
+from ..reports.tables import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
+from ..training.split import choose_split
+from .evaluate import evaluate_model
+from .figures import ablation_figure, attempt, variant_models
+from .train import prepare, train_model
 
 ABLATION = VARIANTS + ("direct",)
 
@@ -60,7 +65,24 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
     md = ablation_markdown(results, split, label)
     write_text(out / "ablation.md", md)
     print(md)
-    from ..reports.builders import ablation_report
-
-    ablation_report(out, results, split, data, label, epochs, seed, lk_ratio)
+    write_ablation_report(out, results, split, data, label, epochs, seed, lk_ratio)
     return results
+
+
+def write_ablation_report(out: Path, results: dict, split: dict, data: Path, label: str, epochs: int, seed: int,
+                          lk_ratio: float) -> Path:
+    """The figures (one lane change under every variant; the full model's confusion
+    matrices) and ``report.md`` / ``.html`` in the ablate output folder."""
+    figs = Path(out) / FIGURES
+    figures: list[FigureFile | str] = []
+    try:
+        models = variant_models([Path(r["model"]) for v, r in results.items() if v != "direct"])
+    except Exception as exc:
+        figures.append(f"ablation figure not drawn: {exc}")
+        models = None
+    if models:
+        figures.append(attempt("ablation", ablation_figure, data, models, figs, "LCR", ",".join(split["test"])))
+    if "full" in results:
+        figures.append(attempt("confusion", plot_confusion, results["full"]["metrics"], figs, "confusion-full",
+                               f"DNC-IMM (full), recordings {', '.join(split['test'])}"))
+    return ablation_report(out, results, split, data, label, epochs, seed, lk_ratio, figures)

@@ -24,11 +24,26 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import torch
 
 from .. import settings
 from ..common.files import write_json, write_text
+from ..cosim.hook import DNCIMMListener
+from ..features import FeatureHistory
+from ..generator import generate
+from ..generator.networks import load_layout
+from ..imm import MotionModels
+from ..model.bank import IntentionBank
+from ..model.dncimm import DNCIMM
+from ..model.modelfile import load_model
+from ..pretrained import pretrained_path
 from ..progress import say
+from ..snapshot import Snapshot, lane_geometry
+from ..sources.recording import open_recordings
+from ..training.dataset import WindowSet, build_windows
+from ..training.samples import recording_samples
+from ..training.train import TrainConfig, train
 
 # highD's size by duration and tracks (17 min, ~1,800 tracks); our vehicles stay ~14 s in
 # view, so that is ~650k rows. The 26-min one has highD's ~1M rows (and ~2,750 tracks).
@@ -50,8 +65,6 @@ def machine() -> str:
 # --- SUMO alone vs SUMO + hook -------------------------------------------------------
 def _placed_routes(path: Path, n: int, seed: int) -> Path:
     """n vehicles inserted at t=0, spread over both carriageways of the bench network."""
-    from ..generator.networks import load_layout
-
     layout = load_layout(BENCH_NETWORK)
     length = layout["leadIn"] + layout["sectionX"][1] - layout["sectionX"][0] + layout["leadOut"]
     rng = np.random.default_rng(seed)
@@ -83,10 +96,7 @@ def _placed_routes(path: Path, n: int, seed: int) -> Path:
 
 def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) -> dict:
     """Seconds per step of ``steps`` steps (after a short settling) in a fresh SUMO."""
-    import libsumo
-
-    from ..cosim.hook import DNCIMMListener
-    from ..generator.networks import load_layout
+    import libsumo  # loads SUMO: only when this part of the bench runs
 
     layout = load_layout(BENCH_NETWORK)
     routes = _placed_routes(work / f"bench-{n}.rou.xml", n, seed=n)
@@ -148,9 +158,6 @@ def bench_sumo(counts=(50, 150, 300), steps: int = 250, repeats: int = 3) -> lis
 # --- the bank, the pipeline, FilterPy --------------------------------------------------
 def _frame_features(n: int, seed: int = 0):
     """A steady frame of n vehicles with realistic features (from a generated-like snapshot)."""
-    from ..features import FeatureHistory
-    from ..snapshot import Snapshot, lane_geometry
-
     rng = np.random.default_rng(seed)
     bounds = np.array([0.0, 3.75, 7.5, 11.25])
     lane = rng.integers(0, 3, n)
@@ -176,11 +183,6 @@ def _time(fn, repeats: int) -> float:
 
 
 def bench_bank(counts=(100, 1000)) -> list[dict]:
-    from ..model.bank import IntentionBank
-    from ..model.dncimm import DNCIMM
-    from ..model.modelfile import load_model
-    from ..pretrained import pretrained_path
-
     model, _ = load_model(pretrained_path())
     rows = []
     for n in counts:
@@ -204,9 +206,7 @@ def bench_bank(counts=(100, 1000)) -> list[dict]:
 
 def bench_filterpy(n: int = 50, steps: int = 20) -> dict:
     """The same three IMMs per vehicle as a Python loop of FilterPy IMMEstimators."""
-    from filterpy.kalman import IMMEstimator, KalmanFilter
-
-    from ..imm import MotionModels
+    from filterpy.kalman import IMMEstimator, KalmanFilter  # a test extra, not a dependency
 
     m = MotionModels.from_settings(dtype=torch.float64)
     F, Q, g, R = m.F.numpy(), m.Q.numpy(), m.g.numpy(), m.R.numpy()
@@ -251,8 +251,6 @@ def _child(code: str) -> dict:
 
 
 def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE, name: str = "highd-size") -> dict:
-    from ..generator import generate
-
     raw = cache / name
     if not (raw / "01_tracks.csv").exists():
         say(f"  generating a {spec['minutes']:g}-min recording into {raw} (once)")
@@ -280,13 +278,6 @@ def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE, name: str = "highd-si
 
 # --- training ------------------------------------------------------------------------
 def bench_training(cache: Path, samples: int = 100_000, epochs: int = settings.EPOCHS) -> dict:
-    import pandas as pd
-
-    from ..sources.recording import open_recordings
-    from ..training.dataset import WindowSet, build_windows
-    from ..training.samples import recording_samples
-    from ..training.train import TrainConfig, train
-
     work = cache / "highd-size-work"
     recs = open_recordings(work)
     ws = build_windows(recs, pd.concat([recording_samples(r, lk_ratio=2.0) for r in recs], ignore_index=True))

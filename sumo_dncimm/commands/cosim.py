@@ -1,19 +1,29 @@
-"""``sumo-dncimm cosim`` and ``sweep``: run, score the log, write the metrics."""
+"""``sumo-dncimm cosim``: a replay or free traffic in SUMO with the hook; the log scored,
+the metrics, report and figures written."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from .. import settings
-from ..common.files import atomic_write, write_json, write_text
-from ..evaluation.score import format_report, score
+from ..common.files import write_json
+from ..cosim.free import free, resolve_network, run_as_recording
+from ..cosim.replay import replay, replay_log_posteriors
+from ..evaluation.offline import run_recording
+from ..evaluation.score import score
 from ..model.modelfile import load_model
+from ..plots.common import FigureFile
+from ..plots.confusion import plot_confusion
 from ..pretrained import pretrained_path
 from ..progress import say
+from ..reports.builders import FIGURES, cosim_report, run_title
+from ..reports.tables import format_report
 from ..sources.recording import load_imported
 from ..training.samples import recording_samples
+from .figures import attempt, calibration_figure, modes_figure, run_source
 
 
 def _model(model):
@@ -25,8 +35,6 @@ def _model(model):
 def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: str = "parquet",
                  gui: bool = False, fcd: bool = False, compare_offline: bool = False,
                  neighbours: str = "geometry") -> dict:
-    from ..cosim.replay import replay, replay_log_posteriors
-
     rec = load_imported(folder)  # checks the folder before SUMO starts
     path, loaded, info = _model(model)
     summary = replay(folder, path, out, log_format, gui, fcd, neighbours)
@@ -44,16 +52,30 @@ def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: 
     return metrics
 
 
-def _report(out: Path, metrics: dict, model_path: Path) -> None:
-    from ..reports.builders import cosim_report
+def _report(run: Path, metrics: dict, model_path: Path) -> None:
+    cosim_report(Path(run), metrics, cosim_figures(Path(run), metrics, model_path))
 
-    cosim_report(Path(out), metrics, model_path)
+
+def cosim_figures(run: Path, metrics: dict, model_path: Path | None) -> list[FigureFile | str]:
+    """The figures of a run's report: confusion matrices, and from its log the mode
+    probabilities (and, of a replay, the calibration case)."""
+    figs = run / FIGURES
+    meta = json.loads((run / "run.json").read_text()) if (run / "run.json").exists() else {}
+    model = metrics.get("model", {})
+    out = [attempt("confusion", plot_confusion, metrics, figs, "confusion",
+                   f"{run_title(meta)}, model {model.get('variant', '?')} {str(model.get('sha256'))[:12]}")]
+    try:
+        source = run_source(run, model_path)
+    except Exception as exc:
+        return out + [f"figures from the prediction log not drawn: {exc}"]
+    out.append(attempt("mode probability", modes_figure, source, None, figs))
+    if source.kind == "replay" and source.model is not None:
+        out.append(attempt("calibration", calibration_figure, source, None, figs))
+    return out
 
 
 def consistency(rec, model, lm_cosim: np.ndarray, samples: pd.DataFrame, metrics_cosim: dict) -> dict:
     """Co-simulation vs offline evaluation of the same recording and model."""
-    from ..evaluation.offline import run_recording
-
     offline = run_recording(model, rec)
     m_off = score([rec], [offline.log_mu], samples)
     rows, hz = samples["row"].to_numpy(), samples["horizon"].to_numpy()
@@ -83,8 +105,6 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
                gui: bool = False, fcd: bool = False, quiet: bool = False) -> dict:
-    from ..cosim.free import free, resolve_network, run_as_recording
-
     resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
@@ -105,96 +125,3 @@ def cosim_free(network: str, demand: float, minutes: float, model=None, out: Pat
             " / ".join(f"{h[k]['macro_f1']:.3f}" for k in h) + " (1/2/3 s)")
         _where(Path(out), None, summary)
     return metrics
-
-
-def sweep(network: str, demands: list[float], minutes: float, model=None, out: Path = Path("sweep"),
-          seed: int = settings.SEED, sublane: bool = True) -> pd.DataFrame:
-    """One free run per demand; a table (CSV, Markdown) and a PNG plot against density.
-
-    Density, space-mean speed and flow are measured in the network's 420 m section (on a
-    network with a downstream bottleneck, such as the default ``highway3x3-bottleneck``,
-    the queue reaches back through it at high demand: free flow, capacity, stop-and-go);
-    the figure marks where free flow ends (the density of the largest flow)."""
-    from ..plots.sweep import free_flow_end
-
-    out = Path(out)
-    rows = []
-    for demand in demands:
-        say(f"--- demand {demand:g} veh/h per carriageway ---")
-        m = cosim_free(network, demand, minutes, model, out / f"demand-{demand:g}", seed, sublane, quiet=True)
-        run = m["run"]
-        row = {"demand_veh_per_h": demand,
-               # the section's density where measured (the whole road's otherwise)
-               "density_veh_per_km_lane": run.get("section_density_veh_per_km_lane", run["density_veh_per_km_lane"]),
-               "road_density_veh_per_km_lane": run["density_veh_per_km_lane"],
-               "mean_vehicles": run["mean_vehicles"], "lane_changes": int(m["horizons"]["1"]["support"]["LCL"]
-                                                                     + m["horizons"]["1"]["support"]["LCR"])}
-        for key in ("section_speed_m_s", "section_flow_veh_per_h_lane", "section_min_speed_m_s",
-                    "section_slow_share"):
-            if key in run:
-                row[key] = run[key]
-        for h, mh in m["horizons"].items():
-            row[f"macro_f1_{h}s"] = mh["macro_f1"]
-            row[f"false_alarms_per_h_{h}s"] = mh["false_alarms_per_hour"]
-            row[f"robust_time_{h}s"] = mh["robust_prediction_time_s"]["median"]
-            row[f"sumo_wish_macro_f1_{h}s"] = m["sumo_own_wish"]["horizons"][h]["macro_f1"]
-        rows.append(row)
-    table = pd.DataFrame(rows)
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_write(out / "sweep.csv") as tmp:
-        table.to_csv(tmp, index=False)
-    k_end = free_flow_end(table)
-    note = (f"Free flow ends at {k_end:.1f} veh/km/lane (the density of the largest flow; denser runs are "
-            "congested).\n" if k_end is not None else "Free flow never ended in this sweep.\n")
-    write_text(out / "sweep.md", (table.to_markdown(index=False, floatfmt=".3f") + "\n"
-                                  if _has_tabulate() else table.to_string(index=False) + "\n") + "\n" + note)
-    plot_sweep(table, out / "sweep.png", k_end)
-    print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    say(note.strip())
-    say(f"wrote {out / 'sweep.csv'}, sweep.md and sweep.png")
-    from ..reports.builders import sweep_report
-
-    sweep_report(out, table, network, minutes, model, seed, sublane)
-    return table
-
-
-def _has_tabulate() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("tabulate") is not None
-
-
-def plot_sweep(table: pd.DataFrame, path: Path, free_flow_end: float | None = None) -> None:
-    """The quick PNG beside sweep.csv: macro F1, false alarms per hour, robust time and
-    (where measured) the section's speed against density; free flow's end marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    x = table["density_veh_per_km_lane"]
-    traffic = "section_speed_m_s" in table
-    fig, axes = plt.subplots(1, 4 if traffic else 3, figsize=(17 if traffic else 13, 3.8), constrained_layout=True)
-    for h in settings.HORIZONS_S:
-        axes[0].plot(x, table[f"macro_f1_{h}s"], "o-", label=f"{h} s")
-        axes[1].plot(x, table[f"false_alarms_per_h_{h}s"], "o-", label=f"{h} s")
-        axes[2].plot(x, table[f"robust_time_{h}s"], "o-", label=f"{h} s")
-    axes[0].set_ylabel("macro F1")
-    axes[0].set_ylim(0, 1.02)
-    axes[1].set_ylabel("false alarms per hour of lane keeping")
-    axes[2].set_ylabel("robust prediction time, median [s]")
-    if traffic:
-        axes[3].plot(x, table["section_speed_m_s"], "ko-")
-        axes[3].set_ylabel("space-mean speed in the section [m/s]")
-        axes[3].set_ylim(0, None)
-    for ax in axes:
-        ax.set_xlabel("traffic density [veh/km/lane]")
-        ax.grid(alpha=0.3)
-        if free_flow_end is not None:
-            ax.axvline(free_flow_end, color="#b2182b", ls=":", label="free flow ends")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(title="horizon" if ax is not axes[-1] or not traffic else None, fontsize=8)
-    fig.suptitle("DNC-IMM in free SUMO traffic against density")
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp, dpi=120)
-    plt.close(fig)

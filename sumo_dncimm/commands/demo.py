@@ -14,10 +14,11 @@ from pathlib import Path
 
 from highd_import.importer import import_recordings
 
-from .evaluate import evaluate_model
 from ..generator import format_stats, generate
 from ..pretrained import pretrained_path
 from ..progress import say
+from .cosim import cosim_replay
+from .evaluate import evaluate_model
 
 DEMO_SEED = 2026  # the shipped model was trained on seeds 1.. (see README): this set is unseen
 # SUMO's own drivers and exact positions, as the shipped model's training data (the
@@ -30,8 +31,6 @@ QUICK_SET = dict(recordings=1, minutes=1.0, lanes="3", demand={"3": 3000.0, "2":
 
 
 def run_demo(out: Path, quick: bool = False) -> int:
-    from .cosim import cosim_replay
-
     t0 = time.perf_counter()
     out = Path(out)
     data, work, run = out / "data", out / "work", out / "run"

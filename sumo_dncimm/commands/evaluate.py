@@ -4,39 +4,19 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ..common.errors import InputError
 from ..common.files import write_json
-from ..model.modelfile import load_model
-from ..progress import Progress
-from ..sources.recording import fingerprint, open_recordings, recording_ids
-from ..evaluation.score import format_report, score
 from ..evaluation.offline import run_recording
-
-VARIANT_NAMES = {"full": "DNC-IMM", "likelihood-only": "Likelihood-only",
-                 "transition-only": "Transition-only", "no-neural": "No Neural IMM",
-                 "direct": "Direct classifier"}
-
-
-def test_recordings(data: Path, info: dict, recordings: str | None) -> str:
-    """Explicit selection, else every recording of DATA the model has not seen.
-
-    "Seen" means a training or validation recording of the same id *and* the same meta
-    data (fingerprint): another data set that reuses the ids 01, 02, ... is not seen.
-    """
-    if recordings:
-        return recordings
-    ids = recording_ids(data)
-    split = info.get("split", {})
-    used = set(split.get("train", [])) | set(split.get("val", []))
-    prints = info.get("fingerprints")
-    if prints is None:  # a model without fingerprints: go by id
-        test = [r for r in split.get("test", []) if r in ids] or [r for r in ids if r not in used]
-    else:
-        test = [r for r in ids if r not in used or prints.get(r) != fingerprint(data, r)]
-    if not test:
-        raise InputError("every recording here was used to train this model", file=data,
-                         column="--recordings", expected="recordings the model has not seen")
-    return ",".join(test)
+from ..evaluation.score import score
+from ..model.dncimm import DNCIMM, VARIANT_NAMES
+from ..model.modelfile import load_model
+from ..plots.common import FigureFile
+from ..plots.confusion import plot_confusion
+from ..progress import Progress
+from ..reports.builders import FIGURES, evaluation_report
+from ..reports.tables import format_report
+from ..sources.recording import open_recordings
+from ..training.split import test_recordings
+from .figures import attempt, calibration_figure, modes_figure, offline_source
 
 
 def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: str | None = None,
@@ -64,8 +44,20 @@ def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: s
     if not quiet:
         print(format_report(f"{VARIANT_NAMES.get(variant, variant)} (this run)", metrics))
     if out is not None and report:
-        from ..reports.builders import evaluation_report
-
-        evaluation_report(out, metrics, recs, [run.log_mu for run in runs], model, model_path, info, data,
-                          VARIANT_NAMES.get(variant, variant))
+        figures = evaluation_figures(Path(out).parent / FIGURES, metrics, recs, [run.log_mu for run in runs],
+                                     model, model_path, info)
+        evaluation_report(out, metrics, [r.rid for r in recs], model_path, info, data,
+                          VARIANT_NAMES.get(variant, variant), figures)
     return metrics
+
+
+def evaluation_figures(figs: Path, metrics: dict, recs, log_mus, model, model_path, info: dict
+                       ) -> list[FigureFile | str]:
+    """Confusion matrices, and for a DNC-IMM (not the direct classifier) the mode
+    probabilities and the calibration case, from the evaluation's posteriors."""
+    out = [attempt("confusion", plot_confusion, metrics, figs, "confusion")]
+    if isinstance(model, DNCIMM):
+        source = offline_source(recs, model, model_path, info, log_mus, label="offline evaluation")
+        out.append(attempt("mode probability", modes_figure, source, model, figs))
+        out.append(attempt("calibration", calibration_figure, source, model, figs))
+    return out

@@ -15,8 +15,13 @@ from pathlib import Path
 
 from .. import settings
 from ..common.errors import InputError
-from ..progress import say
 from ..plots.common import FigureFile
+from ..plots.confusion import plot_confusion
+from ..plots.sweep import plot_sweep
+from ..progress import say
+from ..reports.report import Report
+from .figures import (ablation_figure, calibration_figure, data_source, default_variant_paths, modes_figure,
+                      open_source, run_model_path, run_source, variant_models)
 
 KINDS = ("modes", "ablation", "calibration", "confusion", "sweep", "all")
 PROG = "sumo-dncimm plot"
@@ -103,31 +108,19 @@ def plot_command(kind: str, argv: list[str]) -> list[FigureFile]:
     args = kind_parser(kind).parse_args(argv)
     if kind == "all":
         return plot_all(args.dir, args.models, args.out, args.horizon)
-    from ..plots.sources import open_source
-
     if kind == "modes":
-        from ..plots.modes import plot_modes
-
-        figs = [plot_modes(open_source(args.source, args.model, args.recordings, args.recording),
-                           _default_out(args.source, args.out), args.horizon)]
+        source, model = open_source(args.source, args.model, args.recordings, args.recording)
+        figs = [modes_figure(source, model, _default_out(args.source, args.out), args.horizon)]
     elif kind == "calibration":
-        from ..plots.calibration import plot_calibration
-
-        figs = [plot_calibration(open_source(args.source, args.model, args.recordings, args.recording),
-                                 _default_out(args.source, args.out), args.cls, args.horizon)]
+        source, model = open_source(args.source, args.model, args.recordings, args.recording)
+        figs = [calibration_figure(source, model, _default_out(args.source, args.out), args.cls, args.horizon)]
     elif kind == "ablation":
-        from ..plots.ablation import default_variant_paths, plot_ablation, variant_models
-
         models = variant_models(args.models or default_variant_paths())
-        figs = [plot_ablation(args.data, models, args.out or Path("figures"), args.cls, args.recordings,
-                              args.horizon)]
+        figs = [ablation_figure(args.data, models, args.out or Path("figures"), args.cls, args.recordings,
+                                args.horizon)]
     elif kind == "confusion":
-        from ..plots.confusion import plot_confusion
-
         figs = [plot_confusion(args.metrics, _default_out(args.metrics, args.out))]
     else:
-        from ..plots.sweep import plot_sweep
-
         sweep = Path(args.sweep)
         out = args.out or (sweep / "figures" if sweep.is_dir() else _default_out(sweep, None))
         figs = [plot_sweep(sweep, out)]
@@ -152,13 +145,6 @@ def _demo_layout(folder: Path) -> dict:
 def plot_all(folder: Path, models=None, out: Path | None = None, h: int = settings.HEADLINE_HORIZON_S
              ) -> list[FigureFile]:
     """Every figure that the folder's contents allow (see the module docstring)."""
-    from ..plots.ablation import default_variant_paths, plot_ablation, variant_models
-    from ..plots.calibration import plot_calibration
-    from ..plots.confusion import plot_confusion
-    from ..plots.modes import plot_modes
-    from ..plots.sources import from_data, from_run, run_model_path
-    from ..plots.sweep import plot_sweep
-
     folder = Path(folder)
     lay = _demo_layout(folder)
     out = Path(out) if out else folder / "figures"
@@ -176,27 +162,26 @@ def plot_all(folder: Path, models=None, out: Path | None = None, h: int = settin
     if lay["offline"]:
         recordings = ",".join(json.loads(lay["offline"].read_text()).get("recordings", [])) or None
         figs.append(plot_confusion(lay["offline"], out, "confusion-offline"))
-    run_source = None
+    from_run = None
     if lay["run"]:
-        run_source = from_run(lay["run"], full_path if variants else None)
-        figs.append(plot_modes(run_source, out, h))
+        from_run = run_source(lay["run"], full_path if variants else None)
+        figs.append(modes_figure(from_run, None, out, h))
         if (lay["run"] / "metrics.json").exists():
             figs.append(plot_confusion(lay["run"] / "metrics.json", out, "confusion-run"))
-    offline_source = None
+    offline, model = None, None
     if lay["work"] and full_path:
-        offline_source = from_data(lay["work"], full_path, recordings,
-                                   *(variants["full"][1:] if variants else (None, None)))
-        if run_source is None:
-            figs.append(plot_modes(offline_source, out, h))
-    if run_source is not None and run_source.kind == "replay" and run_source.model is not None:
-        figs.append(plot_calibration(run_source, out, "LCR", h))
-    elif offline_source is not None:
-        figs.append(plot_calibration(offline_source, out, "LCR", h))
+        offline, model = data_source(lay["work"], full_path, recordings,
+                                     *(variants["full"][1:] if variants else (None, None)))
+        if from_run is None:
+            figs.append(modes_figure(offline, model, out, h))
+    if from_run is not None and from_run.kind == "replay" and from_run.model is not None:
+        figs.append(calibration_figure(from_run, None, out, "LCR", h))
+    elif offline is not None:
+        figs.append(calibration_figure(offline, model, out, "LCR", h))
     else:
         skipped.append("calibration: needs a replay run or imported recordings (work/) and a model")
     if variants and lay["work"]:
-        figs.append(plot_ablation(lay["work"], variants, out, "LCR", recordings, h,
-                                  source=offline_source))
+        figs.append(ablation_figure(lay["work"], variants, out, "LCR", recordings, h, source=offline))
     elif variants:
         skipped.append("ablation: needs imported recordings (work/)")
     for k, csv in enumerate(lay["sweeps"]):
@@ -209,8 +194,6 @@ def plot_all(folder: Path, models=None, out: Path | None = None, h: int = settin
 
 def write_index(out: Path, figs: list[FigureFile], title: str, notes: list[str] = ()) -> Path:
     """``index.md`` and ``index.html`` listing the figures with their captions."""
-    from ..reports.report import Report
-
     rep = Report(title)
     for f in figs:
         rep.figure(f, out)

@@ -9,43 +9,16 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from .. import __version__, settings
+from .. import settings
 from ..common.errors import InputError
-from ..common.selection import parse_selection
+from ..common.version import __version__
 from ..model.modelfile import save_model
 from ..progress import say
-from ..sources.recording import fingerprint, open_recordings, recording_ids
+from ..sources.recording import fingerprint, open_recordings
 from ..training.dataset import build_windows, window_frames
-from ..training.samples import recording_samples, split_recordings
+from ..training.samples import recording_samples
+from ..training.split import choose_split
 from ..training.train import TrainConfig, TrainResult, train
-
-
-def choose_split(data: Path, recordings: str | None, val: str | None, seed: int) -> dict:
-    """Train / validation / test recording ids: explicit ones win, the rest by proportion."""
-    ids = recording_ids(data)
-    if recordings is None and val is None:
-        tr, va, te = split_recordings(ids, settings.SPLIT, seed)
-        return {"train": tr, "val": va, "test": te}
-    train_ids = parse_selection(recordings, ids, "--recordings") if recordings else None
-    val_ids = parse_selection(val, ids, "--val") if val else None
-    if train_ids is None:
-        rest = [r for r in ids if r not in val_ids]
-        tr, _, te = split_recordings(rest, (settings.SPLIT[0], 0, settings.SPLIT[2]), seed) \
-            if len(rest) >= 3 else (rest, [], [])
-        train_ids = tr
-    if val_ids is None:
-        rest = [r for r in ids if r not in train_ids]
-        if not rest:
-            raise InputError("no recording left for validation", column="--val",
-                             expected="validation recordings not used for training")
-        n_val = max(1, round(len(rest) * settings.SPLIT[1] / (settings.SPLIT[1] + settings.SPLIT[2])))
-        val_ids = rest[:n_val]
-    overlap = sorted(set(train_ids) & set(val_ids))
-    if overlap:
-        raise InputError(f"recording(s) {', '.join(overlap)} in both --recordings and --val",
-                         column="--val", expected="separate training and validation recordings")
-    test_ids = [r for r in ids if r not in train_ids and r not in val_ids]
-    return {"train": train_ids, "val": val_ids, "test": test_ids}
 
 
 def samples_of(recs, lk_ratio: float, seed: int) -> pd.DataFrame:

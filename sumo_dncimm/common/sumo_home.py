@@ -6,13 +6,16 @@ import shutil
 import sys
 from pathlib import Path
 
+try:
+    import sumo as _wheel  # the eclipse-sumo wheel (data and programs, no libsumo)
+except ImportError:  # SUMO installed otherwise: SUMO_HOME must say where
+    _wheel = None
+
 
 def _wheel_home() -> Path | None:
-    try:
-        import sumo  # the eclipse-sumo wheel
-    except ImportError:
+    if _wheel is None:
         return None
-    home = getattr(sumo, "SUMO_HOME", None)
+    home = getattr(_wheel, "SUMO_HOME", None)
     return Path(home) if home else None
 
 

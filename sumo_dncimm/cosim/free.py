@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
+import traci
 
 from highd_import.events import crossings, lane_change_class
 from highd_import.roadframe import RoadGeometry
@@ -92,9 +93,9 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     controller = AbandonController(lateral.abandon_rate if sublane and lateral.model == "sublane" else 0.0,
                                    lateral_rng([seed, 1, 3, 1]), settings.DT)
     if gui:
-        import traci as conn
+        conn = traci
     else:
-        import libsumo as conn
+        import libsumo as conn  # imported when a run asks for it: it loads SUMO
     cmd = free_command(layout, routes, seed, end + settings.DT, sublane, gui, out, fcd)
     conn.start(cmd)
     warm_steps = int(round(warmup / settings.DT))

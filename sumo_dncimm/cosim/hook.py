@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from traci import StepListener
+from traci.constants import LCA_LEFT, LCA_RIGHT
 
 from .. import settings
 from ..model.bank import BankOutput
@@ -39,6 +40,7 @@ from .vehicles import VehicleWriter
 
 
 def _import_libsumo():
+    """libsumo, imported only when the hook is not given a connection: it loads SUMO."""
     import libsumo
 
     return libsumo
@@ -123,8 +125,6 @@ class DNCIMMListener(StepListener):
 
     def _sumo_wish(self, ids: list[str]) -> np.ndarray:
         """SUMO's own lane-change wish per vehicle: LCL / LCR / LK (from getLaneChangeState)."""
-        from traci.constants import LCA_LEFT, LCA_RIGHT
-
         v = self.conn.vehicle
         out = np.empty(len(ids), object)
         for i, vid in enumerate(ids):

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from .. import settings
 from ..common.files import atomic_write
@@ -75,8 +77,6 @@ class PredictionLog:
 
     def _table(self):
         """The buffered steps as one Arrow table (vehicle and intention dictionary-encoded)."""
-        import pyarrow as pa
-
         parts = self._parts
         H, horizons = parts[0][9], parts[0][10]
         counts = np.array([len(p[2]) for p in parts])
@@ -131,8 +131,6 @@ class PredictionLog:
 
 def _write_part(table, name: Path) -> None:
     """One Parquet part, under a temporary name until complete."""
-    import pyarrow.parquet as pq
-
     # Dictionary-encode only the text columns (trying it on floats is what costs),
     # no column statistics, light zstd: ~50 ms per 200k-row part.
     with atomic_write(name) as tmp:

@@ -9,8 +9,8 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from .. import __version__
 from ..common.files import atomic_write, write_json
+from ..common.version import __version__
 
 
 class FaultLog:

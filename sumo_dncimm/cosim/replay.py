@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import traci
 
 from .. import settings
 from ..common.errors import InputError
@@ -26,9 +27,8 @@ FCD_PARAMS = ("dncimm.pLK", "dncimm.pLCL", "dncimm.pLCR", "dncimm.intention")
 
 
 def _connection(gui: bool):
+    """traci for sumo-gui, else libsumo (imported when a run asks for it: it loads SUMO)."""
     if gui:
-        import traci
-
         return traci
     import libsumo
 

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from .. import settings
-from ..features import RecordingContext, RowFeatures
+from ..features import RecordingContext, RowFeatures, horizon_onehot
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
 from ..predictor import OnlinePredictor
@@ -111,8 +111,6 @@ def run_frames(model: DNCIMM, rec: RecordingData, horizons=settings.HORIZONS_S) 
 
 
 def _run_direct(model: DirectClassifier, ctx: RecordingContext, log_mu: np.ndarray, horizons) -> None:
-    from ..features import horizon_onehot
-
     with torch.inference_mode():
         for a in range(0, len(ctx), 50000):
             rows = np.arange(a, min(a + 50000, len(ctx)))

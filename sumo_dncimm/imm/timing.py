@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import time
 
+import numpy as np
 import torch
 
 from .imm import calibrate_transition, imm_init, imm_step, likelihood_correction
@@ -86,8 +87,7 @@ def _median(v: list[float]) -> float:
 def time_filterpy_step(repeats: int = 200) -> float | None:
     """Median time [us] of one ``predict`` + ``update`` of FilterPy's ``IMMEstimator`` with
     the same three models (one track, float64, numpy); None if FilterPy is absent."""
-    try:
-        import numpy as np
+    try:  # FilterPy is a test extra, not a dependency
         from filterpy.kalman import IMMEstimator, KalmanFilter
     except ImportError:
         return None

@@ -25,6 +25,8 @@ from ..imm import IMMState, MotionModels, calibrate_transition, imm_init, imm_st
 from .calibration import CalibrationNet, Normalised
 
 VARIANTS = ("full", "likelihood-only", "transition-only", "no-neural")
+VARIANT_NAMES = {"full": "DNC-IMM", "likelihood-only": "Likelihood-only", "transition-only": "Transition-only",
+                 "no-neural": "No Neural IMM", "direct": "Direct classifier"}  # as the paper names them
 
 
 @dataclass

@@ -11,90 +11,43 @@ from matplotlib.lines import Line2D
 
 from .. import settings
 from ..common.errors import InputError
-from ..commands.evaluate import VARIANT_NAMES
-from ..model.dncimm import VARIANTS
-from .cases import Case, choose_lane_change, ensure_lane_change_posteriors
-from .common import VARIANT_COLOURS, VARIANT_STYLES, FigureFile, new_figure, save, short_hash, threshold_and_crossing
-from .sources import Posteriors, Source, from_data, load_model_file, run_tracks
+from ..model.dncimm import VARIANT_NAMES, VARIANTS
+from .cases import Case, choose_lane_change
+from .common import VARIANT_COLOURS, VARIANT_STYLES, FigureFile, new_figure, save, threshold_and_crossing
+from .sources import Posteriors, Source
 
 BEFORE_S = 6.0  # [s] shown before the crossing
 AFTER_S = 1.0  # [s] shown after it
-
-
-def variant_models(paths) -> dict[str, tuple[Path, object, dict]]:
-    """``{variant: (path, model, info)}`` from model files or folders of them (e.g. the
-    output of ``sumo-dncimm ablate`` or the shipped ``pretrained/`` folder); the variant
-    is read from each file, so names and order do not matter."""
-    from ..model.modelfile import read_payload
-
-    files: list[Path] = []
-    for p in paths:
-        p = Path(p)
-        if p.is_dir():
-            files += sorted(p.glob("*.pt"))
-        elif p.exists():
-            files.append(p)
-        else:
-            raise InputError("not found", file=p, expected="a model file or a folder of model files")
-    found: dict[str, tuple[Path, object, dict]] = {}
-    for f in files:
-        payload = read_payload(f)
-        variant = payload.get("variant")
-        if payload.get("kind") != "dncimm" or variant not in VARIANTS:
-            continue  # e.g. the direct classifier of an ablation folder
-        if variant in found:
-            raise InputError(f"two models of variant {variant!r}: {found[variant][0]} and {f}", file=f,
-                             expected="one model file per variant")
-        model, info = load_model_file(f)
-        found[variant] = (f, model, info)
-    if "full" not in found:
-        raise InputError("no full DNC-IMM among the models", file=", ".join(map(str, paths)) or "--models",
-                         expected="model files of the variants, including 'full' (e.g. an 'ablate' output folder)")
-    return found
-
-
-def default_variant_paths() -> list[Path]:
-    """The shipped model and variant files, those present."""
-    from ..pretrained import MODEL_FILE
-
-    folder = MODEL_FILE.parent
-    names = [MODEL_FILE.name] + [f"variant-{v}.pt" for v in VARIANTS if v != "full"]
-    return [folder / n for n in names if (folder / n).exists()]
 
 
 def _true_class_posterior(item: Posteriors, rows: np.ndarray, hi: int, cls: str) -> np.ndarray:
     return np.exp(item.log_mu[rows, hi, settings.MODES.index(cls)].astype(np.float64))
 
 
-def plot_ablation(data: Path, models: dict, out: Path, cls: str = "LCR",
-                  recordings: str | None = None, h: int = settings.HEADLINE_HORIZON_S,
-                  name: str | None = None, source: Source | None = None) -> FigureFile:
-    """Draw the ablation figure for one ``cls`` lane change of ``data`` (default: the full
-    model's test split). ``models``: from :func:`variant_models`. The case is chosen with
-    the full model by the rule of :mod:`.cases` at horizon ``h``, among lane changes
-    scored at all three horizons."""
-    full_path, full, info = models["full"]
-    if source is None:
-        source = from_data(Path(data), full_path, recordings, full, info)
-    ensure_lane_change_posteriors(source)
+def ablation_case(source: Source, cls: str = "LCR", h: int = settings.HEADLINE_HORIZON_S) -> tuple[Case, str]:
+    """The lane change the figure shows (chosen with the full model's posteriors by the
+    rule of :mod:`.cases` at horizon ``h``, among lane changes scored at all three
+    horizons; the other direction when no ``cls`` qualifies) and the class asked for."""
     case = choose_lane_change(source, cls, h, scored_at=settings.HORIZONS_S)
-    asked = cls
     if case is None:  # e.g. no LCR in a small test set: the other direction, said in the caption
-        cls = "LCL" if cls == "LCR" else "LCR"
-        case = choose_lane_change(source, cls, h, scored_at=settings.HORIZONS_S)
+        case = choose_lane_change(source, "LCL" if cls == "LCR" else "LCR", h, scored_at=settings.HORIZONS_S)
     if case is None:
-        raise InputError("no lane change scored at all three horizons", file=data,
+        raise InputError("no lane change scored at all three horizons", column="DATA",
                          expected="recordings with lane changes that have 4 s in the lane being left")
-    item = source.items[case.item]
-    runs: dict[str, Posteriors] = {"full": item}
-    for variant in VARIANTS:
-        if variant != "full" and variant in models:
-            post = Posteriors(item.rec, np.full_like(item.log_mu, np.nan), _ctx=item.context())
-            run_tracks(models[variant][1], post, [case.vehicle], keep_signals=False)
-            runs[variant] = post
-    fig = _draw(runs, case, cls, source.label)
+    return case, cls
+
+
+def plot_ablation(runs: dict[str, Posteriors], case: Case, out: Path, label: str, models: dict[str, dict],
+                  asked: str | None = None, h: int = settings.HEADLINE_HORIZON_S,
+                  name: str | None = None) -> FigureFile:
+    """Draw the ablation figure for ``case`` (from :func:`ablation_case`): ``runs`` holds
+    each variant's posteriors (the case's track at least, ``"full"`` among them),
+    ``models`` each variant's ``{"file", "sha256"}``, ``label`` what was run on what."""
+    cls = case.cls
+    asked = asked or cls
+    fig = _draw(runs, case, cls, label)
     missing = [VARIANT_NAMES[v] for v in VARIANTS if v not in runs]
-    caption = (f"Component ablation for one {cls} lane change ({case.describe()}; {source.label}). "
+    caption = (f"Component ablation for one {cls} lane change ({case.describe()}; {label}). "
                f"(a) posterior of the true class {cls} at the scored sample of each horizon (h s before "
                "the crossing, that horizon's IMM) with the predicted class above each bar; (b-d) the same "
                "posterior over time for the 3, 2 and 1 s horizon IMMs; dotted: 0.5 threshold, dashed: the "
@@ -103,8 +56,7 @@ def plot_ablation(data: Path, models: dict, out: Path, cls: str = "LCR",
                + (f" No {asked} lane change qualified, so an {cls} is shown." if asked != cls else "")
                + (f" Not available: {', '.join(missing)}." if missing else ""))
     selection = {"case": case.to_dict(), "asked_class": asked, "horizon_s": h,
-                 "models": {v: {"file": str(models[v][0]), "sha256": models[v][2].get("file_sha256")}
-                            for v in runs}}
+                 "models": {v: models[v] for v in runs}}
     return save(fig, out, name or f"ablation-{cls}", "ablation", caption, selection)
 
 
@@ -169,7 +121,3 @@ def _draw(runs: dict[str, Posteriors], case: Case, cls: str, label: str):
     fig.suptitle(f"Component ablation: {cls} of recording {case.rid}, vehicle {case.vehicle_label} "
                  f"(crossing at frame {case.cross_frame}); {label}", fontsize=11)
     return fig
-
-
-def models_caption(models: dict) -> str:
-    return ", ".join(f"{VARIANT_NAMES[v]} {short_hash(models[v][2].get('file_sha256'))}" for v in models)

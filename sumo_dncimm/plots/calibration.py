@@ -17,10 +17,10 @@ from matplotlib.lines import Line2D
 from .. import settings
 from ..common.errors import InputError
 from ..features import INSTANT
-from .cases import choose_lane_change, ensure_lane_change_posteriors
+from .cases import Case, choose_lane_change
 from .common import MODE_COLOURS, FigureFile, horizon_text, new_figure, save, short_hash
 from .modes import case_window
-from .sources import Source, run_tracks
+from .sources import Source
 
 BEFORE_S = 6.0  # [s] shown before the crossing
 AFTER_S = 2.0  # [s] shown after it
@@ -35,10 +35,10 @@ def calibrated_transition(log_pi_base: np.ndarray, delta: np.ndarray, beta: floa
     return e / e.sum(axis=-1, keepdims=True)
 
 
-def plot_calibration(source: Source, out: Path, cls: str = "LCR", h: int = settings.HEADLINE_HORIZON_S,
-                     name: str | None = None) -> FigureFile:
-    """Draw the figure for one ``cls`` lane change of ``source`` (a replay run or DATA with
-    a model), chosen by the rule of :mod:`.cases` at horizon ``h``."""
+def calibration_case(source: Source, cls: str = "LCR", h: int = settings.HEADLINE_HORIZON_S) -> tuple[Case, str]:
+    """The lane change the figure shows for ``cls`` at horizon ``h`` (the rule of
+    :mod:`.cases`; the other direction when no ``cls`` qualifies) and the class asked
+    for. Reads the posteriors of the source's lane-change tracks."""
     if cls not in ("LCL", "LCR"):
         raise InputError(f"unknown class {cls!r}", column="--class", expected="LCL or LCR")
     if not source.has_features:
@@ -47,19 +47,23 @@ def plot_calibration(source: Source, out: Path, cls: str = "LCR", h: int = setti
     if source.model is None:
         raise InputError("the model file is needed for the base transition matrix", column="--model",
                          expected="--model MODEL.pt (the run's own model file is not where metrics.json says)")
-    ensure_lane_change_posteriors(source)
     case = choose_lane_change(source, cls, h)
-    asked = cls
     if case is None:
-        cls = "LCL" if cls == "LCR" else "LCR"
-        case = choose_lane_change(source, cls, h)
+        case = choose_lane_change(source, "LCL" if cls == "LCR" else "LCR", h)
     if case is None:
         raise InputError("no scored lane change to show", column="SOURCE",
                          expected=f"recordings with lane changes of at least {h + 1} s in the lane being left")
+    return case, cls
+
+
+def plot_calibration(source: Source, out: Path, case: Case, asked: str | None = None,
+                     h: int = settings.HEADLINE_HORIZON_S, name: str | None = None) -> FigureFile:
+    """Draw the figure for ``case`` (from :func:`calibration_case`) of ``source`` at horizon
+    ``h``; the case's track needs its calibration signals."""
+    cls = case.cls
+    asked = asked or cls
     item = source.items[case.item]
-    if source.kind == "offline" and (item.delta is None or np.isnan(item.delta[item.track_rows(case.vehicle)]).any()):
-        run_tracks(source.model, item, [case.vehicle], keep_signals=True)  # the signals of this case only
-    if item.delta is None:
+    if item.missing(case.vehicle, signals=True):
         raise InputError("the prediction log holds no calibration signals", column="delta_*",
                          expected="a log written by this version of 'sumo-dncimm cosim'")
     hi = settings.HORIZONS_S.index(h)
@@ -73,7 +77,7 @@ def plot_calibration(source: Source, out: Path, cls: str = "LCR", h: int = setti
     delta = item.delta[rows, hi]
     r = item.r_centred[rows, hi]
     model = source.model
-    log_pi_base = model.models.log_pi_base().detach().cpu().numpy()
+    log_pi_base = model.log_pi_base
     beta = float(model.beta)
     pi = calibrated_transition(log_pi_base, delta, beta)
     p = np.exp(item.log_mu[rows, hi].astype(np.float64))

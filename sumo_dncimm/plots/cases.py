@@ -148,29 +148,3 @@ def choose_lane_keeping(source: Source, h: int) -> Case | None:
     rule = RULE_LK.format(h=h) + ("" if cands else f" (none is tracked {LK_MIN_S:g} s: all lane keepers)")
     return Case("LK", k, rid, vehicle, source.items[k].vehicle_label(vehicle), rule, len(pool),
                 mean_p_lk=mean)
-
-
-def ensure_lane_change_posteriors(source: Source) -> None:
-    """Offline: run the model over every track that changes lanes (what the LC rule reads)."""
-    from .sources import lane_change_tracks, run_tracks
-
-    if source.kind != "offline":
-        return
-    for item in source.items:
-        todo = [t for t in lane_change_tracks(item.rec).tolist()
-                if np.isnan(item.log_mu[item.track_rows(t), 0, 0]).any()]
-        if todo:
-            run_tracks(source.model, item, todo, keep_signals=False)
-
-
-def ensure_all_posteriors(source: Source) -> None:
-    """Offline: run the model over every track not yet computed (the LK rule reads all)."""
-    from .sources import run_tracks
-
-    if source.kind != "offline":
-        return
-    for item in source.items:
-        ids = item.rec.table["id"].to_numpy()
-        missing = np.unique(ids[np.isnan(item.log_mu[:, 0, 0])])
-        if len(missing):
-            run_tracks(source.model, item, missing, keep_signals=False)

@@ -10,8 +10,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from .. import settings
-from .cases import Case, choose_lane_change, choose_lane_keeping, ensure_all_posteriors, \
-    ensure_lane_change_posteriors
+from .cases import Case, choose_lane_change, choose_lane_keeping
 from .common import MODE_COLOURS, FigureFile, horizon_text, new_figure, save, threshold_and_crossing
 from .sources import Source
 
@@ -65,9 +64,8 @@ def _panel(ax, source: Source, case: Case | None, cls: str, hi: int) -> None:
 
 
 def choose_cases(source: Source, h: int) -> dict[str, Case | None]:
-    """The LK, LCL and LCR cases of the figure (rules in :mod:`.cases`)."""
-    ensure_lane_change_posteriors(source)
-    ensure_all_posteriors(source)
+    """The LK, LCL and LCR cases of the figure (rules in :mod:`.cases`; they read the
+    posteriors of every track)."""
     return {"LK": choose_lane_keeping(source, h), "LCL": choose_lane_change(source, "LCL", h),
             "LCR": choose_lane_change(source, "LCR", h)}
 

@@ -3,19 +3,20 @@
 Each writes ``report.md`` and ``report.html`` beside the command's outputs, with its
 figures in ``report-figures/``: the metrics of this run, the paper's real-highD rows in
 a table of their own, the figures, and the settings that produced them (model file and
-hash, recordings, seeds, versions, command line). A figure that cannot be drawn (say,
-no lane change of a class in a short run) is noted in the report instead; the
-command's own outputs are already written by then and stay valid.
+hash, recordings, seeds, versions, command line). The commands draw the figures and hand
+them over; a figure that could not be drawn arrives as a note (a string) and is shown as
+one.
 """
 from __future__ import annotations
 
 import json
-import traceback
 from pathlib import Path
 
 import numpy as np
 
 from .. import settings
+from ..model.dncimm import VARIANT_NAMES
+from ..plots.common import FigureFile
 from ..progress import say
 from .report import Report, command_line, fmt, versions
 
@@ -57,26 +58,17 @@ def _model_settings(path, info: dict, sha: str | None = None) -> dict:
     }
 
 
-def _versions_settings() -> dict:
+def versions_settings() -> dict:
     return {f"version {k}": v for k, v in versions().items()}
 
 
-def _draw(rep: Report, folder: Path, what: str, fn, *args, **kwargs):
-    """Draw one figure into the report; a failure becomes a note, not a lost run."""
-    from ..common.errors import InputError
-
-    try:
-        fig = fn(*args, **kwargs)
-    except InputError as exc:
-        rep.note(f"{what} figure not drawn: {exc}")
-        say(f"report: {what} figure not drawn: {exc}")
-        return None
-    except Exception as exc:  # a plotting bug must not lose the run's results (already on disk)
-        rep.note(f"{what} figure not drawn ({type(exc).__name__}: {exc})")
-        say(f"report: {what} figure failed: {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-        return None
-    rep.figure(fig, folder)
-    return fig
+def add_figures(rep: Report, folder: Path, figures: list[FigureFile | str]) -> None:
+    """The figures (or, for those not drawn, their notes) into the report."""
+    for fig in figures:
+        if isinstance(fig, str):
+            rep.note(fig)
+        else:
+            rep.figure(fig, folder)
 
 
 def _finish(rep: Report, folder: Path) -> Path:
@@ -86,17 +78,11 @@ def _finish(rep: Report, folder: Path) -> Path:
 
 
 # --- evaluate -----------------------------------------------------------------------------------
-def evaluation_report(out_json: Path, metrics: dict, recs, log_mus, model, model_path, info: dict,
-                      data: Path, name: str) -> Path:
+def evaluation_report(out_json: Path, metrics: dict, rids: list[str], model_path, info: dict, data: Path,
+                      name: str, figures: list[FigureFile | str]) -> Path:
     """``report.md`` / ``.html`` beside the metrics JSON of ``evaluate``."""
-    from ..plots.calibration import plot_calibration
-    from ..plots.confusion import plot_confusion
-    from ..plots.modes import plot_modes
-    from ..plots.sources import Posteriors, Source
-
     folder = Path(out_json).parent
-    figs = folder / FIGURES
-    rids = ", ".join(r.rid for r in recs)
+    rids = ", ".join(rids)
     rep = Report(f"Offline evaluation of {name} on recordings {rids}")
     rep.section("Macro F1 (this run)")
     rep.table(METRIC_HEADER, [metric_row(f"{name} (this run)", metrics)])
@@ -104,32 +90,21 @@ def evaluation_report(out_json: Path, metrics: dict, recs, log_mus, model, model
     rep.section("Per horizon (this run)")
     rep.table(HORIZON_HEADER, horizon_rows(metrics))
     rep.section("Figures")
-    source = Source("offline", f"offline evaluation, recording{'s' if len(recs) > 1 else ''} {rids}",
-                    [Posteriors(r, lm) for r, lm in zip(recs, log_mus)], Path(model_path) if model_path else None,
-                    model, info, info.get("file_sha256"))
-    _draw(rep, folder, "confusion", plot_confusion, metrics, figs, "confusion")
-    if hasattr(model, "models"):  # a DNC-IMM, not the direct classifier: posteriors of an IMM
-        _draw(rep, folder, "mode probability", plot_modes, source, figs)
-        _draw(rep, folder, "calibration", plot_calibration, source, figs)
+    add_figures(rep, folder, figures)
     rep.settings({**_model_settings(model_path, info), "evaluated on": str(Path(data).resolve()),
                   "recordings": rids, "scored samples": metrics.get("n_samples"),
                   "LK samples per LC sample (scoring)": settings.LK_RATIO,
                   "sampling seed (scoring)": settings.SEED, "metrics file": Path(out_json).name,
                   "seconds": fmt(metrics.get("seconds"), 1), "command": command_line(),
-                  **_versions_settings()})
+                  **versions_settings()})
     return _finish(rep, folder)
 
 
 # --- ablate -------------------------------------------------------------------------------------
 def ablation_report(out: Path, results: dict, split: dict, data: Path, label: str, epochs: int, seed: int,
-                    lk_ratio: float) -> Path:
+                    lk_ratio: float, figures: list[FigureFile | str]) -> Path:
     """``report.md`` / ``.html`` in the ``ablate`` output folder."""
-    from ..commands.evaluate import VARIANT_NAMES
-    from ..plots.ablation import plot_ablation, variant_models
-    from ..plots.confusion import plot_confusion
-
     out = Path(out)
-    figs = out / FIGURES
     rep = Report(f"Component ablation on {label}")
     rep.text(f"Test recordings: {', '.join(split['test'])}; trained on {', '.join(split['train'])}, "
              f"validated on {', '.join(split['val'])}.")
@@ -146,23 +121,13 @@ def ablation_report(out: Path, results: dict, split: dict, data: Path, label: st
     rep.table(["Method", "train time [s]", "best epoch", f"robust pred. time @{settings.HEADLINE_HORIZON_S} s "
                "(median) [s]", f"false alarms/h @{settings.HEADLINE_HORIZON_S} s", "model sha256"], rows)
     rep.section("Figures")
-    files = [Path(r["model"]) for v, r in results.items() if v != "direct"]
-    try:
-        models = variant_models(files)
-    except Exception as exc:
-        rep.note(f"ablation figure not drawn: {exc}")
-        models = None
-    if models:
-        _draw(rep, out, "ablation", plot_ablation, data, models, figs, "LCR", ",".join(split["test"]))
-    if "full" in results:
-        _draw(rep, out, "confusion", plot_confusion, results["full"]["metrics"], figs, "confusion-full",
-              f"DNC-IMM (full), recordings {', '.join(split['test'])}")
+    add_figures(rep, out, figures)
     entries = {"data": str(Path(data).resolve()), "split train": ",".join(split["train"]),
                "split validation": ",".join(split["val"]), "split test": ",".join(split["test"]),
                "epochs": epochs, "seed": seed, "LK samples per LC sample": lk_ratio}
     for v, r in results.items():
         entries[f"model {v}"] = f"{Path(r['model']).name} (sha256 {r['metrics'].get('model', {}).get('sha256')})"
-    rep.settings({**entries, "command": command_line(), **_versions_settings()})
+    rep.settings({**entries, "command": command_line(), **versions_settings()})
     return _finish(rep, out)
 
 
@@ -184,20 +149,20 @@ def _run_settings(run: Path, metrics: dict) -> dict:
     return entries
 
 
-def cosim_report(run: Path, metrics: dict, model_path=None) -> Path:
-    """``report.md`` / ``.html`` in a co-simulation run folder."""
-    from ..plots.calibration import plot_calibration
-    from ..plots.confusion import plot_confusion
-    from ..plots.modes import plot_modes
-    from ..plots.sources import from_run
+def run_title(meta: dict) -> str:
+    """What a co-simulation run was, from its run.json."""
+    if meta.get("mode") == "free":
+        return f"free traffic on {meta.get('network')} at {meta.get('demand_veh_per_h', 0):g} veh/h"
+    return f"replay of recording {meta.get('recording')}"
 
+
+def cosim_report(run: Path, metrics: dict, figures: list[FigureFile | str]) -> Path:
+    """``report.md`` / ``.html`` in a co-simulation run folder."""
     run = Path(run)
-    figs = run / FIGURES
     summary = metrics.get("run", {})
     meta = json.loads((run / "run.json").read_text()) if (run / "run.json").exists() else {}
     free = meta.get("mode") == "free"
-    what = (f"free traffic on {meta.get('network')} at {meta.get('demand_veh_per_h', 0):g} veh/h" if free
-            else f"replay of recording {meta.get('recording')}")
+    what = run_title(meta)
     rep = Report(f"DNC-IMM in SUMO: {what}")
     rep.section("Macro F1 (this run)")
     rows = [metric_row("DNC-IMM in SUMO (this run)", metrics)]
@@ -231,26 +196,15 @@ def cosim_report(run: Path, metrics: dict, model_path=None) -> Path:
         ["faults", ", ".join(f"{k} {v}" for k, v in faults.items()) or "none"]]
         if row[1] not in (None, "-")])
     rep.section("Figures")
-    _draw(rep, run, "confusion", plot_confusion, metrics, figs, "confusion", f"{what}, model "
-          f"{metrics.get('model', {}).get('variant', '?')} {str(metrics.get('model', {}).get('sha256'))[:12]}")
-    try:
-        source = from_run(run, model_path)
-    except Exception as exc:
-        rep.note(f"figures from the prediction log not drawn: {exc}")
-        source = None
-    if source is not None:
-        _draw(rep, run, "mode probability", plot_modes, source, figs)
-        if not free and source.model is not None:
-            _draw(rep, run, "calibration", plot_calibration, source, figs)
-    rep.settings({**_run_settings(run, metrics), "command": command_line(), **_versions_settings()})
+    add_figures(rep, run, figures)
+    rep.settings({**_run_settings(run, metrics), "command": command_line(), **versions_settings()})
     return _finish(rep, run)
 
 
 # --- sweep -----------------------------------------------------------------------------------------
-def sweep_report(out: Path, table, network: str, minutes: float, model_path, seed: int, sublane: bool) -> Path:
+def sweep_report(out: Path, table, network: str, minutes: float, model_path, seed: int, sublane: bool,
+                 figures: list[FigureFile | str]) -> Path:
     """``report.md`` / ``.html`` in a sweep folder: the table, the figure, links to each run's report."""
-    from ..plots.sweep import plot_sweep
-
     out = Path(out)
     rep = Report(f"DNC-IMM in free SUMO traffic against density ({network})")
     rep.section("Results per demand (this run)")
@@ -275,7 +229,7 @@ def sweep_report(out: Path, table, network: str, minutes: float, model_path, see
              "congested)." if k_end is not None else "Free flow did not end within this sweep.")
     rep.paper_reference(["DNC-IMM"])
     rep.section("Figures")
-    _draw(rep, out, "sweep", plot_sweep, out / "sweep.csv", out / FIGURES, "sweep-density")
+    add_figures(rep, out, figures)
     sha = None
     first = sorted(out.glob("demand-*/metrics.json"))
     if first:
@@ -284,5 +238,5 @@ def sweep_report(out: Path, table, network: str, minutes: float, model_path, see
                                                                                    table["demand_veh_per_h"]),
                   "minutes per demand after warm-up": minutes, "seed": seed, "sublane model": sublane,
                   "model file": str(model_path) if model_path else "the shipped model", "model sha256": sha,
-                  "command": command_line(), **_versions_settings()})
+                  "command": command_line(), **versions_settings()})
     return _finish(rep, out)

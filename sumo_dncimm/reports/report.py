@@ -13,7 +13,7 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-from ..evaluation.score import PAPER_HIGHD
+from .tables import PAPER_HIGHD
 from ..common.files import write_text
 from .markdown import to_html
 

@@ -6,6 +6,7 @@ validated in memory by :mod:`highd_import`) or a work folder written by
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from functools import cached_property
@@ -15,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from highd_import.prepare import prepare
-from highd_import.reader import read_recording
+from highd_import.reader import read_recording, read_recording_meta
 from highd_import.roadframe import RoadGeometry
 
 from ..common.errors import InputError
@@ -135,10 +136,6 @@ _FINGERPRINT_KEYS = ("id", "locationId", "month", "weekDay", "startTime", "durat
 def fingerprint(path: str | Path, rid: str) -> str:
     """A short hash of a recording's meta data (read from recordingMeta or the import's
     recording.json, not the tracks): tells whether two recordings of one id are the same."""
-    import hashlib
-
-    from highd_import.reader import read_recording_meta
-
     path = Path(path)
     kind, _ = available(path)
     if kind in ("single", "imported"):

@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 
 from .. import settings
-from ..common.errors import InputError
 from ..sources.recording import RecordingData
 
 LABELS = {m: i for i, m in enumerate(settings.MODES)}  # LK 0, LCL 1, LCR 2
@@ -111,29 +110,3 @@ def recording_samples(rec: RecordingData, lk_ratio: float = settings.LK_RATIO,
         return pd.DataFrame(columns=list(SAMPLE_COLUMNS))
     return pd.concat(frames, ignore_index=True).sort_values(["horizon", "row"], kind="stable") \
         .reset_index(drop=True)
-
-
-def split_recordings(ids: list[str], proportions=settings.SPLIT, seed: int = settings.SEED
-                     ) -> tuple[list[str], list[str], list[str]]:
-    """Split recording ids into train / validation / test in the given proportions.
-
-    With the 60 recordings of highD and (43, 5, 12) this is the paper's split. Every part
-    gets at least one recording when there are three or more.
-    """
-    ids = sorted(ids, key=lambda r: (len(r), r))
-    n = len(ids)
-    if n < 3:
-        raise InputError(f"only {n} recording(s)", column="DATA",
-                         expected="at least 3 recordings to split into train/validation/test "
-                         "(or choose them with --recordings/--val)")
-    total = sum(proportions)
-    n_val = max(1, int(round(n * proportions[1] / total)))
-    n_test = max(1, int(round(n * proportions[2] / total)))
-    n_train = n - n_val - n_test
-    if n_train < 1:
-        n_train, n_val, n_test = n - 2, 1, 1
-    perm = np.random.default_rng(seed).permutation(n)
-    chosen = [ids[i] for i in perm]
-    sort = lambda xs: sorted(xs, key=lambda r: (len(r), r))  # noqa: E731
-    return (sort(chosen[:n_train]), sort(chosen[n_train:n_train + n_val]),
-            sort(chosen[n_train + n_val:]))

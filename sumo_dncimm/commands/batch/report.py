@@ -10,9 +10,11 @@ import pandas as pd
 
 from ... import settings
 from ...common.files import write_text
+from ...plots.sweep import plot_sweep
 from ...progress import say
-from ...reports.builders import FIGURES, _draw, _versions_settings
+from ...reports.builders import FIGURES, add_figures, versions_settings
 from ...reports.report import Report, command_line, fmt, md_table
+from ..figures import attempt
 
 SUMMARY_COLUMNS = (["job", "status", "attempts", "wall_s", "density_veh_per_km_lane"] +
                    [f"macro_f1_{h}s" for h in settings.HORIZONS_S] + ["mean_macro_f1"] +
@@ -52,8 +54,6 @@ def density_groups(table: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
 
 def batch_report(spec, result) -> Path:
     """Write ``batch.md`` and ``report.md`` / ``report.html`` in the batch's out folder."""
-    from ...plots.sweep import plot_sweep
-
     out = spec.out
     table = result.table
     write_text(out / "batch.md", f"# Batch {spec.name}\n\n" + summary_table(table, out) + "\n")
@@ -79,7 +79,7 @@ def batch_report(spec, result) -> Path:
     if groups:
         rep.section("Free traffic against density")
         for k, (label, agg) in enumerate(groups):
-            _draw(rep, out, "density", plot_sweep, agg, out / FIGURES, f"density-{k + 1}", label)
+            add_figures(rep, out, [attempt("density", plot_sweep, agg, out / FIGURES, f"density-{k + 1}", label)])
     rep.settings({"spec": str(spec.path), "spec sha256": spec.sha256, "executor": result.executor,
                   "retries per run": spec.retries, "timeout per run [min]": f"{spec.timeout_s / 60:g}",
                   "threads per run": spec.threads_per_run,
@@ -87,7 +87,7 @@ def batch_report(spec, result) -> Path:
                   **{f"model {k} sha256": table.loc[table["model"] == k, "model_sha256"].dropna().iloc[0]
                      for k in spec.models if "model_sha256" in table
                      and not table.loc[table["model"] == k, "model_sha256"].dropna().empty},
-                  "command": command_line(), **_versions_settings()})
+                  "command": command_line(), **versions_settings()})
     rep.section("The spec", 3)
     rep.code(spec.text)
     path = rep.write(out)

@@ -14,15 +14,18 @@ from __future__ import annotations
 import os
 import queue
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
 from ... import settings
+from ...common.errors import InputError
 from ...common.files import atomic_write, write_json, write_text
 from ...progress import LINE_INTERVAL, Progress
 from .jobs import execute
+from .report import batch_report
 from .spec import BatchSpec, load_spec
 
 TABLE_COLUMNS = ["job", "kind", "model", "recording", "network", "demand_veh_per_h", "minutes", "seed",
@@ -40,8 +43,6 @@ class LocalExecutor:
     """Threads that each start and wait on one subprocess at a time."""
 
     def __init__(self, workers: int):
-        from concurrent.futures import ThreadPoolExecutor
-
         self.workers = workers
         self.pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="batch")
         self.description = f"local, {workers} process{'es' if workers > 1 else ''} at a time"
@@ -57,9 +58,7 @@ class DaskExecutor:
     """Tasks on a Dask distributed cluster (one task per attempt)."""
 
     def __init__(self, address: str):
-        from distributed import Client
-
-        from ...common.errors import InputError
+        from distributed import Client  # heavy, and only for clusters
 
         try:
             self.client = Client(address, timeout="30s")
@@ -135,8 +134,6 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
     out folder; return the result. Failed runs are in the table with status 'failed'."""
     if not isinstance(spec, BatchSpec):
         spec = load_spec(Path(spec), out)
-    from ...common.errors import InputError
-
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}", column="--workers", expected="1 or more")
     jobs = [j.to_dict() for j in spec.jobs]
@@ -222,8 +219,6 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
 
 
 def _write_outputs(spec: BatchSpec, result: BatchResult) -> None:
-    from .report import batch_report
-
     out = spec.out
     with atomic_write(out / "batch.csv") as tmp:
         result.table.to_csv(tmp, index=False)

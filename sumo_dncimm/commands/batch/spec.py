@@ -13,6 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ...common.errors import InputError
+from ...common.selection import parse_selection
+from ...cosim.free import resolve_network
+from ...pretrained import pretrained_path
+from ...sources.recording import available
 
 SECTIONS = {"batch", "models", "replay", "free"}
 BATCH_KEYS = {"name", "out", "retries", "timeout_minutes", "threads_per_run"}
@@ -108,8 +112,6 @@ def _resolve(base: Path, text: str) -> Path:
 
 
 def _models(path: Path, table) -> dict[str, Path]:
-    from ...pretrained import pretrained_path
-
     if table is None:
         return {SHIPPED: pretrained_path().resolve()}
     if not isinstance(table, dict) or not table:
@@ -140,9 +142,6 @@ def _chosen_models(c: _Checker, models: dict[str, Path]) -> list[str]:
 
 
 def _replay_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float) -> list[Job]:
-    from ...common.selection import parse_selection
-    from ...sources.recording import available
-
     c = _Checker(path, f"[[replay]] #{k}", table, REPLAY_KEYS)
     data = _resolve(path.parent, c.get("data", (str,), required=True,
                                        expected="a folder written by 'sumo-dncimm import'"))
@@ -179,8 +178,6 @@ def _replay_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float
 
 
 def _free_jobs(path: Path, k: int, table, models, runs: Path, timeout_s: float) -> list[Job]:
-    from ...cosim.free import resolve_network
-
     c = _Checker(path, f"[[free]] #{k}", table, FREE_KEYS)
     if "network" in c.table and "networks" in c.table:
         c.fail(f"{c.where} networks", "both 'network' and 'networks'", "one of them")

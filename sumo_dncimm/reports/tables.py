@@ -1,0 +1,43 @@
+"""The paper-style tables: macro F1 per horizon of this run, the paper's real-highD rows
+beside (labelled as such), and the per-horizon detail printed in the terminal."""
+from __future__ import annotations
+
+PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set beside ours
+    "DNC-IMM": (0.9726, 0.9567, 0.8804),
+    "Likelihood-only": (0.9600, 0.9500, 0.8767),
+    "Transition-only": (0.9578, 0.9395, 0.8426),
+    "No Neural IMM": (0.5335, 0.5430, 0.4487),
+}
+
+
+def table_row(name: str, metrics: dict) -> str:
+    h = metrics["horizons"]
+    cells = [f"{h[str(k)]['macro_f1']:.4f}" if str(k) in h else "-" for k in (1, 2, 3)]
+    cells.append(f"{metrics.get('macro_f1_2_3s', float('nan')):.4f}")
+    cells.append(f"{metrics['mean_macro_f1']:.4f}")
+    return f"| {name} | " + " | ".join(cells) + " |"
+
+
+TABLE_HEADER = "| Method | F1@1s | F1@2s | F1@3s | 2-3 s | Mean |\n|---|---|---|---|---|---|"
+
+
+def paper_rows() -> list[str]:
+    rows = []
+    for name, (a, b, c) in PAPER_HIGHD.items():
+        rows.append(f"| {name} (paper, real highD) | {a:.4f} | {b:.4f} | {c:.4f} | "
+                    f"{(b + c) / 2:.4f} | {(a + b + c) / 3:.4f} |")
+    return rows
+
+
+def format_report(name: str, metrics: dict) -> str:
+    """The paper-like table plus per-horizon detail, for the terminal."""
+    lines = [TABLE_HEADER, table_row(name, metrics), *paper_rows(), ""]
+    lines.append("| horizon | F1 LK | F1 LCL | F1 LCR | support LK/LCL/LCR | robust pred. time (median) | false alarms / h | ECE |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for h, m in metrics["horizons"].items():
+        sup = m["support"]
+        lines.append(f"| {h} s | {m['f1']['LK']:.3f} | {m['f1']['LCL']:.3f} | {m['f1']['LCR']:.3f} | "
+                     f"{sup['LK']}/{sup['LCL']}/{sup['LCR']} | "
+                     f"{m['robust_prediction_time_s']['median']:.2f} s | "
+                     f"{m['false_alarms_per_hour']:.1f} | {m['ece']:.3f} |")
+    return "\n".join(lines)
