@@ -9,6 +9,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -177,8 +178,6 @@ def _worker_env() -> dict[str, str]:
 
 def _remove_partial(out: Path, rids: list[str]) -> None:
     """Remove what failed workers left: their recordings' files and run folders."""
-    import shutil
-
     for rid in rids:
         for name in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE):
             for path in (out / name.format(rid=rid), partial_path(out / name.format(rid=rid))):
