@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .columns import RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS
+
 # --- the scene -------------------------------------------------------------------------
 IMAGE_LENGTH = 420.0  # [m] recorded section along x (highD: ~414 m image; generated: 420 m)
 X_MARGIN = 50.0  # [m] beyond either end of the image: more than a truck (18.75 m) partly out of view
@@ -163,8 +165,6 @@ TEXT_RULES = {
 def ranges_markdown() -> str:
     """The README's table of every check on a column (file, column, allowed values, note);
     neighbouring columns with the same rule share a row."""
-    from .columns import RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS
-
     files = (("recordingMeta", RECORDING_META, RECORDING_META_COLUMNS),
              ("tracksMeta", TRACKS_META, TRACKS_META_COLUMNS), ("tracks", TRACKS, TRACKS_COLUMNS))
     lines = ["| file | column | allowed | note |", "|---|---|---|---|"]
