@@ -206,7 +206,7 @@ def test_training_beats_the_base_imm(imported, trained):
     base = DNCIMM(variant="no-neural")
     m_trained = score(recs, [run_recording(model, r).log_mu for r in recs])
     m_base = score(recs, [run_recording(base, r).log_mu for r in recs])
-    assert m_trained["mean_macro_f1"] > m_base["mean_macro_f1"] + 0.1
+    assert m_trained.mean_macro_f1 > m_base.mean_macro_f1 + 0.1
 
 
 def test_evaluation_by_default_skips_only_recordings_the_model_has_seen(imported, trained, tmp_path):
@@ -308,3 +308,23 @@ def test_the_online_predictor_frame_by_frame_equals_the_offline_run(tmp_path):
     np.testing.assert_allclose(online.log_mu, offline.log_mu, atol=2e-4)
     np.testing.assert_allclose(online.delta, offline.delta, atol=2e-4)
     assert (offline.pred != 0).any()  # the random model does predict lane changes here
+
+
+def test_metrics_are_typed_and_their_json_keeps_its_layout(tmp_path):
+    """score() gives Metrics (horizons by int, each a HorizonMetrics); its JSON is the
+    metrics file's layout (horizons keyed "1", "2", "3") and reads back equal."""
+    from highd_rows import write_recording
+
+    from sumo_dncimm.evaluation.metrics import HorizonMetrics, Metrics
+    from sumo_dncimm.evaluation.offline import run_recording
+    from sumo_dncimm.evaluation.score import score
+
+    rec = open_recordings(write_recording(tmp_path / "data"))[0]
+    m = score([rec], [run_recording(_random_model(seed=2), rec).log_mu])
+    assert set(m.horizons) == set(settings.HORIZONS_S) and all(isinstance(h, HorizonMetrics) for h in m.horizons.values())
+    assert m.mean_macro_f1 == pytest.approx(np.mean([h.macro_f1 for h in m.horizons.values()]))
+    as_json = json.loads(json.dumps(m.to_dict()))
+    assert list(as_json["horizons"]) == ["1", "2", "3"] and as_json["recordings"] == ["01"]
+    assert set(as_json["horizons"]["2"]) >= {"macro_f1", "f1", "support", "confusion", "ece",
+                                             "robust_prediction_time_s", "false_alarms_per_hour"}
+    assert Metrics.from_dict(as_json) == m

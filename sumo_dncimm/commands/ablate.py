@@ -35,10 +35,11 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
     for variant in ABLATION:
         if variant in results:
             r = results[variant]
-            m2 = r["metrics"]["horizons"].get("2", {})
+            m2 = r["metrics"].horizons.get(2)
+            lead = m2.robust_prediction_time_s.median if m2 else float("nan")
+            alarms = m2.false_alarms_per_hour if m2 else float("nan")
             lines.append(f"| {VARIANT_NAMES[variant]} | {r['train_seconds']:.0f} | {r['best_epoch']} | "
-                         f"{m2.get('robust_prediction_time_s', {}).get('median', float('nan')):.2f} | "
-                         f"{m2.get('false_alarms_per_hour', float('nan')):.1f} |")
+                         f"{lead:.2f} | {alarms:.1f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -61,7 +62,9 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
     label = data_label or f"the recordings in {Path(data).resolve()}"
     paper = {k: dict(zip(("1", "2", "3"), v)) for k, v in PAPER_HIGHD.items()}
     write_json(out / "ablation.json", {"split": split, "data": str(Path(data).resolve()),
-                                       "results": results, "paper_real_highd": paper})
+                                       "results": {v: {**r, "metrics": r["metrics"].to_dict()}
+                                                   for v, r in results.items()},
+                                       "paper_real_highd": paper})
     md = ablation_markdown(results, split, label)
     write_text(out / "ablation.md", md)
     print(md)

@@ -12,6 +12,7 @@ from .. import settings
 from ..common.files import write_json
 from ..cosim.free import free, resolve_network, run_as_recording
 from ..cosim.replay import replay, replay_log_posteriors
+from ..evaluation.metrics import Metrics
 from ..evaluation.offline import run_recording
 from ..evaluation.score import score
 from ..model.modelfile import load_model
@@ -34,34 +35,34 @@ def _model(model):
 
 def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: str = "parquet",
                  gui: bool = False, fcd: bool = False, compare_offline: bool = False,
-                 neighbours: str = "geometry") -> dict:
+                 neighbours: str = "geometry") -> Metrics:
     rec = load_imported(folder)  # checks the folder before SUMO starts
     path, loaded, info = _model(model)
     summary = replay(folder, path, out, log_format, gui, fcd, neighbours)
     lm = replay_log_posteriors(rec, out)
     samples = recording_samples(rec)
     metrics = score([rec], [lm], samples)
-    metrics["model"] = {"file": str(path), "variant": loaded.variant, "sha256": info.get("file_sha256")}
-    metrics["run"] = summary
+    metrics.model = {"file": str(path), "variant": loaded.variant, "sha256": info.get("file_sha256")}
+    metrics.run = summary
     if compare_offline:
-        metrics["consistency"] = consistency(rec, loaded, lm, samples, metrics)
-    write_json(out / "metrics.json", metrics)
+        metrics.consistency = consistency(rec, loaded, lm, samples, metrics)
+    write_json(out / "metrics.json", metrics.to_dict())
     print(format_report("DNC-IMM in SUMO (this run)", metrics))
     _report(out, metrics, path)
     _where(out, rec.folder / f"{rec.rid}.sumocfg", summary)
     return metrics
 
 
-def _report(run: Path, metrics: dict, model_path: Path) -> None:
+def _report(run: Path, metrics: Metrics, model_path: Path) -> None:
     cosim_report(Path(run), metrics, cosim_figures(Path(run), metrics, model_path))
 
 
-def cosim_figures(run: Path, metrics: dict, model_path: Path | None) -> list[FigureFile | str]:
+def cosim_figures(run: Path, metrics: Metrics, model_path: Path | None) -> list[FigureFile | str]:
     """The figures of a run's report: confusion matrices, and from its log the mode
     probabilities (and, of a replay, the calibration case)."""
     figs = run / FIGURES
     meta = json.loads((run / "run.json").read_text()) if (run / "run.json").exists() else {}
-    model = metrics.get("model", {})
+    model = metrics.model or {}
     out = [attempt("confusion", plot_confusion, metrics, figs, "confusion",
                    f"{run_title(meta)}, model {model.get('variant', '?')} {str(model.get('sha256'))[:12]}")]
     try:
@@ -74,15 +75,15 @@ def cosim_figures(run: Path, metrics: dict, model_path: Path | None) -> list[Fig
     return out
 
 
-def consistency(rec, model, lm_cosim: np.ndarray, samples: pd.DataFrame, metrics_cosim: dict) -> dict:
+def consistency(rec, model, lm_cosim: np.ndarray, samples: pd.DataFrame, metrics_cosim: Metrics) -> dict:
     """Co-simulation vs offline evaluation of the same recording and model."""
     offline = run_recording(model, rec)
     m_off = score([rec], [offline.log_mu], samples)
     rows, hz = samples["row"].to_numpy(), samples["horizon"].to_numpy()
     diff = np.abs(np.exp(lm_cosim[rows, hz]) - np.exp(offline.log_mu[rows, hz])).max(axis=1)
-    per_h = {h: {"cosim": metrics_cosim["horizons"][h]["macro_f1"], "offline": m_off["horizons"][h]["macro_f1"],
-                 "abs_diff": abs(metrics_cosim["horizons"][h]["macro_f1"] - m_off["horizons"][h]["macro_f1"])}
-             for h in metrics_cosim["horizons"]}
+    per_h = {str(h): {"cosim": m.macro_f1, "offline": m_off.horizons[h].macro_f1,
+                      "abs_diff": abs(m.macro_f1 - m_off.horizons[h].macro_f1)}
+             for h, m in metrics_cosim.horizons.items()}
     out = {"macro_f1": per_h, "posterior_abs_diff_at_samples": {
         "median": float(np.median(diff)) if len(diff) else 0.0,
         "max": float(diff.max()) if len(diff) else 0.0, "samples": int(len(diff))}}
@@ -104,7 +105,7 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
-               gui: bool = False, fcd: bool = False, quiet: bool = False) -> dict:
+               gui: bool = False, fcd: bool = False, quiet: bool = False) -> Metrics:
     resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
@@ -113,15 +114,15 @@ def cosim_free(network: str, demand: float, minutes: float, model=None, out: Pat
     samples = recording_samples(rec, seed=seed)
     metrics = score([rec], [lm], samples)
     sumo_lm = np.log(np.where(np.eye(3, dtype=bool)[wish], 1.0, 1e-6)).astype(np.float32)
-    metrics["sumo_own_wish"] = score([rec], [np.repeat(sumo_lm[:, None], lm.shape[1], axis=1)], samples)
-    metrics["model"] = {"file": str(path), "variant": loaded.variant, "sha256": info.get("file_sha256")}
-    metrics["run"] = summary
-    write_json(Path(out) / "metrics.json", metrics)
+    metrics.sumo_own_wish = score([rec], [np.repeat(sumo_lm[:, None], lm.shape[1], axis=1)], samples)
+    metrics.model = {"file": str(path), "variant": loaded.variant, "sha256": info.get("file_sha256")}
+    metrics.run = summary
+    write_json(Path(out) / "metrics.json", metrics.to_dict())
     _report(Path(out), metrics, path)
     if not quiet:
         print(format_report(f"DNC-IMM, free traffic {demand:g} veh/h (this run)", metrics))
-        h = metrics["sumo_own_wish"]["horizons"]
+        h = metrics.sumo_own_wish.horizons
         say("SUMO's own lane-change wish as a predictor: macro F1 " +
-            " / ".join(f"{h[k]['macro_f1']:.3f}" for k in h) + " (1/2/3 s)")
+            " / ".join(f"{h[k].macro_f1:.3f}" for k in h) + " (1/2/3 s)")
         _where(Path(out), None, summary)
     return metrics

@@ -48,7 +48,7 @@ def run_demo(out: Path, quick: bool = False) -> int:
     rid = sorted(p.name for p in work.iterdir() if (p / "road.json").exists())[0]
     say(f"[4/4] replaying recording {rid} in SUMO with the DNC-IMM hook -> {run}")
     metrics = cosim_replay(work / rid, model, run, compare_offline=True)
-    c = metrics["consistency"]
+    c = metrics.consistency
     say(f"demo finished in {time.perf_counter() - t0:.0f} s. Replay vs offline macro F1 |diff|: " +
         ", ".join(f"{h} s {v['abs_diff']:.4f}" for h, v in c["macro_f1"].items()))
     say(f"open the replay in sumo-gui: sumo-gui -c {(work / rid / f'{rid}.sumocfg').resolve()}")

@@ -4,7 +4,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ..common.errors import InputError
 from ..common.files import write_json
+from ..evaluation.metrics import Metrics
 from ..evaluation.offline import run_recording
 from ..evaluation.score import score
 from ..model.dncimm import DNCIMM, VARIANT_NAMES
@@ -20,7 +22,7 @@ from .figures import attempt, calibration_figure, modes_figure, offline_source
 
 
 def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: str | None = None,
-                   model=None, info=None, quiet: bool = False, report: bool = True) -> dict:
+                   model=None, info=None, quiet: bool = False, report: bool = True) -> Metrics:
     """Score the model on the recordings; with ``out`` write the metrics JSON and (unless
     ``report`` is False) report.md / report.html with figures beside it."""
     if out is not None and Path(out).is_dir():
@@ -36,11 +38,11 @@ def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: s
     bar.close()
     metrics = score(recs, [run.log_mu for run in runs])
     variant = info.get("variant", "full")
-    metrics["model"] = {"file": str(model_path) if model_path else None, "variant": variant,
-                        "sha256": info.get("file_sha256")}
-    metrics["seconds"] = time.perf_counter() - t0
+    metrics.model = {"file": str(model_path) if model_path else None, "variant": variant,
+                     "sha256": info.get("file_sha256")}
+    metrics.seconds = time.perf_counter() - t0
     if out is not None:
-        write_json(out, metrics)
+        write_json(out, metrics.to_dict())
     if not quiet:
         print(format_report(f"{VARIANT_NAMES.get(variant, variant)} (this run)", metrics))
     if out is not None and report:
@@ -51,7 +53,7 @@ def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: s
     return metrics
 
 
-def evaluation_figures(figs: Path, metrics: dict, recs, log_mus, model, model_path, info: dict
+def evaluation_figures(figs: Path, metrics: Metrics, recs, log_mus, model, model_path, info: dict
                        ) -> list[FigureFile | str]:
     """Confusion matrices, and for a DNC-IMM (not the direct classifier) the mode
     probabilities and the calibration case, from the evaluation's posteriors."""

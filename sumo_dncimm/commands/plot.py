@@ -20,8 +20,17 @@ from ..plots.confusion import plot_confusion
 from ..plots.sweep import plot_sweep
 from ..progress import say
 from ..reports.report import Report
-from .figures import (ablation_figure, calibration_figure, data_source, default_variant_paths, modes_figure,
-                      open_source, run_model_path, run_source, variant_models)
+from .figures import (
+    ablation_figure,
+    calibration_figure,
+    data_source,
+    default_variant_paths,
+    modes_figure,
+    open_source,
+    run_model_path,
+    run_source,
+    variant_models,
+)
 
 KINDS = ("modes", "ablation", "calibration", "confusion", "sweep", "all")
 PROG = "sumo-dncimm plot"

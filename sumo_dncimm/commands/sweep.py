@@ -12,6 +12,7 @@ from ..common.files import atomic_write, write_text
 from ..plots.sweep import plot_sweep
 from ..progress import say
 from ..reports.builders import FIGURES, sweep_report
+from ..reports.tables import horizon_columns, lane_changes_scored
 from .cosim import cosim_free
 from .figures import attempt
 
@@ -25,15 +26,9 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
     for demand in demands:
         say(f"--- demand {demand:g} veh/h per carriageway ---")
         m = cosim_free(network, demand, minutes, model, out / f"demand-{demand:g}", seed, sublane, quiet=True)
-        row = {"demand_veh_per_h": demand, "density_veh_per_km_lane": m["run"]["density_veh_per_km_lane"],
-               "mean_vehicles": m["run"]["mean_vehicles"], "lane_changes": int(m["horizons"]["1"]["support"]["LCL"]
-                                                                            + m["horizons"]["1"]["support"]["LCR"])}
-        for h, mh in m["horizons"].items():
-            row[f"macro_f1_{h}s"] = mh["macro_f1"]
-            row[f"robust_time_{h}s"] = mh["robust_prediction_time_s"]["median"]
-            row[f"false_alarms_per_h_{h}s"] = mh["false_alarms_per_hour"]
-            row[f"sumo_wish_macro_f1_{h}s"] = m["sumo_own_wish"]["horizons"][h]["macro_f1"]
-        rows.append(row)
+        rows.append({"demand_veh_per_h": demand, "density_veh_per_km_lane": m.run["density_veh_per_km_lane"],
+                     "mean_vehicles": m.run["mean_vehicles"], "lane_changes": lane_changes_scored(m),
+                     **horizon_columns(m)})
     table = pd.DataFrame(rows)
     out.mkdir(parents=True, exist_ok=True)
     with atomic_write(out / "sweep.csv") as tmp:

@@ -8,6 +8,8 @@
 """
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass, fields
+
 import numpy as np
 
 from .. import settings
@@ -69,3 +71,80 @@ def false_alarms_per_hour(pred: np.ndarray, is_lk: np.ndarray, track: np.ndarray
     onsets = int((lc & ~prev_lc & is_lk).sum())
     hours = float(is_lk.sum()) * dt / 3600.0
     return (onsets / hours if hours > 0 else float("nan")), onsets, hours
+
+
+# --- typed results ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LeadTime:
+    """Robust prediction time of the scored lane changes [s]: mean, median, and how many."""
+
+    mean: float
+    median: float
+    events: int
+
+
+@dataclass(frozen=True)
+class HorizonMetrics:
+    """The scores of one horizon's IMM: at the samples (F1 per class and macro, precision,
+    recall, support, confusion with rows = true class, ECE of the posterior) and over every
+    frame (lead time of each lane change, false alarms per hour of lane keeping)."""
+
+    macro_f1: float
+    f1: dict[str, float]
+    precision: dict[str, float]
+    recall: dict[str, float]
+    support: dict[str, int]
+    confusion: list[list[int]]
+    ece: float
+    robust_prediction_time_s: LeadTime
+    false_alarms_per_hour: float
+    false_alarms: int
+    lane_keeping_hours: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "HorizonMetrics":
+        return cls(**{**{f.name: d[f.name] for f in fields(cls)},
+                      "robust_prediction_time_s": LeadTime(**d["robust_prediction_time_s"])})
+
+
+@dataclass
+class Metrics:
+    """Scores of posteriors against labels, per horizon [s] (int keys), and what a command
+    adds: the ``model`` (file, variant, sha256), ``seconds``, the co-simulation ``run``
+    summary, its ``consistency`` with the offline evaluation and the score of SUMO's own
+    lane-change wish. ``to_dict`` gives the metrics JSON (horizons keyed "1", "2", "3")."""
+
+    horizons: dict[int, HorizonMetrics]
+    recordings: list[str]
+    mean_macro_f1: float
+    n_samples: int
+    macro_f1_2_3s: float | None = None
+    model: dict | None = None
+    seconds: float | None = None
+    run: dict | None = None
+    consistency: dict | None = None
+    sumo_own_wish: "Metrics | None" = None
+
+    def to_dict(self) -> dict:
+        out = {"horizons": {str(h): m.to_dict() for h, m in self.horizons.items()}, "recordings": self.recordings,
+               "mean_macro_f1": self.mean_macro_f1}
+        if self.macro_f1_2_3s is not None:
+            out["macro_f1_2_3s"] = self.macro_f1_2_3s
+        out["n_samples"] = self.n_samples
+        for name in ("model", "seconds", "run", "consistency"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        if self.sumo_own_wish is not None:
+            out["sumo_own_wish"] = self.sumo_own_wish.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Metrics":
+        """The metrics of a metrics JSON (what :meth:`to_dict` wrote)."""
+        wish = d.get("sumo_own_wish")
+        return cls({int(h): HorizonMetrics.from_dict(m) for h, m in d["horizons"].items()}, list(d["recordings"]),
+                   d["mean_macro_f1"], d["n_samples"], d.get("macro_f1_2_3s"), d.get("model"), d.get("seconds"),
+                   d.get("run"), d.get("consistency"), cls.from_dict(wish) if wish else None)

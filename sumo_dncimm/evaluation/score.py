@@ -16,7 +16,7 @@ import pandas as pd
 from .. import settings
 from ..sources.recording import RecordingData
 from ..training.samples import recording_samples
-from .metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
+from .metrics import HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, robust_prediction_time
 
 SETTLE_AFTER_S = 3.0  # [s] after a crossing the manoeuvre is still ending: not lane keeping
 ECE_BINS = 10
@@ -79,7 +79,7 @@ def expected_calibration_error(probs: np.ndarray, labels: np.ndarray, bins: int 
 
 
 def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataFrame | None = None,
-          horizons=settings.HORIZONS_S) -> dict:
+          horizons=settings.HORIZONS_S) -> Metrics:
     """Metrics of posteriors ``log_mu[k] [N_k, H, 3]`` of recordings ``recs``.
 
     ``samples`` (default: the labelling rules on each recording) lists the scored
@@ -88,7 +88,7 @@ def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataF
     if samples is None:
         samples = pd.concat([recording_samples(r) for r in recs], ignore_index=True)
     index = {r.rid: k for k, r in enumerate(recs)}
-    result = {"horizons": {}, "recordings": [r.rid for r in recs]}
+    per_horizon: dict[int, HorizonMetrics] = {}
     max_frames = int(round(10.0 * settings.FRAME_RATE))  # look back at most 10 s
     for hi, h in enumerate(horizons):
         s = samples[samples["horizon"] == settings.HORIZONS_S.index(h)]
@@ -114,17 +114,11 @@ def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataF
             alarms += a
             hours += hr
         rpt = np.concatenate(rpt) if rpt else np.empty(0)
-        m["robust_prediction_time_s"] = {
-            "mean": float(rpt.mean()) if len(rpt) else float("nan"),
-            "median": float(np.median(rpt)) if len(rpt) else float("nan"),
-            "events": int(len(rpt))}
-        m["false_alarms_per_hour"] = alarms / hours if hours > 0 else float("nan")
-        m["false_alarms"] = int(alarms)
-        m["lane_keeping_hours"] = hours
-        result["horizons"][str(h)] = m
-    f1s = {h: result["horizons"][str(h)]["macro_f1"] for h in horizons}
-    result["mean_macro_f1"] = float(np.mean(list(f1s.values())))
-    if 2 in f1s and 3 in f1s:
-        result["macro_f1_2_3s"] = float((f1s[2] + f1s[3]) / 2)
-    result["n_samples"] = int(len(samples))
-    return result
+        lead = LeadTime(float(rpt.mean()) if len(rpt) else float("nan"),
+                        float(np.median(rpt)) if len(rpt) else float("nan"), int(len(rpt)))
+        per_horizon[h] = HorizonMetrics(**m, robust_prediction_time_s=lead,
+                                        false_alarms_per_hour=alarms / hours if hours > 0 else float("nan"),
+                                        false_alarms=int(alarms), lane_keeping_hours=hours)
+    f1s = {h: per_horizon[h].macro_f1 for h in horizons}
+    return Metrics(per_horizon, [r.rid for r in recs], float(np.mean(list(f1s.values()))), int(len(samples)),
+                   float((f1s[2] + f1s[3]) / 2) if 2 in f1s and 3 in f1s else None)

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import settings
-from ..evaluation.score import event_windows
 from ..evaluation.metrics import robust_prediction_time
+from ..evaluation.score import event_windows
 from ..training.samples import lc_samples
 from .sources import Posteriors, Source
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import settings
 from ..common.errors import InputError
+from ..evaluation.metrics import Metrics
 from .common import FigureFile, new_figure, save, short_hash
 
 
@@ -48,11 +49,13 @@ def describe_metrics(metrics: dict, path: Path | None = None) -> str:
     return "; ".join(parts)
 
 
-def plot_confusion(metrics: dict | Path, out: Path, name: str = "confusion", label: str | None = None
+def plot_confusion(metrics: Metrics | dict | Path, out: Path, name: str = "confusion", label: str | None = None
                    ) -> FigureFile:
     """One matrix per horizon: counts, coloured by the row share (recall)."""
     path = None
-    if not isinstance(metrics, dict):
+    if isinstance(metrics, Metrics):
+        metrics = metrics.to_dict()
+    elif not isinstance(metrics, dict):
         path = Path(metrics)
         metrics = read_metrics(path)
     label = label or describe_metrics(metrics, path)

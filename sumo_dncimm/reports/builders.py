@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import settings
+from ..evaluation.metrics import Metrics
 from ..model.dncimm import VARIANT_NAMES
 from ..plots.common import FigureFile
 from ..progress import say
@@ -24,19 +25,19 @@ FIGURES = "report-figures"
 METRIC_HEADER = ["Method (source)", "F1@1s", "F1@2s", "F1@3s", "2-3 s", "Mean"]
 
 
-def metric_row(name: str, metrics: dict) -> list:
-    h = metrics["horizons"]
-    return [name] + [fmt(h[str(k)]["macro_f1"]) if str(k) in h else "-" for k in settings.HORIZONS_S] + \
-        [fmt(metrics.get("macro_f1_2_3s")), fmt(metrics.get("mean_macro_f1"))]
+def metric_row(name: str, metrics: Metrics) -> list:
+    h = metrics.horizons
+    return [name] + [fmt(h[k].macro_f1) if k in h else "-" for k in settings.HORIZONS_S] + \
+        [fmt(metrics.macro_f1_2_3s), fmt(metrics.mean_macro_f1)]
 
 
-def horizon_rows(metrics: dict) -> list[list]:
+def horizon_rows(metrics: Metrics) -> list[list]:
     rows = []
-    for h, m in metrics["horizons"].items():
-        sup, rpt = m["support"], m["robust_prediction_time_s"]
-        rows.append([f"{h} s", fmt(m["f1"]["LK"], 3), fmt(m["f1"]["LCL"], 3), fmt(m["f1"]["LCR"], 3),
-                     f"{sup['LK']}/{sup['LCL']}/{sup['LCR']}", fmt(rpt["median"], 2), fmt(rpt["mean"], 2),
-                     rpt["events"], fmt(m["false_alarms_per_hour"], 1), fmt(m.get("ece"), 3)])
+    for h, m in metrics.horizons.items():
+        sup, rpt = m.support, m.robust_prediction_time_s
+        rows.append([f"{h} s", fmt(m.f1["LK"], 3), fmt(m.f1["LCL"], 3), fmt(m.f1["LCR"], 3),
+                     f"{sup['LK']}/{sup['LCL']}/{sup['LCR']}", fmt(rpt.median, 2), fmt(rpt.mean, 2),
+                     rpt.events, fmt(m.false_alarms_per_hour, 1), fmt(m.ece, 3)])
     return rows
 
 
@@ -78,7 +79,7 @@ def _finish(rep: Report, folder: Path) -> Path:
 
 
 # --- evaluate -----------------------------------------------------------------------------------
-def evaluation_report(out_json: Path, metrics: dict, rids: list[str], model_path, info: dict, data: Path,
+def evaluation_report(out_json: Path, metrics: Metrics, rids: list[str], model_path, info: dict, data: Path,
                       name: str, figures: list[FigureFile | str]) -> Path:
     """``report.md`` / ``.html`` beside the metrics JSON of ``evaluate``."""
     folder = Path(out_json).parent
@@ -92,10 +93,10 @@ def evaluation_report(out_json: Path, metrics: dict, rids: list[str], model_path
     rep.section("Figures")
     add_figures(rep, folder, figures)
     rep.settings({**_model_settings(model_path, info), "evaluated on": str(Path(data).resolve()),
-                  "recordings": rids, "scored samples": metrics.get("n_samples"),
+                  "recordings": rids, "scored samples": metrics.n_samples,
                   "LK samples per LC sample (scoring)": settings.LK_RATIO,
                   "sampling seed (scoring)": settings.SEED, "metrics file": Path(out_json).name,
-                  "seconds": fmt(metrics.get("seconds"), 1), "command": command_line(),
+                  "seconds": fmt(metrics.seconds, 1), "command": command_line(),
                   **versions_settings()})
     return _finish(rep, folder)
 
@@ -114,10 +115,11 @@ def ablation_report(out: Path, results: dict, split: dict, data: Path, label: st
     rep.section("Training and lead time (this run)")
     rows = []
     for v, r in results.items():
-        m2 = r["metrics"]["horizons"].get(str(settings.HEADLINE_HORIZON_S), {})
+        m2 = r["metrics"].horizons.get(settings.HEADLINE_HORIZON_S)
         rows.append([VARIANT_NAMES[v], fmt(r["train_seconds"], 1), r["best_epoch"],
-                     fmt(m2.get("robust_prediction_time_s", {}).get("median"), 2),
-                     fmt(m2.get("false_alarms_per_hour"), 1), r["metrics"].get("model", {}).get("sha256", "")[:12]])
+                     fmt(m2.robust_prediction_time_s.median if m2 else None, 2),
+                     fmt(m2.false_alarms_per_hour if m2 else None, 1),
+                     (r["metrics"].model or {}).get("sha256", "")[:12]])
     rep.table(["Method", "train time [s]", "best epoch", f"robust pred. time @{settings.HEADLINE_HORIZON_S} s "
                "(median) [s]", f"false alarms/h @{settings.HEADLINE_HORIZON_S} s", "model sha256"], rows)
     rep.section("Figures")
@@ -126,13 +128,13 @@ def ablation_report(out: Path, results: dict, split: dict, data: Path, label: st
                "split validation": ",".join(split["val"]), "split test": ",".join(split["test"]),
                "epochs": epochs, "seed": seed, "LK samples per LC sample": lk_ratio}
     for v, r in results.items():
-        entries[f"model {v}"] = f"{Path(r['model']).name} (sha256 {r['metrics'].get('model', {}).get('sha256')})"
+        entries[f"model {v}"] = f"{Path(r['model']).name} (sha256 {(r['metrics'].model or {}).get('sha256')})"
     rep.settings({**entries, "command": command_line(), **versions_settings()})
     return _finish(rep, out)
 
 
 # --- cosim ---------------------------------------------------------------------------------------
-def _run_settings(run: Path, metrics: dict) -> dict:
+def _run_settings(run: Path, metrics: Metrics) -> dict:
     meta = json.loads((Path(run) / "run.json").read_text()) if (Path(run) / "run.json").exists() else {}
     s = meta.get("settings", {})
     entries = {"mode": meta.get("mode"), "recording": meta.get("recording"), "source": meta.get("source"),
@@ -143,7 +145,7 @@ def _run_settings(run: Path, metrics: dict) -> dict:
                "headline horizon [s]": s.get("headline_horizon_s"), "SUMO": meta.get("sumo_version"),
                "SUMO command": " ".join(map(str, meta.get("command", []))) or None,
                "interface": meta.get("versions", {}).get("interface")}
-    model = metrics.get("model", {})
+    model = metrics.model or {}
     entries.update({"model file": model.get("file"), "model sha256": model.get("sha256"),
                     "model variant": model.get("variant")})
     return entries
@@ -156,18 +158,18 @@ def run_title(meta: dict) -> str:
     return f"replay of recording {meta.get('recording')}"
 
 
-def cosim_report(run: Path, metrics: dict, figures: list[FigureFile | str]) -> Path:
+def cosim_report(run: Path, metrics: Metrics, figures: list[FigureFile | str]) -> Path:
     """``report.md`` / ``.html`` in a co-simulation run folder."""
     run = Path(run)
-    summary = metrics.get("run", {})
+    summary = metrics.run or {}
     meta = json.loads((run / "run.json").read_text()) if (run / "run.json").exists() else {}
     free = meta.get("mode") == "free"
     what = run_title(meta)
     rep = Report(f"DNC-IMM in SUMO: {what}")
     rep.section("Macro F1 (this run)")
     rows = [metric_row("DNC-IMM in SUMO (this run)", metrics)]
-    if "sumo_own_wish" in metrics:
-        rows.append(metric_row("SUMO's own lane-change wish (this run)", metrics["sumo_own_wish"]))
+    if metrics.sumo_own_wish is not None:
+        rows.append(metric_row("SUMO's own lane-change wish (this run)", metrics.sumo_own_wish))
     rep.table(METRIC_HEADER, rows)
     if free:
         rep.text("Free-traffic truth is the lane crossings observed in the run; SUMO's own wish "
@@ -175,8 +177,8 @@ def cosim_report(run: Path, metrics: dict, figures: list[FigureFile | str]) -> P
     rep.paper_reference(["DNC-IMM"])
     rep.section("Per horizon (this run)")
     rep.table(HORIZON_HEADER, horizon_rows(metrics))
-    if "consistency" in metrics:
-        c = metrics["consistency"]
+    if metrics.consistency is not None:
+        c = metrics.consistency
         rep.section("Consistency with the offline evaluation")
         rep.table(["horizon", "macro F1 in SUMO", "macro F1 offline", "|difference|"],
                   [[f"{h} s", fmt(v["cosim"]), fmt(v["offline"]), fmt(v["abs_diff"], 6)]

@@ -13,9 +13,9 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-from .tables import PAPER_HIGHD
 from ..common.files import write_text
 from .markdown import to_html
+from .tables import PAPER_HIGHD
 
 PACKAGES = ("sumo-dncimm", "eclipse-sumo", "libsumo", "torch", "numpy", "pandas", "pyarrow", "matplotlib",
             "dask", "distributed")

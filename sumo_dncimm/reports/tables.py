@@ -2,6 +2,8 @@
 beside (labelled as such), and the per-horizon detail printed in the terminal."""
 from __future__ import annotations
 
+from ..evaluation.metrics import Metrics
+
 PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set beside ours
     "DNC-IMM": (0.9726, 0.9567, 0.8804),
     "Likelihood-only": (0.9600, 0.9500, 0.8767),
@@ -10,11 +12,11 @@ PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set besid
 }
 
 
-def table_row(name: str, metrics: dict) -> str:
-    h = metrics["horizons"]
-    cells = [f"{h[str(k)]['macro_f1']:.4f}" if str(k) in h else "-" for k in (1, 2, 3)]
-    cells.append(f"{metrics.get('macro_f1_2_3s', float('nan')):.4f}")
-    cells.append(f"{metrics['mean_macro_f1']:.4f}")
+def table_row(name: str, metrics: Metrics) -> str:
+    h = metrics.horizons
+    cells = [f"{h[k].macro_f1:.4f}" if k in h else "-" for k in (1, 2, 3)]
+    cells.append(f"{_nan(metrics.macro_f1_2_3s):.4f}")
+    cells.append(f"{metrics.mean_macro_f1:.4f}")
     return f"| {name} | " + " | ".join(cells) + " |"
 
 
@@ -29,15 +31,39 @@ def paper_rows() -> list[str]:
     return rows
 
 
-def format_report(name: str, metrics: dict) -> str:
+def _nan(value: float | None) -> float:
+    return float("nan") if value is None else value
+
+
+def format_report(name: str, metrics: Metrics) -> str:
     """The paper-like table plus per-horizon detail, for the terminal."""
     lines = [TABLE_HEADER, table_row(name, metrics), *paper_rows(), ""]
     lines.append("| horizon | F1 LK | F1 LCL | F1 LCR | support LK/LCL/LCR | robust pred. time (median) | false alarms / h | ECE |")
     lines.append("|---|---|---|---|---|---|---|---|")
-    for h, m in metrics["horizons"].items():
-        sup = m["support"]
-        lines.append(f"| {h} s | {m['f1']['LK']:.3f} | {m['f1']['LCL']:.3f} | {m['f1']['LCR']:.3f} | "
+    for h, m in metrics.horizons.items():
+        sup = m.support
+        lines.append(f"| {h} s | {m.f1['LK']:.3f} | {m.f1['LCL']:.3f} | {m.f1['LCR']:.3f} | "
                      f"{sup['LK']}/{sup['LCL']}/{sup['LCR']} | "
-                     f"{m['robust_prediction_time_s']['median']:.2f} s | "
-                     f"{m['false_alarms_per_hour']:.1f} | {m['ece']:.3f} |")
+                     f"{m.robust_prediction_time_s.median:.2f} s | "
+                     f"{m.false_alarms_per_hour:.1f} | {m.ece:.3f} |")
     return "\n".join(lines)
+
+
+def horizon_columns(metrics: Metrics) -> dict:
+    """The per-horizon columns of a run's row in ``sweep.csv`` and ``batch.csv``: macro F1,
+    median robust prediction time, false alarms per hour and, when scored, SUMO's own wish."""
+    row = {}
+    for h, m in metrics.horizons.items():
+        row[f"macro_f1_{h}s"] = m.macro_f1
+        row[f"robust_time_{h}s"] = m.robust_prediction_time_s.median
+        row[f"false_alarms_per_h_{h}s"] = m.false_alarms_per_hour
+    if metrics.sumo_own_wish is not None:
+        for h, m in metrics.sumo_own_wish.horizons.items():
+            row[f"sumo_wish_macro_f1_{h}s"] = m.macro_f1
+    return row
+
+
+def lane_changes_scored(metrics: Metrics) -> int:
+    """Lane changes with a sample at the first horizon."""
+    support = next(iter(metrics.horizons.values())).support
+    return int(support["LCL"] + support["LCR"])

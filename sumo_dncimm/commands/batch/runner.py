@@ -23,7 +23,9 @@ import pandas as pd
 from ... import settings
 from ...common.errors import InputError
 from ...common.files import atomic_write, write_json, write_text
+from ...evaluation.metrics import Metrics
 from ...progress import LINE_INTERVAL, Progress
+from ...reports.tables import horizon_columns, lane_changes_scored
 from .jobs import execute
 from .report import batch_report
 from .spec import BatchSpec, load_spec
@@ -91,29 +93,27 @@ class BatchResult:
         return self.table.loc[self.table["status"] != "ok", "job"].tolist()
 
 
-def metric_columns(metrics: dict | None) -> dict:
-    """The merged table's metric columns of one run (names as sweep.csv's where shared)."""
-    if not metrics:
+def metric_columns(metrics_json: dict | None) -> dict:
+    """The merged table's metric columns of one run (names as sweep.csv's where shared),
+    from the run's metrics.json as it came back."""
+    if not metrics_json:
         return {}
+    metrics = Metrics.from_dict(metrics_json)
     row = {}
-    run = metrics.get("run", {})
+    run = metrics.run or {}
     for k in ("density_veh_per_km_lane", "mean_vehicles"):
         if k in run:
             row[k] = run[k]
-    h1 = metrics["horizons"].get(str(settings.HORIZONS_S[0]), {})
-    if "support" in h1:
-        row["lane_changes_scored"] = int(h1["support"]["LCL"] + h1["support"]["LCR"])
-    for h, m in metrics["horizons"].items():
-        row[f"macro_f1_{h}s"] = m["macro_f1"]
-        row[f"robust_time_{h}s"] = m["robust_prediction_time_s"]["median"]
-        row[f"false_alarms_per_h_{h}s"] = m["false_alarms_per_hour"]
-    row["macro_f1_2_3s"] = metrics.get("macro_f1_2_3s")
-    row["mean_macro_f1"] = metrics.get("mean_macro_f1")
-    for h, m in metrics.get("sumo_own_wish", {}).get("horizons", {}).items():
-        row[f"sumo_wish_macro_f1_{h}s"] = m["macro_f1"]
-    if "consistency" in metrics:
-        row["offline_max_abs_diff_macro_f1"] = max(v["abs_diff"] for v in metrics["consistency"]["macro_f1"].values())
-    row["model_sha256"] = metrics.get("model", {}).get("sha256")
+    row["lane_changes_scored"] = lane_changes_scored(metrics)
+    cols = horizon_columns(metrics)
+    wish = {k: cols.pop(k) for k in list(cols) if k.startswith("sumo_wish")}
+    row.update(cols)
+    row["macro_f1_2_3s"] = metrics.macro_f1_2_3s
+    row["mean_macro_f1"] = metrics.mean_macro_f1
+    row.update(wish)
+    if metrics.consistency is not None:
+        row["offline_max_abs_diff_macro_f1"] = max(v["abs_diff"] for v in metrics.consistency["macro_f1"].values())
+    row["model_sha256"] = (metrics.model or {}).get("sha256")
     row["hook_us_per_vehicle_step"] = run.get("hook_us_per_vehicle_step")
     row["real_time_factor"] = run.get("real_time_factor")
     return row
@@ -176,7 +176,7 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
             attempts.append({k: v for k, v in res.items() if k not in ("output", "metrics")} | {"log": str(log)})
             if res["ok"]:
                 final[job["name"]] = res
-                m = res["metrics"]["horizons"].get(str(settings.HEADLINE_HORIZON_S), {})
+                m = res["metrics"]["horizons"].get(str(settings.HEADLINE_HORIZON_S), {})  # JSON as it came
                 say(f"[{len(final)}/{len(jobs)}] {job['name']}: ok in {res['wall_s']:.1f} s "
                     f"(attempt {attempt}; macro F1 @{settings.HEADLINE_HORIZON_S} s {m.get('macro_f1', float('nan')):.3f})")
             elif attempt <= spec.retries:
