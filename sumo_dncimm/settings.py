@@ -1,58 +1,63 @@
-"""Every default of the tool, in one place, with units.
+"""Every default of the tool as a named constant: the values of the one configuration
+object, :class:`~sumo_dncimm.common.config.Config`, where each is defined with its unit.
 
 Modules read their defaults from here; the command line and the model file can
-override them. Physical constants carry their unit in a trailing comment.
+override them.
 """
 from __future__ import annotations
 
+from .common.config import DEFAULT
+
+_T, _F, _I, _C, _TR = DEFAULT.time, DEFAULT.features, DEFAULT.imm, DEFAULT.calibration, DEFAULT.training
+
 # --- time -----------------------------------------------------------------------
-FRAME_RATE = 25  # [Hz] highD's and the simulation's rate
-DT = 1.0 / FRAME_RATE  # [s] one simulation step / one highD frame
-HORIZONS_S = (1, 2, 3)  # [s] prediction horizons before the lane crossing
-HEADLINE_HORIZON_S = 2  # [s] horizon whose posterior drives dncimm.intention
-MODES = ("LK", "LCL", "LCR")  # IMM modes, in this order everywhere
+FRAME_RATE = _T.frame_rate  # [Hz]
+DT = _T.dt  # [s] one simulation step / one highD frame
+HORIZONS_S = _T.horizons_s  # [s]
+HEADLINE_HORIZON_S = _T.headline_horizon_s  # [s]
+MODES = _T.modes
 
 # --- context features -----------------------------------------------------------
-HISTORY_S = 1.0  # [s] history window of the per-vehicle statistics
-FEATURE_CLIP = 5.0  # [-] normalised features are clipped to +-this
-NEIGHBOUR_RANGE = 150.0  # [m] gap reported when a neighbour is absent / farther
-TTC_MAX = 20.0  # [s] TTC reported when not closing or no neighbour
+HISTORY_S = _F.history_s  # [s]
+FEATURE_CLIP = _F.feature_clip  # [-]
+NEIGHBOUR_RANGE = _F.neighbour_range  # [m]
+TTC_MAX = _F.ttc_max  # [s]
 
 # --- IMM motion models (state [s, d, v_s, v_d, a_s, a_d], d positive to the left) -
-TAU_LONGITUDINAL = 2.0  # [s] decay time of the longitudinal acceleration (Singer)
-SIGMA_JERK_LONGITUDINAL = 1.0  # [m/s^3] longitudinal process noise, all modes
-TAU_LATERAL = 0.4  # [s] lag of the lateral acceleration behind its command
-OMEGA_LK = 0.3  # [rad/s] lateral natural frequency pulling to the own lane centre
-OMEGA_LC = 0.7  # [rad/s] lateral natural frequency pulling to the target lane centre
-DAMPING_LATERAL = 1.0  # [-] damping ratio of the lateral command (critical)
-SIGMA_JERK_LATERAL_LK = 0.3  # [m/s^3] lateral process noise in lane keeping
-SIGMA_JERK_LATERAL_LC = 1.0  # [m/s^3] lateral process noise in the lane-change modes
-SIGMA_S = 0.10  # [m] observation noise of s
-SIGMA_D = 0.05  # [m] observation noise of d
-SIGMA_VS = 0.10  # [m/s] observation noise of v_s
-SIGMA_VD = 0.08  # [m/s] observation noise of v_d
-PI_BASE_LK_TO_LC = 0.01  # [-] base probability per step of LK -> LCL (and of LK -> LCR)
-PI_BASE_LC_TO_LK = 0.02  # [-] base probability per step of LCx -> LK
-PI_BASE_LC_TO_LC = 0.002  # [-] base probability per step of LCL <-> LCR
-MU_INITIAL = (0.98, 0.01, 0.01)  # [-] mode probabilities of a vehicle entering
+TAU_LONGITUDINAL = _I.tau_longitudinal  # [s]
+SIGMA_JERK_LONGITUDINAL = _I.sigma_jerk_longitudinal  # [m/s^3]
+TAU_LATERAL = _I.tau_lateral  # [s]
+OMEGA_LK = _I.omega_lk  # [rad/s]
+OMEGA_LC = _I.omega_lc  # [rad/s]
+DAMPING_LATERAL = _I.damping_lateral  # [-]
+SIGMA_JERK_LATERAL_LK = _I.sigma_jerk_lateral_lk  # [m/s^3]
+SIGMA_JERK_LATERAL_LC = _I.sigma_jerk_lateral_lc  # [m/s^3]
+SIGMA_S = _I.sigma_s  # [m]
+SIGMA_D = _I.sigma_d  # [m]
+SIGMA_VS = _I.sigma_vs  # [m/s]
+SIGMA_VD = _I.sigma_vd  # [m/s]
+PI_BASE_LK_TO_LC = _I.pi_base_lk_to_lc  # [-]
+PI_BASE_LC_TO_LK = _I.pi_base_lc_to_lk  # [-]
+PI_BASE_LC_TO_LC = _I.pi_base_lc_to_lc  # [-]
+MU_INITIAL = _I.mu_initial  # [-]
 
 # --- neural calibration (the paper's values) --------------------------------------
-HIDDEN = 64  # [-] width of h_t
-ENCODER_HIDDEN = 128  # [-] width of the encoder's first layer
-ALPHA_LIKE = 1.0  # [-] strength of the likelihood correction
-BETA_TRANS = 1.5  # [-] strength of the transition correction
-LIKELIHOOD_CLIP = 2.0  # [nat] clip of alpha * r'
+HIDDEN = _C.hidden
+ENCODER_HIDDEN = _C.encoder_hidden
+ALPHA_LIKE = _C.alpha_like
+BETA_TRANS = _C.beta_trans
+LIKELIHOOD_CLIP = _C.likelihood_clip  # [nat]
 
 # --- training (the paper's values unless said) ------------------------------------
-LEARNING_RATE = 1e-3
-WEIGHT_DECAY = 1e-4
-BATCH_SIZE = 1024
-EPOCHS = 20
-LAMBDA_DELTA = 1e-4
-LAMBDA_INVALID = 0.5
-TRAIN_WINDOW_S = 1.0  # [s] the calibrated IMM is unrolled over this window ending at the sample
-LK_RATIO = 0.5  # [-] LK samples per LC sample per recording and horizon: LK = (LCL + LCR) / 2
-LK_MARGIN_S = 5.0  # [s] LK samples never lie within this time before a crossing
-SPLIT = (43, 5, 12)  # train / validation / test recordings, as proportions
-SEED = 0
-TRAIN_THREADS = None  # [-] torch threads for training (None: every core)
+LEARNING_RATE = _TR.learning_rate
+WEIGHT_DECAY = _TR.weight_decay
+BATCH_SIZE = _TR.batch_size
+EPOCHS = _TR.epochs
+LAMBDA_DELTA = _TR.lambda_delta
+LAMBDA_INVALID = _TR.lambda_invalid
+TRAIN_WINDOW_S = _TR.train_window_s  # [s]
+LK_RATIO = _TR.lk_ratio  # [-]
+LK_MARGIN_S = _TR.lk_margin_s  # [s]
+SPLIT = _TR.split
+SEED = _TR.seed
+TRAIN_THREADS = _TR.train_threads

@@ -1,10 +1,13 @@
 """The SUMO adapter without SUMO: what the hook writes onto the vehicles is what it logs."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from fake_sumo import LANE_WIDTH, Car, FakeSumo
 from sumo_dncimm import settings
+from sumo_dncimm.common.config import DEFAULT, Config
 from sumo_dncimm.cosim.hook import DNCIMMListener
 from sumo_dncimm.cosim.log import read_log
 from sumo_dncimm.cosim.vehicles import INTENTION_COLOURS
@@ -40,3 +43,18 @@ def test_the_vehicle_parameters_are_the_logged_posteriors(tmp_path):
     assert h2.loc["goes_left", "pLCL"] > h2.loc["goes_left", "pLCR"]
     assert h2.loc["goes_right", "pLCR"] > h2.loc["goes_right", "pLCL"]
     assert len(log) == 3 * hook.vehicle_steps and np.isfinite(log[["pLK", "pLCL", "pLCR"]].to_numpy()).all()
+
+
+def test_run_json_records_the_whole_configuration(tmp_path):
+    """run.json holds every setting of this process and the one the model was trained with
+    (the shipped model predates stored settings: its training options and our defaults)."""
+    sumo = FakeSumo()
+    sumo.cars["a"] = Car(s=50.0, d=1.5 * LANE_WIDTH)
+    hook = DNCIMMListener(None, out=tmp_path / "run", conn=sumo, threads=None)
+    sumo.step(hook)
+    hook.close()
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["config"] == DEFAULT.to_dict() and Config.from_dict(run["config"]) == DEFAULT
+    trained = Config.from_dict(run["model"]["settings"])
+    assert trained.training.epochs == 20 and trained.training.lk_ratio == 0.5 and trained.imm == DEFAULT.imm
+    assert run["finished"] and run["summary"]["steps"] == 1

@@ -328,3 +328,21 @@ def test_metrics_are_typed_and_their_json_keeps_its_layout(tmp_path):
     assert set(as_json["horizons"]["2"]) >= {"macro_f1", "f1", "support", "confusion", "ece",
                                              "robust_prediction_time_s", "false_alarms_per_hour"}
     assert Metrics.from_dict(as_json) == m
+
+
+def test_the_model_file_stores_the_whole_configuration(tmp_path):
+    """A model file written now keeps every setting it was made with; from_dict refuses
+    names it does not know, and keeps defaults for those an older file lacks."""
+    from dataclasses import replace
+
+    from sumo_dncimm.common.config import DEFAULT, Config
+
+    made = replace(DEFAULT, training=replace(DEFAULT.training, epochs=3, seed=9))
+    path = save_model(tmp_path / "m.pt", _random_model(), {"settings": made.to_dict()})
+    _, info = load_model(path)
+    assert Config.of_model(info) == made and Config.of_model(info).training.epochs == 3
+    assert Config.from_dict({"training": {"epochs": 4}}).imm == DEFAULT.imm
+    with pytest.raises(ValueError, match="training.epoch"):
+        Config.from_dict({"training": {"epoch": 4}})
+    old = Config.of_model({"config": {"epochs": 2, "seed": 5, "lr": 0.01}, "lk_ratio": 0.7})
+    assert (old.training.epochs, old.training.seed, old.training.learning_rate, old.training.lk_ratio) == (2, 5, 0.01, 0.7)

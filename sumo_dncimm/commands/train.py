@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import platform
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import pandas as pd
 import torch
 
 from .. import settings
+from ..common.config import DEFAULT, Config
 from ..common.errors import InputError
 from ..common.version import __version__
 from ..model.modelfile import save_model
@@ -50,10 +51,19 @@ def _counts(ws) -> str:
     return ", ".join(f"{m} {int((s['label'] == i).sum())}" for i, m in enumerate(settings.MODES))
 
 
+def training_settings(cfg: TrainConfig, lk_ratio: float) -> Config:
+    """The whole configuration a training run used: the defaults with its own options."""
+    return replace(DEFAULT, training=replace(
+        DEFAULT.training, epochs=cfg.epochs, batch_size=cfg.batch_size, learning_rate=cfg.lr,
+        weight_decay=cfg.weight_decay, lambda_delta=cfg.lambda_delta, lambda_invalid=cfg.lambda_invalid,
+        seed=cfg.seed, lk_ratio=lk_ratio))
+
+
 def model_info(cfg: TrainConfig, split: dict, result: TrainResult, data: Path, lk_ratio: float,
                n_train: int, n_val: int) -> dict:
     return {
-        "variant": cfg.variant, "config": asdict(cfg), "split": split, "data": str(Path(data).resolve()),
+        "variant": cfg.variant, "config": asdict(cfg), "settings": training_settings(cfg, lk_ratio).to_dict(),
+        "split": split, "data": str(Path(data).resolve()),
         "lk_ratio": lk_ratio, "train_window_s": settings.TRAIN_WINDOW_S,
         "window_frames": window_frames(), "samples": {"train": n_train, "val": n_val},
         "history": [{k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)

@@ -28,6 +28,7 @@ from traci import StepListener
 from traci.constants import LCA_LEFT, LCA_RIGHT
 
 from .. import settings
+from ..common.config import DEFAULT, Config
 from ..model.bank import BankOutput
 from ..model.dncimm import DNCIMM
 from ..model.modelfile import load_model
@@ -90,9 +91,11 @@ class DNCIMMListener(StepListener):
         self.out = Path(out) if out is not None else None
         self.log = PredictionLog(self.out, log_format) if self.out else None
         self.record = RunRecord(
-            self.out, {"file_sha256": info.get("file_sha256"), "variant": model.variant, "split": info.get("split")},
+            self.out, {"file_sha256": info.get("file_sha256"), "variant": model.variant, "split": info.get("split"),
+                       "settings": Config.of_model(info).to_dict()},
             {"headline_horizon_s": headline, "horizons_s": list(self.horizons), "neighbours": neighbours,
-             "step_length_s": settings.DT, "log_format": log_format if self.out else None}, meta)
+             "step_length_s": settings.DT, "log_format": log_format if self.out else None},
+            DEFAULT.to_dict(), meta)
         self._closed = False
         if self.out:
             self._write_record(finished=False)

@@ -33,13 +33,15 @@ class RunRecord:
     """Counts a run's steps and the hook's time, collects its faults and meta data, and
     writes ``run.json`` / ``faults.csv`` into ``out`` (nothing when ``out`` is None).
 
-    ``settings`` and ``model`` are recorded as given; ``meta`` entries (mode, recording,
-    command, ...) come first in run.json and may be added during the run.
+    ``model`` (file hash, variant, split and the configuration it was trained with),
+    ``settings`` (the run's: horizons, neighbour search, ...) and ``config`` (the whole
+    configuration of this process) are recorded as given; ``meta`` entries (mode,
+    recording, command, ...) come first in run.json and may be added during the run.
     """
 
-    def __init__(self, out: Path | None, model: dict, settings: dict, meta: dict | None = None):
+    def __init__(self, out: Path | None, model: dict, settings: dict, config: dict, meta: dict | None = None):
         self.out = out
-        self.model, self.settings = model, settings
+        self.model, self.settings, self.config = model, settings, config
         self.meta = {"created": time.strftime("%Y-%m-%dT%H:%M:%S"), **(meta or {})}
         self.faults = FaultLog()
         self.steps = 0
@@ -68,6 +70,7 @@ class RunRecord:
             self.faults.write(self.out / "faults.csv")
         write_json(self.out / "run.json", {
             **self.meta, "finished": finished, "model": self.model, "settings": self.settings,
+            "config": self.config,
             "versions": {"sumo_dncimm": __version__, "torch": torch.__version__,
                          "python": platform.python_version(), "interface": interface},
             "summary": self.summary(),
