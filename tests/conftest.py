@@ -1,4 +1,9 @@
-"""Shared, session-scoped data: a small generated recording set, imported once."""
+"""Shared, session-scoped data: a small generated recording set, imported once.
+
+Tests that run a SUMO simulation or read recordings made by one carry the ``sumo``
+marker: those using the fixtures below get it here; files that start SUMO themselves
+set it. ``pytest -m "not sumo"`` runs the fast unit tests alone (see the README).
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -39,3 +44,12 @@ def trained(imported, tmp_path_factory) -> Path:
     assert main(["train", str(imported), "--out", str(out), "--epochs", "2", "--recordings", "01,02",
                  "--val", "03", "--seed", "5"]) == 0
     return out
+
+
+SUMO_FIXTURES = {"generated", "imported", "trained"}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if SUMO_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.sumo)

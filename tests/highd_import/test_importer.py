@@ -236,6 +236,7 @@ def test_what_real_highd_contains_is_accepted(data):
 
 
 # --- SUMO artifacts -------------------------------------------------------------------
+@pytest.mark.sumo
 def test_import_writes_a_network_sumolib_reads_and_sumo_runs(data, tmp_path):
     import sumolib
 

@@ -17,6 +17,8 @@ from sumo_dncimm.generator import (TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, format_
                                    layouts_for)
 from sumo_dncimm.generator.networks import LAYOUTS, NETWORKS_DIR, load_layout
 
+pytestmark = pytest.mark.sumo  # the generator drives SUMO
+
 SEED = 7
 # Exact positions (no sensor noise): the geometry tests check the true state.
 ARGS = dict(recordings=2, minutes=1.0, lanes="mixed", demand={"2": 2000.0, "3": 2500.0}, seed=SEED,

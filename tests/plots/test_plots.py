@@ -13,7 +13,7 @@ import pytest
 from sumo_dncimm import settings
 from sumo_dncimm.cli import main
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.sumo]
 
 
 @pytest.fixture(scope="module")

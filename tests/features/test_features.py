@@ -11,6 +11,8 @@ from sumo_dncimm.features import FeatureHistory, RecordingContext, window_slope,
 from sumo_dncimm.snapshot import ALONGSIDE, NEIGHBOURS, Snapshot, find_neighbours, lane_geometry
 from sumo_dncimm.sources.recording import RecordingData, open_recordings
 
+from highd_rows import write_recording
+
 
 def test_there_are_186_named_features_with_units():
     assert F.N_FEATURES == 186 == len(F.FEATURES)
@@ -121,9 +123,12 @@ def test_the_lane_table_gives_lane_geometry_of_every_carriageway():
             np.testing.assert_array_equal(got[name][m], want, err_msg=name)
 
 
-@pytest.fixture(scope="module")
-def recording(imported) -> RecordingData:
-    return open_recordings(imported)[0]
+@pytest.fixture(scope="module", params=["hand-written", pytest.param("generated", marks=pytest.mark.sumo)])
+def recording(request, tmp_path_factory) -> RecordingData:
+    """A hand-written highD recording (the fast unit tests) and one generated with SUMO."""
+    if request.param == "hand-written":
+        return open_recordings(write_recording(tmp_path_factory.mktemp("hand-written")))[0]
+    return open_recordings(request.getfixturevalue("imported"))[0]
 
 
 def test_offline_and_online_features_are_identical(recording):
@@ -179,7 +184,7 @@ def test_geometric_neighbours_agree_with_the_generators_highd_columns(generated,
 def test_the_readme_lists_every_feature():
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert F.feature_table_markdown() in readme
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from sumo_dncimm.cli import main
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.sumo]
 
 SPEC = """
 [batch]

@@ -18,7 +18,9 @@ from sumo_dncimm import settings
 from sumo_dncimm.cli import main
 from sumo_dncimm.cosim.log import read_log
 
-NET = Path(__file__).resolve().parents[1] / "networks" / "highway2x2" / "highway2x2.net.xml"
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
+NET = Path(__file__).resolve().parents[2] / "networks" / "highway2x2" / "highway2x2.net.xml"
 
 
 def _routes(path: Path) -> Path:
@@ -166,7 +168,7 @@ def test_the_readme_example_runs(trained, tmp_path, monkeypatch):
     import re
     import shutil
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     section = readme[readme.index("## Using the hook in your own SUMO script"):]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     _routes(tmp_path / "r.rou.xml")
