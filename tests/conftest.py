@@ -46,7 +46,7 @@ def trained(imported, tmp_path_factory) -> Path:
     return out
 
 
-SUMO_FIXTURES = {"generated", "imported", "trained"}
+SUMO_FIXTURES = {"generated", "imported", "trained", "location6"}  # fixtures that run SUMO
 
 
 def pytest_collection_modifyitems(items):

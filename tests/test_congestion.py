@@ -9,6 +9,7 @@ from highd_import.columns import RECORDING_META_FILE, TRACKS_FILE, TRACKS_META_F
 
 
 @pytest.mark.slow
+@pytest.mark.sumo
 def test_congested_recording_is_slow_with_stop_and_go(tmp_path):
     from sumo_dncimm.cli import main
 

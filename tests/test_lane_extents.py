@@ -181,7 +181,7 @@ def test_generated_location6_network_and_replay_in_the_carriageways_frame(locati
     a replay (SUMO reading s and d across the edges) gives the offline posteriors."""
     import sumolib
 
-    from sumo_dncimm.cosim.run import cosim_replay
+    from sumo_dncimm.commands.cosim import cosim_replay
 
     _, work, _ = location6
     road = RoadGeometry.from_dict(json.loads((work / "01" / "road.json").read_text()))
@@ -190,6 +190,6 @@ def test_generated_location6_network_and_replay_in_the_carriageways_frame(locati
     assert [len(e.getLanes()) for e in upper] == [4, 3]
     assert upper[1].getFromNode().getCoord()[0] == pytest.approx(float(road.x_of_s(1, road.lane_end_s(1, 0))))
     metrics = cosim_replay(work / "01", out=tmp_path / "run", compare_offline=True)
-    diff = metrics["consistency"]["posterior_abs_diff_at_samples"]
+    diff = metrics.consistency["posterior_abs_diff_at_samples"]
     assert diff["samples"] > 0 and diff["max"] < 1e-3
-    assert metrics["run"]["faults"] == {}
+    assert metrics.run["faults"] == {}

@@ -9,7 +9,7 @@ import pandas as pd
 
 from .. import settings
 from ..common.files import atomic_write, write_text
-from ..plots.sweep import plot_sweep
+from ..plots.sweep import free_flow_end, plot_sweep
 from ..progress import say
 from ..reports.builders import FIGURES, sweep_report
 from ..reports.tables import horizon_columns, lane_changes_scored
@@ -20,26 +20,44 @@ from .figures import attempt
 def sweep(network: str, demands: list[float], minutes: float, model=None, out: Path = Path("sweep"),
           seed: int = settings.SEED, sublane: bool = True) -> pd.DataFrame:
     """One free run per demand; a table (CSV, Markdown) and the figure against density
-    (``sweep.png``, also in the report)."""
+    (``sweep.png``, also in the report).
+
+    Density, space-mean speed and flow are measured in the network's 420 m section (on a
+    network with a downstream bottleneck, such as the default ``highway3x3-bottleneck``,
+    the queue reaches back through it at high demand: free flow, capacity, stop-and-go);
+    the figure marks where free flow ends (the density of the largest flow)."""
     out = Path(out)
     rows = []
     for demand in demands:
         say(f"--- demand {demand:g} veh/h per carriageway ---")
         m = cosim_free(network, demand, minutes, model, out / f"demand-{demand:g}", seed, sublane, quiet=True)
-        rows.append({"demand_veh_per_h": demand, "density_veh_per_km_lane": m.run["density_veh_per_km_lane"],
-                     "mean_vehicles": m.run["mean_vehicles"], "lane_changes": lane_changes_scored(m),
-                     **horizon_columns(m)})
+        run = m.run
+        row = {"demand_veh_per_h": demand,
+               # the section's density where measured (the whole road's otherwise)
+               "density_veh_per_km_lane": run.get("section_density_veh_per_km_lane", run["density_veh_per_km_lane"]),
+               "road_density_veh_per_km_lane": run["density_veh_per_km_lane"],
+               "mean_vehicles": run["mean_vehicles"], "lane_changes": lane_changes_scored(m)}
+        for key in ("section_speed_m_s", "section_flow_veh_per_h_lane", "section_min_speed_m_s",
+                    "section_slow_share"):
+            if key in run:
+                row[key] = run[key]
+        rows.append({**row, **horizon_columns(m)})
     table = pd.DataFrame(rows)
     out.mkdir(parents=True, exist_ok=True)
     with atomic_write(out / "sweep.csv") as tmp:
         table.to_csv(tmp, index=False)
-    write_text(out / "sweep.md", table.to_markdown(index=False, floatfmt=".3f") + "\n"
-               if importlib.util.find_spec("tabulate") else table.to_string(index=False) + "\n")
+    k_end = free_flow_end(table)
+    note = (f"Free flow ends at {k_end:.1f} veh/km/lane (the density of the largest flow; denser runs are "
+            "congested).\n" if k_end is not None else "Free flow never ended in this sweep.\n")
+    write_text(out / "sweep.md", (table.to_markdown(index=False, floatfmt=".3f") + "\n"
+                                  if importlib.util.find_spec("tabulate") else table.to_string(index=False) + "\n")
+               + "\n" + note)
     figure = attempt("sweep", plot_sweep, out / "sweep.csv", out / FIGURES, "sweep-density")
     if not isinstance(figure, str):
         with atomic_write(out / "sweep.png") as tmp:
             shutil.copyfile(figure.png, tmp)
     print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    say(note.strip())
     say(f"wrote {out / 'sweep.csv'}, sweep.md and sweep.png")
     sweep_report(out, table, network, minutes, model, seed, sublane, [figure])
     return table

@@ -10,6 +10,7 @@ scored beside the model's.
 """
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -17,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 import traci
+from traci.constants import VAR_POSITION, VAR_SPEED
 
 from highd_import.events import crossings, lane_change_class
 from highd_import.roadframe import RoadGeometry
@@ -147,8 +149,6 @@ class SectionDetector:
     one batched read per step): frame, vehicle, speed, carriageway."""
 
     def __init__(self, conn, layout: dict, fleet):
-        from traci.constants import VAR_POSITION, VAR_SPEED
-
         self.conn, self.vars = conn, (VAR_POSITION, VAR_SPEED)
         self.x0, self.x1 = layout["sectionX"]
         self.half = 0.5 * fleet.length
@@ -198,8 +198,6 @@ class SectionDetector:
 
 def _section_rows(run: Path):
     """(frame:vehicle) keys of the rows in the section, if this run scores only those."""
-    import json
-
     meta = run / "run.json"
     if not (run / SECTION_FILE).exists() or not meta.exists():
         return None

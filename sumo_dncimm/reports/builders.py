@@ -18,6 +18,7 @@ from .. import settings
 from ..evaluation.metrics import Metrics
 from ..model.dncimm import VARIANT_NAMES
 from ..plots.common import FigureFile
+from ..plots.sweep import free_flow_end
 from ..progress import say
 from .report import Report, command_line, fmt, versions
 
@@ -224,8 +225,6 @@ def sweep_report(out: Path, table, network: str, minutes: float, model_path, see
     rep.text("Columns: density, space-mean speed [m/s] and flow [veh/h/lane] in the 420 m section; macro F1 of "
              "the scored samples, false alarms per hour of lane keeping and median robust prediction time [s], "
              "per horizon IMM. Each run's own report has its confusion matrices and mode-probability figure.")
-    from ..plots.sweep import free_flow_end
-
     k_end = free_flow_end(table)
     rep.text(f"Free flow ends at {k_end:.1f} veh/km/lane (the density of the largest flow; the denser runs are "
              "congested)." if k_end is not None else "Free flow did not end within this sweep.")

@@ -51,12 +51,13 @@ def format_report(name: str, metrics: Metrics) -> str:
 
 def horizon_columns(metrics: Metrics) -> dict:
     """The per-horizon columns of a run's row in ``sweep.csv`` and ``batch.csv``: macro F1,
-    median robust prediction time, false alarms per hour and, when scored, SUMO's own wish."""
+    false alarms per hour of lane keeping beside it, the median robust prediction time and,
+    when scored, SUMO's own wish."""
     row = {}
     for h, m in metrics.horizons.items():
         row[f"macro_f1_{h}s"] = m.macro_f1
-        row[f"robust_time_{h}s"] = m.robust_prediction_time_s.median
         row[f"false_alarms_per_h_{h}s"] = m.false_alarms_per_hour
+        row[f"robust_time_{h}s"] = m.robust_prediction_time_s.median
     if metrics.sumo_own_wish is not None:
         for h, m in metrics.sumo_own_wish.horizons.items():
             row[f"sumo_wish_macro_f1_{h}s"] = m.macro_f1
