@@ -1,8 +1,8 @@
 """Shared, session-scoped data: a small generated recording set, imported once.
 
 Tests that run a SUMO simulation or read recordings made by one carry the ``sumo``
-marker: those using the fixtures below get it here; files that start SUMO themselves
-set it. ``pytest -m "not sumo"`` runs the fast unit tests alone (see the README).
+marker: those using the fixtures below and the ``slow`` end-to-end runs get it here;
+files that start SUMO themselves set it. ``pytest -m "not sumo"`` runs the fast unit tests alone (see the README).
 """
 from __future__ import annotations
 
@@ -51,5 +51,6 @@ SUMO_FIXTURES = {"generated", "imported", "trained", "location6"}  # fixtures th
 
 def pytest_collection_modifyitems(items):
     for item in items:
-        if SUMO_FIXTURES & set(getattr(item, "fixturenames", ())):
+        # slow: the end-to-end runs, which start SUMO too
+        if SUMO_FIXTURES & set(getattr(item, "fixturenames", ())) or item.get_closest_marker("slow"):
             item.add_marker(pytest.mark.sumo)
