@@ -10,12 +10,15 @@ scored beside the model's.
 """
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
+import traci
+from traci.constants import VAR_POSITION, VAR_SPEED
 
 from highd_import.events import crossings, lane_change_class
 from highd_import.roadframe import RoadGeometry
@@ -92,9 +95,9 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     controller = AbandonController(lateral.abandon_rate if sublane and lateral.model == "sublane" else 0.0,
                                    lateral_rng([seed, 1, 3, 1]), settings.DT)
     if gui:
-        import traci as conn
+        conn = traci
     else:
-        import libsumo as conn
+        import libsumo as conn  # imported when a run asks for it: it loads SUMO
     cmd = free_command(layout, routes, seed, end + settings.DT, sublane, gui, out, fcd)
     conn.start(cmd)
     warm_steps = int(round(warmup / settings.DT))
@@ -146,8 +149,6 @@ class SectionDetector:
     one batched read per step): frame, vehicle, speed, carriageway."""
 
     def __init__(self, conn, layout: dict, fleet):
-        from traci.constants import VAR_POSITION, VAR_SPEED
-
         self.conn, self.vars = conn, (VAR_POSITION, VAR_SPEED)
         self.x0, self.x1 = layout["sectionX"]
         self.half = 0.5 * fleet.length
@@ -197,8 +198,6 @@ class SectionDetector:
 
 def _section_rows(run: Path):
     """(frame:vehicle) keys of the rows in the section, if this run scores only those."""
-    import json
-
     meta = run / "run.json"
     if not (run / SECTION_FILE).exists() or not meta.exists():
         return None

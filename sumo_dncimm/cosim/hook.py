@@ -25,8 +25,10 @@ from pathlib import Path
 
 import numpy as np
 from traci import StepListener
+from traci.constants import LCA_LEFT, LCA_RIGHT
 
 from .. import settings
+from ..common.config import DEFAULT, Config
 from ..model.bank import BankOutput
 from ..model.dncimm import DNCIMM
 from ..model.modelfile import load_model
@@ -39,6 +41,7 @@ from .vehicles import VehicleWriter
 
 
 def _import_libsumo():
+    """libsumo, imported only when the hook is not given a connection: it loads SUMO."""
     import libsumo
 
     return libsumo
@@ -88,9 +91,11 @@ class DNCIMMListener(StepListener):
         self.out = Path(out) if out is not None else None
         self.log = PredictionLog(self.out, log_format) if self.out else None
         self.record = RunRecord(
-            self.out, {"file_sha256": info.get("file_sha256"), "variant": model.variant, "split": info.get("split")},
+            self.out, {"file_sha256": info.get("file_sha256"), "variant": model.variant, "split": info.get("split"),
+                       "settings": Config.of_model(info).to_dict()},
             {"headline_horizon_s": headline, "horizons_s": list(self.horizons), "neighbours": neighbours,
-             "step_length_s": settings.DT, "log_format": log_format if self.out else None}, meta)
+             "step_length_s": settings.DT, "log_format": log_format if self.out else None},
+            DEFAULT.to_dict(), meta)
         self._closed = False
         if self.out:
             self._write_record(finished=False)
@@ -123,8 +128,6 @@ class DNCIMMListener(StepListener):
 
     def _sumo_wish(self, ids: list[str]) -> np.ndarray:
         """SUMO's own lane-change wish per vehicle: LCL / LCR / LK (from getLaneChangeState)."""
-        from traci.constants import LCA_LEFT, LCA_RIGHT
-
         v = self.conn.vehicle
         out = np.empty(len(ids), object)
         for i, vid in enumerate(ids):

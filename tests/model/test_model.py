@@ -16,7 +16,8 @@ from sumo_dncimm.model.bank import IntentionBank
 from sumo_dncimm.model.dncimm import DNCIMM
 from sumo_dncimm.model.modelfile import load_model, save_model
 from sumo_dncimm.sources.recording import open_recordings
-from sumo_dncimm.training.samples import lk_candidates, recording_samples, split_recordings
+from sumo_dncimm.training.samples import lk_candidates, recording_samples
+from sumo_dncimm.training.split import split_recordings
 
 
 def _random_model(variant="full", seed=0):
@@ -197,7 +198,7 @@ def test_training_is_reproducible_for_a_seed(imported, trained, tmp_path):
 
 def test_training_beats_the_base_imm(imported, trained):
     """Two epochs already move the posterior toward the truth at the samples."""
-    from sumo_dncimm.evaluation.evaluate import score
+    from sumo_dncimm.evaluation.score import score
     from sumo_dncimm.evaluation.offline import run_recording
 
     recs = open_recordings(imported, "01,02")
@@ -205,14 +206,14 @@ def test_training_beats_the_base_imm(imported, trained):
     base = DNCIMM(variant="no-neural")
     m_trained = score(recs, [run_recording(model, r).log_mu for r in recs])
     m_base = score(recs, [run_recording(base, r).log_mu for r in recs])
-    assert m_trained["mean_macro_f1"] > m_base["mean_macro_f1"] + 0.1
+    assert m_trained.mean_macro_f1 > m_base.mean_macro_f1 + 0.1
 
 
 def test_evaluation_by_default_skips_only_recordings_the_model_has_seen(imported, trained, tmp_path):
     """Another data set that reuses the ids 01, 02, ... is not 'seen' (fingerprints differ)."""
     import shutil
 
-    from sumo_dncimm.evaluation.run import test_recordings
+    from sumo_dncimm.training.split import test_recordings
 
     _, info = load_model(trained)
     assert test_recordings(imported, info, None) == "04"
@@ -307,3 +308,41 @@ def test_the_online_predictor_frame_by_frame_equals_the_offline_run(tmp_path):
     np.testing.assert_allclose(online.log_mu, offline.log_mu, atol=2e-4)
     np.testing.assert_allclose(online.delta, offline.delta, atol=2e-4)
     assert (offline.pred != 0).any()  # the random model does predict lane changes here
+
+
+def test_metrics_are_typed_and_their_json_keeps_its_layout(tmp_path):
+    """score() gives Metrics (horizons by int, each a HorizonMetrics); its JSON is the
+    metrics file's layout (horizons keyed "1", "2", "3") and reads back equal."""
+    from highd_rows import write_recording
+
+    from sumo_dncimm.evaluation.metrics import HorizonMetrics, Metrics
+    from sumo_dncimm.evaluation.offline import run_recording
+    from sumo_dncimm.evaluation.score import score
+
+    rec = open_recordings(write_recording(tmp_path / "data"))[0]
+    m = score([rec], [run_recording(_random_model(seed=2), rec).log_mu])
+    assert set(m.horizons) == set(settings.HORIZONS_S) and all(isinstance(h, HorizonMetrics) for h in m.horizons.values())
+    assert m.mean_macro_f1 == pytest.approx(np.mean([h.macro_f1 for h in m.horizons.values()]))
+    as_json = json.loads(json.dumps(m.to_dict()))
+    assert list(as_json["horizons"]) == ["1", "2", "3"] and as_json["recordings"] == ["01"]
+    assert set(as_json["horizons"]["2"]) >= {"macro_f1", "f1", "support", "confusion", "ece",
+                                             "robust_prediction_time_s", "false_alarms_per_hour"}
+    assert Metrics.from_dict(as_json) == m
+
+
+def test_the_model_file_stores_the_whole_configuration(tmp_path):
+    """A model file written now keeps every setting it was made with; from_dict refuses
+    names it does not know, and keeps defaults for those an older file lacks."""
+    from dataclasses import replace
+
+    from sumo_dncimm.common.config import DEFAULT, Config
+
+    made = replace(DEFAULT, training=replace(DEFAULT.training, epochs=3, seed=9))
+    path = save_model(tmp_path / "m.pt", _random_model(), {"settings": made.to_dict()})
+    _, info = load_model(path)
+    assert Config.of_model(info) == made and Config.of_model(info).training.epochs == 3
+    assert Config.from_dict({"training": {"epochs": 4}}).imm == DEFAULT.imm
+    with pytest.raises(ValueError, match="training.epoch"):
+        Config.from_dict({"training": {"epoch": 4}})
+    old = Config.of_model({"config": {"epochs": 2, "seed": 5, "lr": 0.01}, "lk_ratio": 0.7})
+    assert (old.training.epochs, old.training.seed, old.training.learning_rate, old.training.lk_ratio) == (2, 5, 0.01, 0.7)

@@ -14,10 +14,11 @@ from pathlib import Path
 
 from highd_import.importer import import_recordings
 
-from .evaluation.run import evaluate_model
-from .generator import format_stats, generate
-from .pretrained import pretrained_path
-from .progress import say
+from ..generator import format_stats, generate
+from ..pretrained import pretrained_path
+from ..progress import say
+from .cosim import cosim_replay
+from .evaluate import evaluate_model
 
 DEMO_SEED = 2026  # the shipped model was trained on seeds 1.. (see README): this set is unseen
 # SUMO's own drivers and exact positions, as the shipped model's training data (the
@@ -30,8 +31,6 @@ QUICK_SET = dict(recordings=1, minutes=1.0, lanes="3", demand={"3": 3000.0, "2":
 
 
 def run_demo(out: Path, quick: bool = False) -> int:
-    from .cosim.run import cosim_replay
-
     t0 = time.perf_counter()
     out = Path(out)
     data, work, run = out / "data", out / "work", out / "run"
@@ -49,7 +48,7 @@ def run_demo(out: Path, quick: bool = False) -> int:
     rid = sorted(p.name for p in work.iterdir() if (p / "road.json").exists())[0]
     say(f"[4/4] replaying recording {rid} in SUMO with the DNC-IMM hook -> {run}")
     metrics = cosim_replay(work / rid, model, run, compare_offline=True)
-    c = metrics["consistency"]
+    c = metrics.consistency
     say(f"demo finished in {time.perf_counter() - t0:.0f} s. Replay vs offline macro F1 |diff|: " +
         ", ".join(f"{h} s {v['abs_diff']:.4f}" for h, v in c["macro_f1"].items()))
     say(f"open the replay in sumo-gui: sumo-gui -c {(work / rid / f'{rid}.sumocfg').resolve()}")

@@ -1,6 +1,6 @@
 """Timings of :func:`sumo_dncimm.imm.imm_step` (and of FilterPy's IMMEstimator, for scale).
 
-``python -m sumo_dncimm.imm.bench [B ...] [--threads N] [--dtype float32|float64]``
+``python -m sumo_dncimm.imm.timing [B ...] [--threads N] [--dtype float32|float64]``
 prints, per batch size, the median time of one ``imm_step`` of a running filter with a
 per-track calibrated transition and likelihood correction and 1 % missing measurements:
 in us per step, per track (one batch row) and per vehicle (``TRACKS_PER_VEHICLE`` = 3
@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import time
 
+import numpy as np
 import torch
 
 from .imm import calibrate_transition, imm_init, imm_step, likelihood_correction
@@ -86,8 +87,7 @@ def _median(v: list[float]) -> float:
 def time_filterpy_step(repeats: int = 200) -> float | None:
     """Median time [us] of one ``predict`` + ``update`` of FilterPy's ``IMMEstimator`` with
     the same three models (one track, float64, numpy); None if FilterPy is absent."""
-    try:
-        import numpy as np
+    try:  # FilterPy is a test extra, not a dependency
         from filterpy.kalman import IMMEstimator, KalmanFilter
     except ImportError:
         return None

@@ -16,14 +16,7 @@ import pandas as pd
 from .. import settings
 from ..sources.recording import RecordingData
 from ..training.samples import lane_keeping_rows, recording_samples
-from .metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
-
-PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set beside ours
-    "DNC-IMM": (0.9726, 0.9567, 0.8804),
-    "Likelihood-only": (0.9600, 0.9500, 0.8767),
-    "Transition-only": (0.9578, 0.9395, 0.8426),
-    "No Neural IMM": (0.5335, 0.5430, 0.4487),
-}
+from .metrics import HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, robust_prediction_time
 ECE_BINS = 10
 
 
@@ -62,7 +55,7 @@ def expected_calibration_error(probs: np.ndarray, labels: np.ndarray, bins: int 
 
 
 def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataFrame | None = None,
-          horizons=settings.HORIZONS_S) -> dict:
+          horizons=settings.HORIZONS_S) -> Metrics:
     """Metrics of posteriors ``log_mu[k] [N_k, H, 3]`` of recordings ``recs``.
 
     ``samples`` (default: the labelling rules on each recording) lists the scored
@@ -71,7 +64,7 @@ def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataF
     if samples is None:
         samples = pd.concat([recording_samples(r) for r in recs], ignore_index=True)
     index = {r.rid: k for k, r in enumerate(recs)}
-    result = {"horizons": {}, "recordings": [r.rid for r in recs]}
+    per_horizon: dict[int, HorizonMetrics] = {}
     max_frames = int(round(10.0 * settings.FRAME_RATE))  # look back at most 10 s
     for hi, h in enumerate(horizons):
         s = samples[samples["horizon"] == settings.HORIZONS_S.index(h)]
@@ -97,50 +90,11 @@ def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataF
             alarms += a
             hours += hr
         rpt = np.concatenate(rpt) if rpt else np.empty(0)
-        m["robust_prediction_time_s"] = {
-            "mean": float(rpt.mean()) if len(rpt) else float("nan"),
-            "median": float(np.median(rpt)) if len(rpt) else float("nan"),
-            "events": int(len(rpt))}
-        m["false_alarms_per_hour"] = alarms / hours if hours > 0 else float("nan")
-        m["false_alarms"] = int(alarms)
-        m["lane_keeping_hours"] = hours
-        result["horizons"][str(h)] = m
-    f1s = {h: result["horizons"][str(h)]["macro_f1"] for h in horizons}
-    result["mean_macro_f1"] = float(np.mean(list(f1s.values())))
-    if 2 in f1s and 3 in f1s:
-        result["macro_f1_2_3s"] = float((f1s[2] + f1s[3]) / 2)
-    result["n_samples"] = int(len(samples))
-    return result
-
-
-def table_row(name: str, metrics: dict) -> str:
-    h = metrics["horizons"]
-    cells = [f"{h[str(k)]['macro_f1']:.4f}" if str(k) in h else "-" for k in (1, 2, 3)]
-    cells.append(f"{metrics.get('macro_f1_2_3s', float('nan')):.4f}")
-    cells.append(f"{metrics['mean_macro_f1']:.4f}")
-    return f"| {name} | " + " | ".join(cells) + " |"
-
-
-TABLE_HEADER = "| Method | F1@1s | F1@2s | F1@3s | 2-3 s | Mean |\n|---|---|---|---|---|---|"
-
-
-def paper_rows() -> list[str]:
-    rows = []
-    for name, (a, b, c) in PAPER_HIGHD.items():
-        rows.append(f"| {name} (paper, real highD) | {a:.4f} | {b:.4f} | {c:.4f} | "
-                    f"{(b + c) / 2:.4f} | {(a + b + c) / 3:.4f} |")
-    return rows
-
-
-def format_report(name: str, metrics: dict) -> str:
-    """The paper-like table plus per-horizon detail, for the terminal."""
-    lines = [TABLE_HEADER, table_row(name, metrics), *paper_rows(), ""]
-    lines.append("| horizon | F1 LK | F1 LCL | F1 LCR | support LK/LCL/LCR | robust pred. time (median) | false alarms / h | ECE |")
-    lines.append("|---|---|---|---|---|---|---|---|")
-    for h, m in metrics["horizons"].items():
-        sup = m["support"]
-        lines.append(f"| {h} s | {m['f1']['LK']:.3f} | {m['f1']['LCL']:.3f} | {m['f1']['LCR']:.3f} | "
-                     f"{sup['LK']}/{sup['LCL']}/{sup['LCR']} | "
-                     f"{m['robust_prediction_time_s']['median']:.2f} s | "
-                     f"{m['false_alarms_per_hour']:.1f} | {m['ece']:.3f} |")
-    return "\n".join(lines)
+        lead = LeadTime(float(rpt.mean()) if len(rpt) else float("nan"),
+                        float(np.median(rpt)) if len(rpt) else float("nan"), int(len(rpt)))
+        per_horizon[h] = HorizonMetrics(**m, robust_prediction_time_s=lead,
+                                        false_alarms_per_hour=alarms / hours if hours > 0 else float("nan"),
+                                        false_alarms=int(alarms), lane_keeping_hours=hours)
+    f1s = {h: per_horizon[h].macro_f1 for h in horizons}
+    return Metrics(per_horizon, [r.rid for r in recs], float(np.mean(list(f1s.values()))), int(len(samples)),
+                   float((f1s[2] + f1s[3]) / 2) if 2 in f1s and 3 in f1s else None)

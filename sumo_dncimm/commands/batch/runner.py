@@ -1,7 +1,7 @@
 """Fan a batch's runs out over local processes or a Dask cluster, retry failures once,
 merge the results.
 
-Both executors run :func:`sumo_dncimm.batch.jobs.execute` (each attempt its own
+Both executors run :func:`sumo_dncimm.commands.batch.jobs.execute` (each attempt its own
 ``python -m sumo_dncimm.cli cosim`` subprocess). Locally a thread pool of ``workers``
 threads starts the subprocesses (the threads only wait on them); with ``scheduler`` the
 same function is submitted to ``dask.distributed.Client(scheduler)``, one task per
@@ -14,15 +14,20 @@ from __future__ import annotations
 import os
 import queue
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
-from .. import settings
-from ..common.files import atomic_write, write_json, write_text
-from ..progress import LINE_INTERVAL, Progress
+from ... import settings
+from ...common.errors import InputError
+from ...common.files import atomic_write, write_json, write_text
+from ...evaluation.metrics import Metrics
+from ...progress import LINE_INTERVAL, Progress
+from ...reports.tables import horizon_columns, lane_changes_scored
 from .jobs import execute
+from .report import batch_report
 from .spec import BatchSpec, load_spec
 
 TABLE_COLUMNS = ["job", "kind", "model", "recording", "network", "demand_veh_per_h", "minutes", "seed",
@@ -40,8 +45,6 @@ class LocalExecutor:
     """Threads that each start and wait on one subprocess at a time."""
 
     def __init__(self, workers: int):
-        from concurrent.futures import ThreadPoolExecutor
-
         self.workers = workers
         self.pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="batch")
         self.description = f"local, {workers} process{'es' if workers > 1 else ''} at a time"
@@ -57,9 +60,7 @@ class DaskExecutor:
     """Tasks on a Dask distributed cluster (one task per attempt)."""
 
     def __init__(self, address: str):
-        from distributed import Client
-
-        from ..common.errors import InputError
+        from distributed import Client  # heavy, and only for clusters
 
         try:
             self.client = Client(address, timeout="30s")
@@ -92,29 +93,27 @@ class BatchResult:
         return self.table.loc[self.table["status"] != "ok", "job"].tolist()
 
 
-def metric_columns(metrics: dict | None) -> dict:
-    """The merged table's metric columns of one run (names as sweep.csv's where shared)."""
-    if not metrics:
+def metric_columns(metrics_json: dict | None) -> dict:
+    """The merged table's metric columns of one run (names as sweep.csv's where shared),
+    from the run's metrics.json as it came back."""
+    if not metrics_json:
         return {}
+    metrics = Metrics.from_dict(metrics_json)
     row = {}
-    run = metrics.get("run", {})
+    run = metrics.run or {}
     for k in ("density_veh_per_km_lane", "mean_vehicles"):
         if k in run:
             row[k] = run[k]
-    h1 = metrics["horizons"].get(str(settings.HORIZONS_S[0]), {})
-    if "support" in h1:
-        row["lane_changes_scored"] = int(h1["support"]["LCL"] + h1["support"]["LCR"])
-    for h, m in metrics["horizons"].items():
-        row[f"macro_f1_{h}s"] = m["macro_f1"]
-        row[f"robust_time_{h}s"] = m["robust_prediction_time_s"]["median"]
-        row[f"false_alarms_per_h_{h}s"] = m["false_alarms_per_hour"]
-    row["macro_f1_2_3s"] = metrics.get("macro_f1_2_3s")
-    row["mean_macro_f1"] = metrics.get("mean_macro_f1")
-    for h, m in metrics.get("sumo_own_wish", {}).get("horizons", {}).items():
-        row[f"sumo_wish_macro_f1_{h}s"] = m["macro_f1"]
-    if "consistency" in metrics:
-        row["offline_max_abs_diff_macro_f1"] = max(v["abs_diff"] for v in metrics["consistency"]["macro_f1"].values())
-    row["model_sha256"] = metrics.get("model", {}).get("sha256")
+    row["lane_changes_scored"] = lane_changes_scored(metrics)
+    cols = horizon_columns(metrics)
+    wish = {k: cols.pop(k) for k in list(cols) if k.startswith("sumo_wish")}
+    row.update(cols)
+    row["macro_f1_2_3s"] = metrics.macro_f1_2_3s
+    row["mean_macro_f1"] = metrics.mean_macro_f1
+    row.update(wish)
+    if metrics.consistency is not None:
+        row["offline_max_abs_diff_macro_f1"] = max(v["abs_diff"] for v in metrics.consistency["macro_f1"].values())
+    row["model_sha256"] = (metrics.model or {}).get("sha256")
     row["hook_us_per_vehicle_step"] = run.get("hook_us_per_vehicle_step")
     row["real_time_factor"] = run.get("real_time_factor")
     return row
@@ -135,8 +134,6 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
     out folder; return the result. Failed runs are in the table with status 'failed'."""
     if not isinstance(spec, BatchSpec):
         spec = load_spec(Path(spec), out)
-    from ..common.errors import InputError
-
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}", column="--workers", expected="1 or more")
     jobs = [j.to_dict() for j in spec.jobs]
@@ -179,7 +176,7 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
             attempts.append({k: v for k, v in res.items() if k not in ("output", "metrics")} | {"log": str(log)})
             if res["ok"]:
                 final[job["name"]] = res
-                m = res["metrics"]["horizons"].get(str(settings.HEADLINE_HORIZON_S), {})
+                m = res["metrics"]["horizons"].get(str(settings.HEADLINE_HORIZON_S), {})  # JSON as it came
                 say(f"[{len(final)}/{len(jobs)}] {job['name']}: ok in {res['wall_s']:.1f} s "
                     f"(attempt {attempt}; macro F1 @{settings.HEADLINE_HORIZON_S} s {m.get('macro_f1', float('nan')):.3f})")
             elif attempt <= spec.retries:
@@ -222,8 +219,6 @@ def run_batch(spec: BatchSpec | Path, workers: int | None = None, scheduler: str
 
 
 def _write_outputs(spec: BatchSpec, result: BatchResult) -> None:
-    from .report import batch_report
-
     out = spec.out
     with atomic_write(out / "batch.csv") as tmp:
         result.table.to_csv(tmp, index=False)

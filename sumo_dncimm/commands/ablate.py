@@ -6,11 +6,16 @@ from pathlib import Path
 
 from .. import settings
 from ..common.files import write_json, write_text
-from ..model.dncimm import VARIANTS
+from ..model.dncimm import VARIANT_NAMES, VARIANTS
+from ..plots.common import FigureFile
+from ..plots.confusion import plot_confusion
 from ..progress import say
-from ..training.run import choose_split, prepare, train_model
-from .evaluate import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
-from .run import VARIANT_NAMES, evaluate_model
+from ..reports.builders import FIGURES, ablation_report
+from ..reports.tables import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
+from ..training.split import choose_split
+from .evaluate import evaluate_model
+from .figures import ablation_figure, attempt, variant_models
+from .train import prepare, train_model
 
 ABLATION = VARIANTS + ("direct",)
 
@@ -30,10 +35,11 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
     for variant in ABLATION:
         if variant in results:
             r = results[variant]
-            m2 = r["metrics"]["horizons"].get("2", {})
+            m2 = r["metrics"].horizons.get(2)
+            lead = m2.robust_prediction_time_s.median if m2 else float("nan")
+            alarms = m2.false_alarms_per_hour if m2 else float("nan")
             lines.append(f"| {VARIANT_NAMES[variant]} | {r['train_seconds']:.0f} | {r['best_epoch']} | "
-                         f"{m2.get('robust_prediction_time_s', {}).get('median', float('nan')):.2f} | "
-                         f"{m2.get('false_alarms_per_hour', float('nan')):.1f} |")
+                         f"{lead:.2f} | {alarms:.1f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -56,11 +62,30 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
     label = data_label or f"the recordings in {Path(data).resolve()}"
     paper = {k: dict(zip(("1", "2", "3"), v)) for k, v in PAPER_HIGHD.items()}
     write_json(out / "ablation.json", {"split": split, "data": str(Path(data).resolve()),
-                                       "results": results, "paper_real_highd": paper})
+                                       "results": {v: {**r, "metrics": r["metrics"].to_dict()}
+                                                   for v, r in results.items()},
+                                       "paper_real_highd": paper})
     md = ablation_markdown(results, split, label)
     write_text(out / "ablation.md", md)
     print(md)
-    from ..reports.builders import ablation_report
-
-    ablation_report(out, results, split, data, label, epochs, seed, lk_ratio)
+    write_ablation_report(out, results, split, data, label, epochs, seed, lk_ratio)
     return results
+
+
+def write_ablation_report(out: Path, results: dict, split: dict, data: Path, label: str, epochs: int, seed: int,
+                          lk_ratio: float) -> Path:
+    """The figures (one lane change under every variant; the full model's confusion
+    matrices) and ``report.md`` / ``.html`` in the ablate output folder."""
+    figs = Path(out) / FIGURES
+    figures: list[FigureFile | str] = []
+    try:
+        models = variant_models([Path(r["model"]) for v, r in results.items() if v != "direct"])
+    except Exception as exc:
+        figures.append(f"ablation figure not drawn: {exc}")
+        models = None
+    if models:
+        figures.append(attempt("ablation", ablation_figure, data, models, figs, "LCR", ",".join(split["test"])))
+    if "full" in results:
+        figures.append(attempt("confusion", plot_confusion, results["full"]["metrics"], figs, "confusion-full",
+                               f"DNC-IMM (full), recordings {', '.join(split['test'])}"))
+    return ablation_report(out, results, split, data, label, epochs, seed, lk_ratio, figures)
