@@ -11,7 +11,7 @@ from ..plots.common import FigureFile
 from ..plots.confusion import plot_confusion
 from ..progress import say
 from ..reports.builders import FIGURES, ablation_report
-from ..reports.tables import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_row
+from ..reports.tables import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_rows
 from ..training.split import choose_split
 from .evaluate import evaluate_model
 from .figures import ablation_figure, attempt, variant_models
@@ -26,7 +26,7 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
              f"validation {len(split['val'])}).", "", TABLE_HEADER]
     for variant in ABLATION:
         if variant in results:
-            lines.append(table_row(f"{VARIANT_NAMES[variant]} (ours)", results[variant]["metrics"]))
+            lines += table_rows(f"{VARIANT_NAMES[variant]} (ours)", results[variant]["metrics"])
     lines += paper_rows()
     lines += ["", "Rows marked *paper, real highD* are Byun & Kong's figures on the real highD "
               "dataset, shown for reference only; ours are measured on the data named above.", "",

@@ -114,7 +114,8 @@ def cosim_free(network: str, demand: float, minutes: float, model=None, out: Pat
     samples = recording_samples(rec, seed=seed)
     metrics = score([rec], [lm], samples)
     sumo_lm = np.log(np.where(np.eye(3, dtype=bool)[wish], 1.0, 1e-6)).astype(np.float32)
-    metrics.sumo_own_wish = score([rec], [np.repeat(sumo_lm[:, None], lm.shape[1], axis=1)], samples)
+    metrics.sumo_own_wish = score([rec], [np.repeat(sumo_lm[:, None], lm.shape[1], axis=1)], samples,
+                                   decision=False)
     metrics.model = {"file": str(path), "variant": loaded.variant, "sha256": info.get("file_sha256")}
     metrics.run = summary
     write_json(Path(out) / "metrics.json", metrics.to_dict())

@@ -127,6 +127,7 @@ class Metrics:
     run: dict | None = None
     consistency: dict | None = None
     sumo_own_wish: "Metrics | None" = None
+    decision: "Metrics | None" = None  # the same scores of the confirmed decision (dncimm.intention)
 
     def to_dict(self) -> dict:
         out = {"horizons": {str(h): m.to_dict() for h, m in self.horizons.items()}, "recordings": self.recordings,
@@ -139,12 +140,15 @@ class Metrics:
                 out[name] = getattr(self, name)
         if self.sumo_own_wish is not None:
             out["sumo_own_wish"] = self.sumo_own_wish.to_dict()
+        if self.decision is not None:
+            out["decision"] = self.decision.to_dict()
         return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "Metrics":
         """The metrics of a metrics JSON (what :meth:`to_dict` wrote)."""
-        wish = d.get("sumo_own_wish")
+        wish, decision = d.get("sumo_own_wish"), d.get("decision")
         return cls({int(h): HorizonMetrics.from_dict(m) for h, m in d["horizons"].items()}, list(d["recordings"]),
                    d["mean_macro_f1"], d["n_samples"], d.get("macro_f1_2_3s"), d.get("model"), d.get("seconds"),
-                   d.get("run"), d.get("consistency"), cls.from_dict(wish) if wish else None)
+                   d.get("run"), d.get("consistency"), cls.from_dict(wish) if wish else None,
+                   cls.from_dict(decision) if decision else None)

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from .. import settings
+from ..model.decision import decide_rows
 from ..sources.recording import RecordingData
 from ..training.samples import lane_keeping_rows, recording_samples
 from .metrics import HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, robust_prediction_time
@@ -55,37 +56,53 @@ def expected_calibration_error(probs: np.ndarray, labels: np.ndarray, bins: int 
 
 
 def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataFrame | None = None,
-          horizons=settings.HORIZONS_S) -> Metrics:
+          horizons=settings.HORIZONS_S, decision: bool = True) -> Metrics:
     """Metrics of posteriors ``log_mu[k] [N_k, H, 3]`` of recordings ``recs``.
 
     ``samples`` (default: the labelling rules on each recording) lists the scored
-    (recording, row, horizon, label).
+    (recording, row, horizon, label). The decision is the posterior's argmax; with
+    ``decision`` the same metrics of the confirmed decision behind ``dncimm.intention``
+    (:mod:`sumo_dncimm.model.decision`) come in ``Metrics.decision``.
     """
     if samples is None:
         samples = pd.concat([recording_samples(r) for r in recs], ignore_index=True)
+    argmax = [lm.argmax(axis=-1) for lm in log_mu]
+    metrics = score_decisions(recs, log_mu, argmax, samples, horizons)
+    if decision:
+        decided = [decide_rows(np.exp(lm), r.track_start()) for r, lm in zip(recs, log_mu)]
+        metrics.decision = score_decisions(recs, log_mu, decided, samples, horizons)
+    return metrics
+
+
+def score_decisions(recs: list[RecordingData], log_mu: list[np.ndarray], pred: list[np.ndarray],
+                    samples: pd.DataFrame, horizons=settings.HORIZONS_S) -> Metrics:
+    """Metrics of the decided classes ``pred[k] [N_k, H]`` (ECE from the posteriors
+    ``log_mu[k]``) at the ``samples`` and over every frame."""
     index = {r.rid: k for k, r in enumerate(recs)}
     per_horizon: dict[int, HorizonMetrics] = {}
     max_frames = int(round(10.0 * settings.FRAME_RATE))  # look back at most 10 s
     for hi, h in enumerate(horizons):
         s = samples[samples["horizon"] == settings.HORIZONS_S.index(h)]
-        y_true, probs = [], []
+        y_true, probs, y_pred = [], [], []
         for rid, g in s.groupby("recording"):
-            lm = log_mu[index[rid]][g["row"].to_numpy(), hi]
-            probs.append(np.exp(lm))
+            rows = g["row"].to_numpy()
+            probs.append(np.exp(log_mu[index[rid]][rows, hi]))
+            y_pred.append(pred[index[rid]][rows, hi])
             y_true.append(g["label"].to_numpy())
         y_true = np.concatenate(y_true) if y_true else np.empty(0, np.int64)
         probs = np.concatenate(probs) if probs else np.empty((0, 3))
-        m = f1_scores(y_true.astype(np.int64), probs.argmax(axis=1) if len(probs) else np.empty(0, np.int64))
+        y_pred = np.concatenate(y_pred).astype(np.int64) if y_pred else np.empty(0, np.int64)
+        m = f1_scores(y_true.astype(np.int64), y_pred)
         m["ece"] = expected_calibration_error(probs, y_true)
         # robust prediction time and false alarms use every frame of this horizon's IMM
         rpt, alarms, hours = [], 0, 0.0
         for k, rec in enumerate(recs):
-            pred = log_mu[k][:, hi].argmax(axis=1)
+            p = pred[k][:, hi]
             if len(rec.events):
                 rows, ok = event_windows(rec, max_frames)
                 labels = rec.events["cls"].map({"LCL": 1, "LCR": 2}).to_numpy()
-                rpt.append(robust_prediction_time(pred[rows], ok, labels, 1.0 / rec.frame_rate))
-            _, a, hr = false_alarms_per_hour(pred, lane_keeping_rows(rec), rec.table["id"].to_numpy(),
+                rpt.append(robust_prediction_time(p[rows], ok, labels, 1.0 / rec.frame_rate))
+            _, a, hr = false_alarms_per_hour(p, lane_keeping_rows(rec), rec.table["id"].to_numpy(),
                                              1.0 / rec.frame_rate)
             alarms += a
             hours += hr

@@ -21,15 +21,25 @@ from ..plots.common import FigureFile
 from ..plots.sweep import free_flow_end
 from ..progress import say
 from .report import Report, command_line, fmt, versions
+from .tables import false_alarms_cell
 
 FIGURES = "report-figures"
-METRIC_HEADER = ["Method (source)", "F1@1s", "F1@2s", "F1@3s", "2-3 s", "Mean"]
+METRIC_HEADER = ["Method (source)", "F1@1s", "F1@2s", "F1@3s", "2-3 s", "Mean",
+                 "false alarms / h of LK (1 / 2 / 3 s)"]
 
 
 def metric_row(name: str, metrics: Metrics) -> list:
     h = metrics.horizons
     return [name] + [fmt(h[k].macro_f1) if k in h else "-" for k in settings.HORIZONS_S] + \
-        [fmt(metrics.macro_f1_2_3s), fmt(metrics.mean_macro_f1)]
+        [fmt(metrics.macro_f1_2_3s), fmt(metrics.mean_macro_f1), false_alarms_cell(metrics)]
+
+
+def metric_rows(name: str, metrics: Metrics) -> list[list]:
+    """The argmax row and, when scored, the confirmed decision's (dncimm.intention)."""
+    rows = [metric_row(name, metrics)]
+    if metrics.decision is not None:
+        rows.append(metric_row(f"{name}, confirmed decision", metrics.decision))
+    return rows
 
 
 def horizon_rows(metrics: Metrics) -> list[list]:
@@ -87,7 +97,7 @@ def evaluation_report(out_json: Path, metrics: Metrics, rids: list[str], model_p
     rids = ", ".join(rids)
     rep = Report(f"Offline evaluation of {name} on recordings {rids}")
     rep.section("Macro F1 (this run)")
-    rep.table(METRIC_HEADER, [metric_row(f"{name} (this run)", metrics)])
+    rep.table(METRIC_HEADER, metric_rows(f"{name} (this run)", metrics))
     rep.paper_reference()
     rep.section("Per horizon (this run)")
     rep.table(HORIZON_HEADER, horizon_rows(metrics))
@@ -111,7 +121,8 @@ def ablation_report(out: Path, results: dict, split: dict, data: Path, label: st
     rep.text(f"Test recordings: {', '.join(split['test'])}; trained on {', '.join(split['train'])}, "
              f"validated on {', '.join(split['val'])}.")
     rep.section("Macro F1 (this run)")
-    rep.table(METRIC_HEADER, [metric_row(f"{VARIANT_NAMES[v]} (this run)", r["metrics"]) for v, r in results.items()])
+    rep.table(METRIC_HEADER, [row for v, r in results.items()
+                              for row in metric_rows(f"{VARIANT_NAMES[v]} (this run)", r["metrics"])])
     rep.paper_reference()
     rep.section("Training and lead time (this run)")
     rows = []
@@ -168,7 +179,7 @@ def cosim_report(run: Path, metrics: Metrics, figures: list[FigureFile | str]) -
     what = run_title(meta)
     rep = Report(f"DNC-IMM in SUMO: {what}")
     rep.section("Macro F1 (this run)")
-    rows = [metric_row("DNC-IMM in SUMO (this run)", metrics)]
+    rows = metric_rows("DNC-IMM in SUMO (this run)", metrics)
     if metrics.sumo_own_wish is not None:
         rows.append(metric_row("SUMO's own lane-change wish (this run)", metrics.sumo_own_wish))
     rep.table(METRIC_HEADER, rows)

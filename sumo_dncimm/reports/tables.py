@@ -12,22 +12,38 @@ PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set besid
 }
 
 
+def false_alarms_cell(metrics: Metrics) -> str:
+    """False alarms per hour of lane keeping of the 1 / 2 / 3 s IMMs, in one cell."""
+    h = metrics.horizons
+    return " / ".join(f"{h[k].false_alarms_per_hour:.0f}" if k in h else "-" for k in (1, 2, 3))
+
+
 def table_row(name: str, metrics: Metrics) -> str:
     h = metrics.horizons
     cells = [f"{h[k].macro_f1:.4f}" if k in h else "-" for k in (1, 2, 3)]
     cells.append(f"{_nan(metrics.macro_f1_2_3s):.4f}")
     cells.append(f"{metrics.mean_macro_f1:.4f}")
+    cells.append(false_alarms_cell(metrics))
     return f"| {name} | " + " | ".join(cells) + " |"
 
 
-TABLE_HEADER = "| Method | F1@1s | F1@2s | F1@3s | 2-3 s | Mean |\n|---|---|---|---|---|---|"
+def table_rows(name: str, metrics: Metrics) -> list[str]:
+    """The run's row (argmax of the posterior) and, when scored, the confirmed decision's."""
+    rows = [table_row(name, metrics)]
+    if metrics.decision is not None:
+        rows.append(table_row(f"{name}, confirmed decision", metrics.decision))
+    return rows
+
+
+TABLE_HEADER = ("| Method | F1@1s | F1@2s | F1@3s | 2-3 s | Mean | false alarms / h (1 / 2 / 3 s) |\n"
+                "|---|---|---|---|---|---|---|")
 
 
 def paper_rows() -> list[str]:
     rows = []
     for name, (a, b, c) in PAPER_HIGHD.items():
         rows.append(f"| {name} (paper, real highD) | {a:.4f} | {b:.4f} | {c:.4f} | "
-                    f"{(b + c) / 2:.4f} | {(a + b + c) / 3:.4f} |")
+                    f"{(b + c) / 2:.4f} | {(a + b + c) / 3:.4f} | not reported |")
     return rows
 
 
@@ -37,7 +53,7 @@ def _nan(value: float | None) -> float:
 
 def format_report(name: str, metrics: Metrics) -> str:
     """The paper-like table plus per-horizon detail, for the terminal."""
-    lines = [TABLE_HEADER, table_row(name, metrics), *paper_rows(), ""]
+    lines = [TABLE_HEADER, *table_rows(name, metrics), *paper_rows(), ""]
     lines.append("| horizon | F1 LK | F1 LCL | F1 LCR | support LK/LCL/LCR | robust pred. time (median) | false alarms / h | ECE |")
     lines.append("|---|---|---|---|---|---|---|---|")
     for h, m in metrics.horizons.items():
@@ -58,6 +74,10 @@ def horizon_columns(metrics: Metrics) -> dict:
         row[f"macro_f1_{h}s"] = m.macro_f1
         row[f"false_alarms_per_h_{h}s"] = m.false_alarms_per_hour
         row[f"robust_time_{h}s"] = m.robust_prediction_time_s.median
+    if metrics.decision is not None:
+        for h, m in metrics.decision.horizons.items():
+            row[f"decision_macro_f1_{h}s"] = m.macro_f1
+            row[f"decision_false_alarms_per_h_{h}s"] = m.false_alarms_per_hour
     if metrics.sumo_own_wish is not None:
         for h, m in metrics.sumo_own_wish.horizons.items():
             row[f"sumo_wish_macro_f1_{h}s"] = m.macro_f1
