@@ -104,6 +104,15 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from .commands.robustness import parse_noise, robustness
+
+    levels = parse_noise(args.noise)  # before anything is read or written
+    robustness(args.data, args.model, levels, args.out, args.recordings, args.seed)
+    print(f"wrote {Path(args.out).resolve()}/robustness.json, robustness.md, robustness-noise.png")
+    return 0
+
+
 def _demands(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
@@ -299,6 +308,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, metavar="METRICS_JSON", help="metrics file to write")
     p.add_argument("--recordings", metavar="LIST", help="default: the model's test split")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("robustness", help="macro F1 and false alarms per hour against position noise",
+                       description="Run a model on recordings with Gaussian position noise added before the "
+                       "features, once per level, and write robustness.json, robustness.md and a figure.")
+    p.add_argument("data", type=Path, metavar="DATA", help="highD CSV folder or import output")
+    p.add_argument("--model", type=Path, help="model file (default: the shipped model)")
+    p.add_argument("--noise", default="0,0.01,0.03,0.05", metavar="LIST",
+                   help="noise levels [m], sd per axis and frame (default 0,0.01,0.03,0.05)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--recordings", metavar="LIST", help="recordings to score (default: those the model has not seen)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the added noise")
+    p.set_defaults(func=cmd_robustness)
 
     p = sub.add_parser("ablate", help="train and score the four variants and a direct classifier",
                        description="Train DNC-IMM, Likelihood-only, Transition-only, No Neural IMM and "
