@@ -27,8 +27,10 @@ class Snapshot:
     ``s`` [m] along the carriageway, ``d`` [m] lateral (positive left, 0 on the
     carriageway's outer edge), ``v_s`` [m/s] speed along the carriageway. Lane geometry
     comes from the source: ``lane`` index from the right (0), ``n_lanes``,
-    ``lane_right`` [m] d of the own lane's right boundary, ``lane_width`` [m], and
-    ``left_width`` / ``right_width`` [m] of the neighbour lanes (0 where there is none).
+    ``lane_right`` [m] d of the own lane's right boundary, ``lane_width`` [m],
+    ``left_width`` / ``right_width`` [m] of the neighbour lanes (0 where there is none
+    *at the vehicle's position*: a merging lane that has ended is no lane), and
+    ``lane_end`` [m] how far along s the own lane goes on (inf: beyond the road).
     """
 
     key: np.ndarray  # int64 vehicle key (highD id, or the source's key for a SUMO id)
@@ -42,6 +44,7 @@ class Snapshot:
     lane_width: np.ndarray
     left_width: np.ndarray
     right_width: np.ndarray
+    lane_end: np.ndarray
     length: np.ndarray
     width: np.ndarray
     truck: np.ndarray  # bool
@@ -90,15 +93,22 @@ def lane_geometry(d: np.ndarray, boundaries: np.ndarray) -> dict:
     padded = np.r_[0.0, widths, 0.0]  # neighbour widths, 0 beyond the edges
     return {"lane": lane.astype(np.int16), "n_lanes": np.full(len(d), n, np.int16),
             "lane_right": boundaries[lane], "lane_width": widths[lane],
-            "left_width": padded[lane + 2], "right_width": padded[lane]}
+            "left_width": padded[lane + 2], "right_width": padded[lane],
+            "lane_end": np.full(len(d), np.inf)}
 
 
 class LaneTable:
     """:func:`lane_geometry` for vehicles of several carriageways at once (``bounds[g]``:
     lane boundaries of carriageway g): the same fields, by comparisons with a
-    [carriageways, lanes] table instead of one call and one scatter per carriageway."""
+    [carriageways, lanes] table instead of one call and one scatter per carriageway.
 
-    def __init__(self, bounds: list[np.ndarray]):
+    ``extents[g]`` (optional, per carriageway): ``(begin, end)`` [lanes] the s range where
+    each lane exists (``-inf`` / ``inf``: beyond the road; None: every lane everywhere).
+    A neighbour lane that does not exist at the vehicle's s gets width 0 (no lane there),
+    and ``lane_end`` is how far the own lane goes on: ``end[lane] - s``.
+    """
+
+    def __init__(self, bounds: list[np.ndarray], extents: list | None = None):
         self.groups = len(bounds)
         width = max(len(b) for b in bounds) - 2
         self.inner = np.full((self.groups, max(width, 0)), np.inf)  # boundaries between lanes
@@ -111,16 +121,37 @@ class LaneTable:
             count += len(b) - 1
         self.fields = {k: np.concatenate([geo[k] for geo in per_group]) for k in per_group[0]} \
             if per_group else {}
+        # Lane extents per row of `fields`; a row's neighbours are the rows beside it
+        # (within its carriageway: the widths are 0 where there is no neighbour).
+        self.begin = np.full(count + 2, -np.inf)
+        self.end = np.full(count + 2, np.inf)
+        self.partial = False
+        for g, ext in enumerate(extents or []):
+            if ext is None:
+                continue
+            n = len(bounds[g]) - 1
+            b, e = (np.asarray(x, np.float64)[:n] for x in ext)
+            self.begin[1 + self.first[g]:1 + self.first[g] + n] = b
+            self.end[1 + self.first[g]:1 + self.first[g] + n] = e
+            self.partial |= bool(np.isfinite(b).any() or np.isfinite(e).any())
 
-    def geometry(self, group: np.ndarray, d: np.ndarray) -> dict:
-        """Fields of :class:`Snapshot` for vehicles at ``d`` [N] on carriageways ``group`` [N]."""
+    def geometry(self, group: np.ndarray, d: np.ndarray, s: np.ndarray | None = None) -> dict:
+        """Fields of :class:`Snapshot` for vehicles at ``d`` [N] (and ``s`` [N], where lanes
+        begin or end along the road) on carriageways ``group`` [N]."""
         if len(d) == 0 or not self.fields:
             return lane_geometry(np.empty(0), np.array([0.0, 1.0]))
         # lane = number of inner boundaries at or left of d: lane_geometry's
         # searchsorted(..., side="right") - 1, clipped to the carriageway
         lane = (d[:, None] >= self.inner[group]).sum(axis=1)
         row = self.first[group] + lane
-        return {k: v[row] for k, v in self.fields.items()}
+        out = {k: v[row] for k, v in self.fields.items()}
+        if self.partial and s is not None:
+            r = row + 1  # into begin/end, padded by one row on each side
+            for side, nb in (("left_width", r + 1), ("right_width", r - 1)):
+                there = (s >= self.begin[nb]) & (s <= self.end[nb])
+                out[side] = np.where(there, out[side], 0.0)
+            out["lane_end"] = self.end[r] - s
+        return out
 
 
 @dataclass

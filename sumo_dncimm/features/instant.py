@@ -29,11 +29,12 @@ def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows=None)
     toward_right = v_d < -LATERAL_SPEED_MIN
     tlc_left = np.where(toward_left, np.maximum(dist_left, 0.0) / np.where(toward_left, v_d, 1.0), TLC_MAX)
     tlc_right = np.where(toward_right, np.maximum(dist_right, 0.0) / np.where(toward_right, -v_d, 1.0), TLC_MAX)
+    rng = settings.NEIGHBOUR_RANGE
+    lane_end_gap = np.clip(snap.lane_end, 0.0, rng)
     cols = [v_s, v_d, kin.a_s, kin.a_d, snap.d, snap.d - snap.lane_centre, dist_left, dist_right,
-            snap.lane_width, snap.left_width, snap.right_width,
-            np.arctan2(v_d, np.maximum(v_s, SPEED_MIN)),
+            snap.lane_width, snap.left_width, snap.right_width, lane_end_gap,
             np.minimum(tlc_left, TLC_MAX), np.minimum(tlc_right, TLC_MAX),
-            snap.lane, snap.n_lanes - 1 - snap.lane, snap.n_lanes,
+            snap.lane, lane_end_gap < rng, snap.n_lanes,
             snap.has_left, snap.has_right, snap.length, snap.width, snap.truck]
     for k, c in enumerate(cols):
         out[:, k] = c

@@ -14,7 +14,7 @@ import numpy as np
 from .. import settings
 from ..snapshot import ALONGSIDE, NEIGHBOURS
 
-FEATURE_SCHEMA_VERSION = 1
+FEATURE_SCHEMA_VERSION = 2
 HISTORY_FRAMES = int(round(settings.HISTORY_S * settings.FRAME_RATE)) + 1  # t-25 .. t
 TLC_MAX = 10.0  # [s] time to line crossing reported when not moving toward the line
 THW_MAX = 10.0  # [s] time headway reported for no neighbour
@@ -43,11 +43,13 @@ def _schema() -> tuple[list[Feature], list[Feature], list[Feature]]:
         Feature("lane_width", "m", "width of the own lane"),
         Feature("left_lane_width", "m", "width of the left neighbour lane (0: none)"),
         Feature("right_lane_width", "m", "width of the right neighbour lane (0: none)"),
-        Feature("heading", "rad", "atan2(v_d, v_s), + to the left"),
+        Feature("lane_end_gap", "m", f"distance along the road to where the own lane ends (<= "
+                f"{settings.NEIGHBOUR_RANGE:g}, {settings.NEIGHBOUR_RANGE:g} if it does not end within that; "
+                "0 once past its end)"),
         Feature("tlc_left", "s", f"time to cross the left marking at v_d (<= {TLC_MAX:g})"),
         Feature("tlc_right", "s", f"time to cross the right marking at v_d (<= {TLC_MAX:g})"),
         Feature("lane_index", "-", "own lane counted from the right (0)"),
-        Feature("lane_from_left", "-", "own lane counted from the left (0)"),
+        Feature("lane_ends", "0/1", f"the own lane ends within {settings.NEIGHBOUR_RANGE:g} m ahead (a merging lane)"),
         Feature("n_lanes", "-", "lanes of the carriageway"),
         Feature("has_left_lane", "0/1", "a lane exists to the left"),
         Feature("has_right_lane", "0/1", "a lane exists to the right"),
@@ -79,7 +81,7 @@ def _schema() -> tuple[list[Feature], list[Feature], list[Feature]]:
         ]
     by_name = {f.name: f for f in target + nb}
     channels = [by_name[n] for n in ("v_s", "v_d", "a_s", "a_d", "d", "d_offset", "dist_left",
-                                     "dist_right", "heading")]
+                                     "dist_right", "lane_end_gap")]
     for slot in NEIGHBOURS:
         channels += [by_name[f"{slot}.{k}"] for k in ("exists", "gap", "dv", "ttc")]
     for slot in ALONGSIDE:

@@ -56,8 +56,11 @@ class RecordingData:
         t = self.table
         direction = t["direction"].to_numpy()
         d = t["d"].to_numpy()
-        table = LaneTable([self.road.upper.boundaries, self.road.lower.boundaries])
-        geo = table.geometry(np.where(direction == self.road.upper.direction, 0, 1), d)
+        cws = (self.road.upper, self.road.lower)
+        ext = self.road.lane_extents
+        table = LaneTable([c.boundaries for c in cws],
+                          [(ext.begin[c.direction - 1], ext.end[c.direction - 1]) for c in cws])
+        geo = table.geometry(np.where(direction == self.road.upper.direction, 0, 1), d, t["s"].to_numpy())
         snap = Snapshot(
             key=t["id"].to_numpy().astype(np.int64),
             group=t["frame"].to_numpy().astype(np.int64) * 4 + direction,

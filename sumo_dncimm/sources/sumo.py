@@ -49,6 +49,7 @@ class SumoWorld:
         self._edges: dict[str, tuple[int, np.ndarray, float, int]] = {}  # edge -> (group, boundaries, s0, lane offset)
         self._groups: dict[object, tuple[int, np.ndarray]] = {}  # carriageway or edge -> (group, boundaries)
         self._lanes: dict[str, tuple[int, float, float]] = {}  # lane -> (group, d of its centre, s0)
+        self._extents: dict[object, tuple[np.ndarray, np.ndarray]] = {}  # carriageway -> lane s ranges
 
     # --- caches ---------------------------------------------------------------------
     def _vehicle(self, vid: str) -> tuple[int, float, float, bool, float]:
@@ -82,7 +83,8 @@ class SumoWorld:
                 offset = int(c.edge.getParameter(edge, "dncimm.laneOffset") or 0)
                 s0 = float(c.edge.getParameter(edge, "dncimm.s0") or 0.0)
                 key = ("carriageway", carriageway)
-                bounds = self._carriageway_bounds(carriageway) if key not in self._groups else None
+                if key not in self._groups:
+                    bounds, self._extents[key] = self._carriageway_bounds(carriageway)
             else:
                 offset, s0, key, bounds = 0, 0.0, edge, np.r_[0.0, np.cumsum(widths)]
             if key not in self._groups:
@@ -91,18 +93,30 @@ class SumoWorld:
             geo = self._edges[edge] = (g, b, s0, offset)
         return geo
 
-    def _carriageway_bounds(self, carriageway: str) -> np.ndarray:
-        """Lane boundaries of a carriageway from all its edges (the widest lane set)."""
+    def _carriageway_bounds(self, carriageway: str) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Lane boundaries of a carriageway from all its edges (the widest lane set), and
+        the s range where each of its lanes exists (begin, end; ``-inf`` / ``inf`` where
+        the lane runs to the start / end of the chain, as the importer's extents do)."""
         c = self.conn
         widths: dict[int, float] = {}
+        spans: dict[int, list[float]] = {}
+        first, last = np.inf, -np.inf
         for e in c.edge.getIDList():
             if e.startswith(":") or c.edge.getParameter(e, "dncimm.carriageway") != carriageway:
                 continue
             off = int(c.edge.getParameter(e, "dncimm.laneOffset") or 0)
+            s0 = float(c.edge.getParameter(e, "dncimm.s0") or 0.0)
+            s1 = s0 + c.lane.getLength(f"{e}_0")
+            first, last = min(first, s0), max(last, s1)
             for k in range(c.edge.getLaneNumber(e)):
                 widths.setdefault(k + off, c.lane.getWidth(f"{e}_{k}"))
-        w = np.array([widths[k] for k in sorted(widths)])
-        return np.r_[0.0, np.cumsum(w)]
+                span = spans.setdefault(k + off, [np.inf, -np.inf])
+                span[0], span[1] = min(span[0], s0), max(span[1], s1)
+        lanes = sorted(widths)
+        w = np.array([widths[k] for k in lanes])
+        begin = np.array([-np.inf if spans[k][0] <= first else spans[k][0] for k in lanes])
+        end = np.array([np.inf if spans[k][1] >= last else spans[k][1] for k in lanes])
+        return np.r_[0.0, np.cumsum(w)], (begin, end)
 
     def _lane(self, lane_id: str) -> tuple[int, float, float]:
         """(group, d of the lane centre, s of its edge's start) of a lane, cached."""
@@ -134,7 +148,7 @@ class SumoWorld:
         self._steps += 1
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
             self._forget_departed(ids)
-        geo_fields = self._lanes_table().geometry(group, d)
+        geo_fields = self._lanes_table().geometry(group, d, s)
         snap = Snapshot(key=keys, group=group, s=s, d=d, v_s=speed, length=length, width=width,
                         truck=truck, **geo_fields)
         nb = self._sumo_neighbours(ids, snap) if self.neighbour_mode == "sumo" else None
@@ -142,8 +156,8 @@ class SumoWorld:
 
     def _lanes_table(self) -> LaneTable:
         if self._table is None or self._table.groups != len(self._groups):
-            bounds = [b for _, b in sorted(self._groups.values(), key=lambda e: e[0])]
-            self._table = LaneTable(bounds)
+            keys = sorted(self._groups, key=lambda k: self._groups[k][0])
+            self._table = LaneTable([self._groups[k][1] for k in keys], [self._extents.get(k) for k in keys])
         return self._table
 
     def _sumo_neighbours(self, ids: list[str], snap: Snapshot) -> Neighbours:

@@ -41,9 +41,9 @@ def test_the_egos_own_features(features):
               "dist_left": 7.5 - (5.2 + 1.0),  # left marking minus the ego's left side
               "dist_right": (5.2 - 1.0) - 3.5,  # the ego's right side minus the right marking
               "lane_width": 4.0, "left_lane_width": 3.0, "right_lane_width": 3.5,
-              "heading": np.arctan2(0.4, 30.0),
+              "lane_end_gap": 150.0,  # the lane runs on: NEIGHBOUR_RANGE
               "tlc_left": 1.3 / 0.4, "tlc_right": 10.0,  # moving left: no right crossing in sight
-              "lane_index": 1, "lane_from_left": 1, "n_lanes": 3, "has_left_lane": 1, "has_right_lane": 1,
+              "lane_index": 1, "lane_ends": 0, "n_lanes": 3, "has_left_lane": 1, "has_right_lane": 1,
               "length": 5.0, "width": 2.0, "truck": 0}
     for name, value in expect.items():
         assert f[name] == pytest.approx(value, abs=1e-12), name
@@ -85,3 +85,28 @@ def test_lane_targets_on_unequal_lanes(features):
     # a car in the right lane: a virtual lane of its width beyond the right edge
     np.testing.assert_allclose(targets[5], [1.75, 5.5, 1.75 - 3.5], atol=1e-12)
     assert features["rows"][3]["has_left_lane"] == 0 and features["rows"][5]["has_right_lane"] == 0
+
+
+def test_a_merging_lane_ends_where_its_extent_says():
+    """Lane 0 (the right, 3.5 m) exists for s in [-inf, 200]: a vehicle in lane 1 at s = 150
+    has a right lane (3.5 m wide), at s = 230 none; a vehicle on lane 0 at s = 170 has
+    30 m of lane left (lane_ends 1), at s = 205 it is past the end (gap 0)."""
+    from sumo_dncimm.snapshot import LaneTable
+
+    table = LaneTable([BOUNDS], [(np.array([-np.inf, -np.inf, -np.inf]), np.array([200.0, np.inf, np.inf]))])
+    s = np.array([150.0, 230.0, 170.0, 205.0])
+    d = np.array([5.5, 5.5, 1.75, 1.75])
+    geo = table.geometry(np.zeros(4, np.int64), d, s)
+    assert geo["right_width"].tolist() == [3.5, 0.0, 0.0, 0.0]
+    assert geo["left_width"].tolist() == [3.0, 3.0, 4.0, 4.0]
+    n = len(s)
+    snap = Snapshot(key=np.arange(1, n + 1), group=np.arange(n), s=s, d=d, v_s=np.full(n, 30.0),
+                    length=np.full(n, 4.5), width=np.full(n, 1.8), truck=np.zeros(n, bool), **geo)
+    zero = np.zeros(n)
+    rows = [{f.name: v for f, v in zip(INSTANT, row)}
+            for row in instant_features(snap, Kinematics(zero, zero, zero), find_neighbours(snap))]
+    assert [r["lane_end_gap"] for r in rows] == [150.0, 150.0, 30.0, 0.0]
+    assert [r["lane_ends"] for r in rows] == [0, 0, 1, 1]
+    assert [r["has_right_lane"] for r in rows] == [1, 0, 0, 0]
+    # the LCR target of the vehicle beyond the end is the virtual lane beyond the edge
+    assert snap.lateral_targets()[1, 2] == pytest.approx(5.5 - 0.5 * (4.0 + 4.0))
