@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ from sumo_dncimm.common.errors import InputError
 from sumo_dncimm.common.files import atomic_write
 from sumo_dncimm.common.selection import discover_recordings, parse_selection
 
+from .lanecheck import lane_agreement
 from .prepare import prepare
 from .reader import Recording, read_recording
 from .sumo_network import build_network
@@ -86,8 +88,13 @@ def write_recording(rec: Recording, folder: Path) -> RecordingSummary:
     rec.tracks_meta.reset_index(drop=True).to_csv(folder / "tracksMeta.csv", index=False)
     (folder / "road.json").write_text(json.dumps(road.to_dict(), indent=1))
     summary = summarise(rec, events, len(table))
+    agreement = lane_agreement(road, table, events, rec.frame_rate)
     info = _meta_json(rec)
     info["summary"] = asdict(summary)
+    info["lane_agreement"] = agreement.to_dict()
+    warning = agreement.warning()
+    if warning:
+        print(f"warning: recording {rec.rid}: {warning}", file=sys.stderr)
     (folder / "recording.json").write_text(json.dumps(info, indent=1))
     return summary
 
