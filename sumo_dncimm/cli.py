@@ -116,26 +116,30 @@ def _demands(text: str) -> list[float]:
 
 def cmd_cosim(args: argparse.Namespace) -> int:
     from .commands.cosim import cosim_free, cosim_replay
+    from .cosim.signals import stop_on_signals
 
-    if args.free:
-        if args.recording is not None:
-            raise InputError("give either a recording folder or --free, not both", column="--free",
-                             expected="cosim WORK/XX ... or cosim --free --network NAME ...")
-        cosim_free(args.network, args.demand, args.minutes, args.model, args.out, args.seed,
-                   not args.no_sublane, args.log_format, args.gui, args.fcd)
-    else:
-        if args.recording is None:
-            raise InputError("no recording folder given", column="WORK/XX",
-                             expected="an imported recording folder, or --free for free traffic")
-        cosim_replay(args.recording, args.model, args.out, args.log_format, args.gui, args.fcd,
-                     args.compare_offline, args.neighbours)
+    with stop_on_signals():  # SIGTERM / SIGINT: the run closes its files truthfully, exit 143 / 130
+        if args.free:
+            if args.recording is not None:
+                raise InputError("give either a recording folder or --free, not both", column="--free",
+                                 expected="cosim WORK/XX ... or cosim --free --network NAME ...")
+            cosim_free(args.network, args.demand, args.minutes, args.model, args.out, args.seed,
+                       not args.no_sublane, args.log_format, args.gui, args.fcd)
+        else:
+            if args.recording is None:
+                raise InputError("no recording folder given", column="WORK/XX",
+                                 expected="an imported recording folder, or --free for free traffic")
+            cosim_replay(args.recording, args.model, args.out, args.log_format, args.gui, args.fcd,
+                         args.compare_offline, args.neighbours)
     return 0
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .commands.sweep import sweep
+    from .cosim.signals import stop_on_signals
 
-    sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane)
+    with stop_on_signals():
+        sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane)
     return 0
 
 
@@ -388,9 +392,10 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGINT caught by cosim.signals
+        name = getattr(exc, "signal", None)
+        print(f"{PROG}: interrupted" + (f" ({name})" if name else ""), file=sys.stderr)
+        return getattr(exc, "exit_code", EXIT_INTERRUPTED)
 
 
 if __name__ == "__main__":

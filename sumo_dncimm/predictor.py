@@ -5,6 +5,13 @@ on (:class:`~sumo_dncimm.features.history.FeatureHistory`) and advances the bank
 calibrated IMMs, one per vehicle and horizon (:class:`~sumo_dncimm.model.bank.IntentionBank`).
 The SUMO hook drives it from libsumo's snapshots; :func:`~sumo_dncimm.evaluation.offline.run_frames`
 from a recording's, frame by frame, without SUMO.
+
+A vehicle whose state is not sane (:func:`~sumo_dncimm.snapshot.vehicle_faults`: non-finite
+or implausible values, or what the source reports: no lane, an unknown edge) is left out
+of the step: out of the bank, the feature history and every other vehicle's neighbour
+search, so nothing it carries reaches anyone's features. Its slot is released (history
+and bank state dropped, the lateral filter's included) and it comes back as a new vehicle
+when it is sane again; its row of the output is NaN.
 """
 from __future__ import annotations
 
@@ -18,7 +25,7 @@ from . import settings
 from .features import FeatureHistory, RowFeatures
 from .model.bank import BankOutput, IntentionBank
 from .model.dncimm import DNCIMM
-from .snapshot import Neighbours, Snapshot
+from .snapshot import FAULT_OK, Neighbours, Snapshot, vehicle_faults
 
 THREADS_MIN_VEHICLES = 200  # [vehicles] from here on a second torch thread pays (2-core Xeon)
 
@@ -65,12 +72,20 @@ class Slots:
 
 @dataclass
 class PredictorStep:
-    """One step's result, rows in the snapshot's order: each vehicle's ``slot``, whether it
-    is ``entering`` (its first step), and the bank's ``output`` (posteriors per horizon)."""
+    """One step's result, rows in the snapshot's order: each vehicle's ``slot`` (-1 when
+    left out), whether it is ``entering`` (its first step), the bank's ``output``
+    (posteriors per horizon; NaN rows for vehicles left out) and each vehicle's ``fault``
+    code (0 = sane and predicted; else the reason it was left out, FAULT_NAMES)."""
 
     slots: np.ndarray
     entering: np.ndarray
     output: BankOutput
+    fault: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        """[N] bool: the vehicles predicted this step."""
+        return self.fault == FAULT_OK
 
 
 class OnlinePredictor:
@@ -100,17 +115,35 @@ class OnlinePredictor:
         elif threads is not None:
             torch.set_num_threads(int(threads))
 
-    def step(self, snap: Snapshot, neighbours: Neighbours | None = None) -> PredictorStep:
-        """Advance every vehicle of ``snap`` (one frame; keys unique) by one step. Vehicles
-        not in it are forgotten; new keys start afresh. ``neighbours``: the source's own
-        (None: by geometry)."""
+    def step(self, snap: Snapshot, neighbours: Neighbours | None = None,
+             faults: np.ndarray | None = None) -> PredictorStep:
+        """Advance every sane vehicle of ``snap`` (one frame; keys unique) by one step.
+        Vehicles not in it, or not sane, are forgotten; new keys start afresh.
+        ``neighbours``: the source's own (None: by geometry); ``faults`` [N]: the source's
+        fault codes (0 where it has none), see :func:`~sumo_dncimm.snapshot.vehicle_faults`."""
+        fault = vehicle_faults(snap, faults)
+        if not fault.any():
+            slots, entering, out = self._advance_sane(snap, neighbours)
+            return PredictorStep(slots, entering, out, fault)
+        keep = np.flatnonzero(fault == FAULT_OK)
+        slots_k, entering_k, out_k = self._advance_sane(snap.take(keep), _restrict(neighbours, keep, len(snap)))
+        n = len(snap)
+        slots = np.full(n, -1, np.int64)
+        slots[keep] = slots_k
+        entering = np.zeros(n, bool)
+        entering[keep] = entering_k
+        return PredictorStep(slots, entering, _expand(out_k, snap.key, keep), fault)
+
+    def _advance_sane(self, snap: Snapshot, neighbours: Neighbours | None):
         slots, entering, released = self.slots.assign(snap.key)
         if released:
             self.history.reset(np.asarray(released))
         if entering.any():
             self.history.reset(slots[entering])
+        if len(snap) == 0:  # nobody sane: the bank forgets everyone
+            return slots, entering, self.advance(snap.key, None)
         feats = self.history.step(snap, slots, neighbours)
-        return PredictorStep(slots, entering, self.advance(snap.key, feats))
+        return slots, entering, self.advance(snap.key, feats)
 
     def advance(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
         """The bank's step for vehicles whose features are already known (offline runs
@@ -120,3 +153,27 @@ class OnlinePredictor:
             if want != torch.get_num_threads():
                 torch.set_num_threads(want)
         return self.bank.step(keys, feats)
+
+
+def _restrict(nb: Neighbours | None, keep: np.ndarray, n: int) -> Neighbours | None:
+    """The source's neighbours of the vehicles ``keep`` (indices into the n-vehicle
+    snapshot), as indices into ``keep``; neighbours not kept become absent."""
+    if nb is None:
+        return None
+    new = np.full(n + 1, -1, np.int64)  # index n: "absent" (-1) maps to absent
+    new[keep] = np.arange(len(keep))
+    index = new[nb.index[keep]]
+    gap = np.where(index >= 0, nb.gap[keep], np.nan)
+    return Neighbours(index, gap, new[nb.alongside[keep]])
+
+
+def _expand(out: BankOutput, keys: np.ndarray, keep: np.ndarray) -> BankOutput:
+    """The bank's output for the kept rows, back in all N rows (NaN where left out)."""
+    n, H = len(keys), out.log_mu.shape[1]
+
+    def full(a, shape):
+        b = np.full((n,) + shape, np.nan, a.dtype if a.dtype.kind == "f" else np.float32)
+        b[keep] = a
+        return b
+
+    return BankOutput(keys, full(out.log_mu, (H, 3)), full(out.delta, (H, 3, 3)), full(out.r_centred, (H, 3)))

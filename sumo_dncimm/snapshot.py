@@ -19,6 +19,20 @@ _OVERLAP_SEARCH = 64  # [-] bound of the walk past overlapping vehicles (never r
 WALK_WINDOW = 4  # [positions] looked at for all egos at once before walking on
 PAIRWISE_MAX = 80  # [vehicles] up to this many, neighbour lanes are searched with N x N arrays
 
+# What the per-step path takes of a vehicle (vehicle_faults): a state that breaks a rule
+# leaves the vehicle out of the step. The bounds are those the highD reader accepts
+# (highd_import/plausibility.py), so no valid recording loses a row.
+SPEED_MIN = -5.0  # [m/s] along the travel direction (highD: at most 5 m/s against it)
+SPEED_MAX = 90.0  # [m/s] (highD's xVelocity bound)
+LATERAL_MARGIN = 5.0  # [m] the centre may lie this far beyond the carriageway's outer lane boundaries
+POSITION_MAX = 1e6  # [m] |s| beyond this is no road (refuses SUMO's invalid value -2^30)
+# Fault codes, index = code; 0 = sane. The sources add those only they can tell (a SUMO
+# vehicle without a lane, on an edge whose lanes cannot be read); vehicle_faults the rest.
+FAULT_NAMES = ("ok", "no lane", "unknown edge", "non-finite state", "implausible position",
+               "off the carriageway", "implausible speed")
+(FAULT_OK, FAULT_NO_LANE, FAULT_UNKNOWN_EDGE, FAULT_NON_FINITE, FAULT_POSITION, FAULT_OFF_CARRIAGEWAY,
+ FAULT_SPEED) = range(len(FAULT_NAMES))
+
 
 @dataclass
 class Snapshot:
@@ -76,6 +90,55 @@ class Snapshot:
         w_right = np.where(self.has_right, self.right_width, self.lane_width)
         return np.stack([c, c + 0.5 * (self.lane_width + w_left),
                          c - 0.5 * (self.lane_width + w_right)], axis=1)
+
+
+def vehicle_faults(snap: Snapshot, source: np.ndarray | None = None) -> np.ndarray:
+    """[N] int8 fault code of every vehicle (0 = sane; names in FAULT_NAMES).
+
+    In the order checked, the first that applies is reported: the source's own code
+    (``source`` [N], 0 where it has none); a non-finite s, d, v_s, length or width;
+    |s| > POSITION_MAX; the centre more than LATERAL_MARGIN beyond the carriageway (the
+    snapshot's lane fields: a vehicle beyond the edge is in the outer lane, so
+    ``lane_right - d`` or ``d - (lane_right + lane_width)`` is its distance beyond the
+    carriageway); v_s outside [SPEED_MIN, SPEED_MAX]. Comparisons with NaN are False,
+    so every rule is written so that NaN fails it.
+    """
+    s, d, v = snap.s, snap.d, snap.v_s
+    finite = np.isfinite(s) & np.isfinite(d) & np.isfinite(v) & np.isfinite(snap.length) & np.isfinite(snap.width)
+    position = np.abs(s) <= POSITION_MAX
+    beyond = np.maximum(snap.lane_right - d, d - (snap.lane_right + snap.lane_width))
+    lateral = beyond <= LATERAL_MARGIN
+    speed = (v >= SPEED_MIN) & (v <= SPEED_MAX)
+    sane = finite & position & lateral & speed
+    if source is not None:
+        sane &= source == FAULT_OK
+    codes = np.zeros(len(snap), np.int8)
+    if sane.all():
+        return codes
+    codes[~speed] = FAULT_SPEED  # the lowest first: the first rule that applies wins
+    codes[~lateral] = FAULT_OFF_CARRIAGEWAY
+    codes[~position] = FAULT_POSITION
+    codes[~finite] = FAULT_NON_FINITE
+    if source is not None:
+        codes = np.where(source != FAULT_OK, source, codes).astype(np.int8)
+    return codes
+
+
+def fault_detail(snap: Snapshot, i: int, code: int) -> str:
+    """A line for faults.csv: vehicle ``i``'s values that broke the rule ``code``."""
+    s, d, v = float(snap.s[i]), float(snap.d[i]), float(snap.v_s[i])
+    if code == FAULT_NON_FINITE:
+        return (f"s={s:g}, d={d:g}, v_s={v:g}, length={float(snap.length[i]):g}, "
+                f"width={float(snap.width[i]):g}")
+    if code == FAULT_POSITION:
+        return f"s={s:.10g} m (|s| at most {POSITION_MAX:g} m)"
+    if code == FAULT_OFF_CARRIAGEWAY:
+        right = float(snap.lane_right[i])
+        beyond = max(right - d, d - right - float(snap.lane_width[i]))
+        return f"d={d:.2f} m: {beyond:.2f} m beyond the carriageway (at most {LATERAL_MARGIN:g} m)"
+    if code == FAULT_SPEED:
+        return f"speed {v:.10g} m/s (expected {SPEED_MIN:g} to {SPEED_MAX:g} m/s)"
+    return ""
 
 
 def lane_geometry(d: np.ndarray, boundaries: np.ndarray) -> dict:

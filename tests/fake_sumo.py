@@ -1,10 +1,21 @@
 """A stand-in for libsumo in unit tests: vehicles on one straight 3-lane edge, driven by
-the test, read and written through the calls the hook makes. No SUMO runs."""
+the test, read and written through the calls the hook makes. No SUMO runs.
+
+Faults as SUMO shows them: a car with ``lane=""`` is off the road (SUMO's invalid value
+for its positions), one with another lane id is on an edge this network does not have
+(reading that edge raises, as libsumo does), ``FakeSumo.remove`` takes a car out as
+``vehicle.remove`` does between steps; a car driving past the edge's end arrives."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 LANE_WIDTH = 3.75  # [m]
+EDGE_LENGTH = 2000.0  # [m]
+INVALID = -1073741824.0  # what SUMO reports for the position of a vehicle off the road
+
+
+class FakeTraCIException(Exception):
+    pass
 
 
 @dataclass
@@ -17,6 +28,7 @@ class Car:
     vclass: str = "passenger"
     params: dict = field(default_factory=dict)
     colour: tuple | None = None
+    lane: str | None = None  # None: the lane its d is in; "" off the road; else that lane id
 
 
 class _Vehicle:
@@ -39,13 +51,19 @@ class _Vehicle:
         return 2.5
 
     def getLaneID(self, v):
-        return f"e_{self.w.lane_of(v)}"
+        car = self.w.cars[v]
+        return f"e_{self.w.lane_of(v)}" if car.lane is None else car.lane
 
     def getLateralLanePosition(self, v):
+        if self.w.cars[v].lane == "":
+            return INVALID
         return self.w.cars[v].d - (self.w.lane_of(v) + 0.5) * LANE_WIDTH
 
     def getLanePosition(self, v):
-        return self.w.cars[v].s
+        return INVALID if self.w.cars[v].lane == "" else self.w.cars[v].s
+
+    def getRoute(self, v):
+        return ("e",)
 
     def getSpeed(self, v):
         return self.w.cars[v].speed
@@ -73,9 +91,14 @@ class _Simulation:
     def getCollidingVehiclesNumber(self):
         return 0
 
+    def getArrivedIDList(self):
+        return tuple(self.w.arrived)
+
 
 class _Edge:
     def getLaneNumber(self, edge):
+        if edge != "e":
+            raise FakeTraCIException(f"Edge '{edge}' is not known")
         return 3
 
     def getParameter(self, edge, key):  # one edge per carriageway: no chain parameters
@@ -84,7 +107,14 @@ class _Edge:
 
 class _Lane:
     def getWidth(self, lane):
+        if not lane.startswith("e_"):
+            raise FakeTraCIException(f"Lane '{lane}' is not known")
         return LANE_WIDTH
+
+    def getLength(self, lane):
+        if not lane.startswith("e_"):
+            raise FakeTraCIException(f"Lane '{lane}' is not known")
+        return EDGE_LENGTH
 
 
 class FakeSumo:
@@ -92,10 +122,12 @@ class FakeSumo:
     one 40 ms step (``lateral[vid]`` [m/s] moves it sideways) and calls the hook."""
 
     __name__ = "fake_sumo"
+    TraCIException = FakeTraCIException
 
     def __init__(self):
         self.cars: dict[str, Car] = {}
         self.lateral: dict[str, float] = {}
+        self.arrived: list[str] = []  # this step's
         self.time = 0.0
         self.vehicle, self.simulation, self.edge, self.lane = _Vehicle(self), _Simulation(self), _Edge(), _Lane()
 
@@ -105,9 +137,19 @@ class FakeSumo:
     def getVersion(self):
         return (21, "SUMO fake")
 
+    def remove(self, vid: str) -> None:
+        """``vehicle.remove`` between steps: gone now, and (as in SUMO) listed as arrived
+        only until the next step begins, so the hook never sees it there."""
+        del self.cars[vid]
+        self.arrived.append(vid)
+
     def step(self, hook, dt: float = 0.04) -> None:
         self.time += dt
-        for v, car in self.cars.items():
+        self.arrived = []
+        for v, car in list(self.cars.items()):
             car.s += car.speed * dt
             car.d += self.lateral.get(v, 0.0) * dt
+            if car.s > EDGE_LENGTH:  # drove off the end of its route
+                del self.cars[v]
+                self.arrived.append(v)
         hook.update()

@@ -32,6 +32,7 @@ from ..generator.simulate import lane_centre_distance
 from ..generator.networks import NETWORKS_DIR, load_layout
 from ..progress import Progress
 from ..sources.recording import RecordingData
+from . import signals
 from .hook import DNCIMMListener
 from .log import read_log
 
@@ -103,6 +104,7 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     warm_steps = int(round(warmup / settings.DT))
     steps = int(round(minutes * 60.0 / settings.DT))
     t0 = time.perf_counter()
+    ended = None  # what stopped the run early, if anything
     try:
         for _ in range(warm_steps):
             conn.simulationStep()
@@ -124,9 +126,16 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
                 bar.update()
         if bar:
             bar.close()
+    except BaseException as exc:  # a signal (see signals.stop_on_signals), Ctrl-C, an error
+        ended = signals.ended_by(exc)
+        raise
     finally:
         wall = time.perf_counter() - t0
-        summary = hook.close() if "hook" in locals() else {}
+        if "hook" in locals():
+            simulated = hook.record.last_time or 0.0  # the last step the hook ran (the log's last time)
+            hook.add_meta(wall_seconds=wall, simulated_seconds=simulated,
+                          real_time_factor=simulated / wall if wall > 0 else None)
+        summary = hook.close(interrupted=ended) if "hook" in locals() else {}
         try:
             conn.close()
         except Exception:

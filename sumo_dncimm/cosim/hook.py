@@ -16,10 +16,17 @@ and the bank of calibrated IMMs, one per vehicle and horizon), writes the poster
 onto each vehicle (:mod:`.vehicles`), notes SUMO's faults and, with ``out``, appends to the
 prediction log (:mod:`.log`) and keeps the run record (``run.json``, ``faults.csv``:
 :mod:`.record`). This module is the SUMO adapter that joins them.
+
+Faults never end the run (README, Reliability): a vehicle that is not sane this step (no
+lane, an unknown edge, a non-finite or implausible state) is left out of it, shown as
+``dncimm.intention = "unknown"``, not logged, and written once per spell into faults.csv;
+tracks that end other than by arriving at the route's end, teleports and collisions are
+written there too (:meth:`DNCIMMListener._check_faults`).
 """
 from __future__ import annotations
 
 import atexit
+import sys
 import time
 from pathlib import Path
 
@@ -34,10 +41,15 @@ from ..model.dncimm import DNCIMM
 from ..model.modelfile import load_model
 from ..predictor import OnlinePredictor
 from ..pretrained import pretrained_path
+from ..snapshot import FAULT_NAMES, FAULT_NO_LANE, FAULT_UNKNOWN_EDGE, fault_detail
 from ..sources.sumo import SumoWorld
+from . import signals
 from .log import PredictionLog
 from .record import FaultLog, RunRecord
 from .vehicles import VehicleWriter
+
+
+ARRIVAL_SLACK = 1.0  # [m] a vehicle last seen within its step's travel + this of its route's end arrived there
 
 
 def _import_libsumo():
@@ -97,9 +109,13 @@ class DNCIMMListener(StepListener):
              "step_length_s": settings.DT, "log_format": log_format if self.out else None},
             DEFAULT.to_dict(), meta)
         self._closed = False
+        self._excluded: set[str] = set()  # vehicles left out of the last step
+        self._collisions: set[tuple[str, str]] = set()  # (collider, victim) pairs of the last step
+        self._expected: set[str] = set()  # vehicles the driving script removes on purpose
+        self._ended_by: str | None = None  # what ended the run, when an exception passed through a step
         if self.out:
             self._write_record(finished=False)
-            atexit.register(self.close)
+            atexit.register(self._close_at_exit)
 
     # --- the step -----------------------------------------------------------------------
     def step(self, t=0) -> bool:
@@ -111,19 +127,35 @@ class DNCIMMListener(StepListener):
         return True
 
     def update(self) -> BankOutput:
+        """One step: read, predict, write back, note faults, log. A signal caught by
+        :func:`~.signals.stop_on_signals` meanwhile stops the run at the end of the step."""
+        with signals.step_guard:
+            try:
+                return self._update()
+            except BaseException as exc:
+                self._ended_by = signals.ended_by(exc)
+                raise
+
+    def _update(self) -> BankOutput:
         t0 = time.perf_counter()
         now = self.conn.simulation.getTime()
-        ids, snap, nb = self.world.read()
-        res = self.predictor.step(snap, nb)
+        ids, snap, nb, source_faults = self.world.read(now)
+        res = self.predictor.step(snap, nb, source_faults)
         out = res.output
-        self._check_faults(now)
-        self.writer.write(ids, res.slots, res.entering, out)
+        self._check_faults(now, ids, snap, res.fault)
+        self.writer.write(ids, res.slots, res.entering, out, res.fault)
+        excluded = int(np.count_nonzero(res.fault))
         if self.log is not None:
-            extra = {"sumo_intention": self._sumo_wish(ids)} if self.sumo_intention else None
-            self.log.append(now, int(round(now / settings.DT)), ids, out.probs, snap.lane, snap.d, out.delta,
-                            out.r_centred, self.horizons, extra, keys=snap.key)
+            log_ids, rows = ids, slice(None)
+            if excluded:  # the log holds predictions: those left out are in faults.csv
+                rows = np.flatnonzero(res.ok)
+                log_ids = [ids[i] for i in rows.tolist()]
+            extra = {"sumo_intention": self._sumo_wish(log_ids)} if self.sumo_intention else None
+            self.log.append(now, int(round(now / settings.DT)), log_ids, out.probs[rows], snap.lane[rows],
+                            snap.d[rows], out.delta[rows], out.r_centred[rows], self.horizons, extra,
+                            keys=snap.key[rows])
         self.latest = (ids, out)
-        self.record.count(len(ids), time.perf_counter() - t0)
+        self.record.count(len(ids) - excluded, time.perf_counter() - t0, now, excluded)
         return out
 
     def _sumo_wish(self, ids: list[str]) -> np.ndarray:
@@ -136,13 +168,77 @@ class DNCIMMListener(StepListener):
             out[i] = "LCL" if left else ("LCR" if right else "LK")
         return out
 
-    def _check_faults(self, now: float) -> None:
+    def _check_faults(self, now: float, ids: list[str], snap, fault: np.ndarray) -> None:
+        """faults.csv: vehicles left out (once per spell), teleports, collisions (once per
+        pair and spell), and tracks that ended other than by arriving at the route's end."""
         sim = self.conn.simulation
-        for vid in sim.getStartingTeleportIDList():
-            self.faults.add(now, vid, "teleport")
+        teleported = sim.getStartingTeleportIDList()
+        for vid in teleported:
+            self.faults.add(now, vid, "teleport", "SUMO teleports it; it comes back as a new track")
+        collided: set[str] = set()
         if sim.getCollidingVehiclesNumber():
+            pairs = set()
             for col in sim.getCollisions():
-                self.faults.add(now, col.collider, "collision", f"with {col.victim} ({col.type})")
+                pair = (col.collider, col.victim)
+                pairs.add(pair)
+                collided.update(pair)
+                if pair not in self._collisions:
+                    self.faults.add(now, col.collider, "collision", f"with {col.victim} ({col.type})")
+            self._collisions = pairs
+        elif self._collisions:
+            self._collisions = set()
+        if fault.any() or self._excluded:
+            self._note_excluded(now, ids, snap, fault)
+        if self.world.departures:
+            self._note_departures(now, set(teleported) | collided)
+
+    def _note_excluded(self, now: float, ids: list[str], snap, fault: np.ndarray) -> None:
+        """A row for every vehicle left out that was not left out the step before."""
+        bad = np.flatnonzero(fault).tolist()
+        lanes = self.world.lane_ids
+        for i in bad:
+            if ids[i] in self._excluded:
+                continue
+            code = int(fault[i])
+            if code == FAULT_NO_LANE:
+                detail = f"lane {lanes[i]!r}: off the road network (e.g. moveToXY, keepRoute 2, far off)"
+            elif code == FAULT_UNKNOWN_EDGE:
+                detail = f"lane {lanes[i]!r}: its edge's lanes cannot be read"
+            else:
+                detail = fault_detail(snap, i, code)
+            self.faults.add(now, ids[i], FAULT_NAMES[code], detail + "; left out until sane, then a new track")
+        self._excluded = {ids[i] for i in bad}
+
+    def _note_departures(self, now: float, known: set[str]) -> None:
+        """Vehicles gone since the last step, other than arrivals at their route's end and
+        vehicles already logged (teleport, collision) or removed on purpose (replay)."""
+        arrived = set(self.conn.simulation.getArrivedIDList())
+        for dep in self.world.departures:
+            vid = dep.vehicle
+            if vid in known:
+                continue
+            if vid in self._expected:
+                self._expected.discard(vid)
+                continue
+            if dep.lane == "":
+                where = "last seen off the road"
+            elif np.isnan(dep.remaining) or np.isinf(dep.remaining):
+                where = f"last seen at {dep.position:.1f} m on lane {dep.lane!r}, not its route's last edge"
+            else:
+                where = (f"last seen {dep.remaining:.1f} m before the end of its route "
+                         f"({dep.position:.1f} m on lane {dep.lane!r})")
+            if vid in arrived:
+                reach = dep.speed * (dep.dt if np.isfinite(dep.dt) else settings.DT) + ARRIVAL_SLACK
+                if np.isfinite(dep.remaining) and dep.remaining <= reach:
+                    continue  # arrived at its route's end
+                self.faults.add(now, vid, "ended early", f"SUMO let it arrive; {where}")
+            else:
+                self.faults.add(now, vid, "removed", f"gone between steps (vehicle.remove); {where}")
+
+    def expect_removal(self, vids) -> None:
+        """Vehicles the driving script removes on purpose now (a replay's track ends): their
+        departure is not a fault."""
+        self._expected.update(vids)
 
     # --- the run record ---------------------------------------------------------------------
     @property
@@ -167,13 +263,13 @@ class DNCIMMListener(StepListener):
     def add_meta(self, **entries) -> None:
         self.record.meta.update(entries)
 
-    def _write_record(self, finished: bool) -> None:
+    def _write_record(self, finished: bool, interrupted: str | None = None, closing: bool = False) -> None:
         try:
             sumo_version = self.conn.getVersion()[1]
         except Exception:  # before start or after close
             sumo_version = None
         interface = "libsumo" if "libsumo" in getattr(self.conn, "__name__", "") else "traci"
-        self.record.write(finished, sumo_version, interface)
+        self.record.write(finished, sumo_version, interface, interrupted, closing)
 
     # --- the end ------------------------------------------------------------------------
     def _registered(self) -> dict:
@@ -187,11 +283,17 @@ class DNCIMMListener(StepListener):
                 return {}
         return getattr(manager, "_stepListeners", {})
 
-    def close(self) -> dict:
-        """Flush the log and write ``run.json`` / ``faults.csv``. Safe to call twice."""
+    def close(self, interrupted: str | None = None) -> dict:
+        """Flush the log and write ``faults.csv`` and ``run.json``. Safe to call twice.
+
+        ``interrupted``: what stopped the run early (a signal's name, an exception's type),
+        if the caller knows; else a signal caught by :func:`~.signals.stop_on_signals`, or
+        an exception that went through a step, says so. run.json then has ``finished:
+        false`` and ``interrupted``; its summary says how far the run got."""
         if self._closed:
             return self.summary()
         self._closed = True
+        interrupted = interrupted or signals.received() or self._ended_by
         # Unregister: libsumo keeps listeners across close() and start().
         listener_id = getattr(self, "_ID", None)
         if listener_id is not None and not getattr(self, "_unregistered", False) \
@@ -199,9 +301,16 @@ class DNCIMMListener(StepListener):
             self.conn.removeStepListener(listener_id)
         if self.out:
             self.log.close()
-            self._write_record(finished=True)
-            atexit.unregister(self.close)
+            self._write_record(finished=interrupted is None, interrupted=interrupted, closing=True)
+            atexit.unregister(self._close_at_exit)
         return self.summary()
+
+    def _close_at_exit(self) -> None:
+        """A script that never called close(): at interpreter exit, with what ended it when
+        that was an uncaught exception (Ctrl-C included)."""
+        last = getattr(sys, "last_type", None)
+        self.close(interrupted=None if last is None else
+                   ("SIGINT" if issubclass(last, KeyboardInterrupt) else last.__name__))
 
     def cleanUp(self) -> None:
         """Called by TraCI when it drops the listener (e.g. on traci.close()): close too

@@ -14,7 +14,10 @@ from ..common.version import __version__
 
 
 class FaultLog:
-    """Trouble during a run (teleport, collision, removal, refused move): logged, not fatal."""
+    """Trouble during a run, logged, not fatal: a vehicle left out of a step (the reason:
+    no lane, unknown edge, non-finite state, ...; once per spell), a track that ended other
+    than by arriving at its route's end (removed, ended early), a teleport, a collision
+    (once per pair and spell), a move the replay could not make."""
 
     def __init__(self):
         self.rows: list[tuple[float, str, str, str]] = []
@@ -45,32 +48,46 @@ class RunRecord:
         self.meta = {"created": time.strftime("%Y-%m-%dT%H:%M:%S"), **(meta or {})}
         self.faults = FaultLog()
         self.steps = 0
-        self.vehicle_steps = 0
+        self.vehicle_steps = 0  # vehicles predicted (= logged), summed over steps
+        self.excluded_vehicle_steps = 0  # vehicles left out of a step, summed over steps
         self.seconds = 0.0
+        self.first_time: float | None = None  # [s] simulation time of the first step the hook ran
+        self.last_time: float | None = None  # [s] and of the last (the log's last time)
 
-    def count(self, vehicles: int, seconds: float) -> None:
-        """One step of ``vehicles`` vehicles that took the hook ``seconds``."""
+    def count(self, vehicles: int, seconds: float, time_s: float | None = None, excluded: int = 0) -> None:
+        """One step at simulation time ``time_s`` of ``vehicles`` predicted vehicles (and
+        ``excluded`` left out) that took the hook ``seconds``."""
         self.steps += 1
         self.vehicle_steps += vehicles
+        self.excluded_vehicle_steps += excluded
         self.seconds += seconds
+        if time_s is not None:
+            if self.first_time is None:
+                self.first_time = time_s
+            self.last_time = time_s
 
     def summary(self) -> dict:
         per = self.seconds / self.vehicle_steps * 1e6 if self.vehicle_steps else float("nan")
         return {"steps": self.steps, "vehicle_steps": self.vehicle_steps,
+                "excluded_vehicle_steps": self.excluded_vehicle_steps,
+                "first_step_time_s": self.first_time, "last_step_time_s": self.last_time,
                 "hook_seconds": self.seconds, "hook_us_per_vehicle_step": per,
                 "faults": dict(self.faults.counts)}
 
-    def write(self, finished: bool, sumo_version: str | None, interface: str) -> None:
-        """run.json (at the end after faults.csv: a finished run.json means all is written);
-        ``sumo_version`` None keeps the last known."""
+    def write(self, finished: bool, sumo_version: str | None, interface: str,
+              interrupted: str | None = None, closing: bool = False) -> None:
+        """run.json (at the end after faults.csv: a closed run's run.json means all is
+        written); ``sumo_version`` None keeps the last known. ``finished``: the run went
+        to its end; ``interrupted``: else what ended it (a signal's name, an exception's
+        type); ``closing``: this is the last write (faults.csv is written first)."""
         if self.out is None:
             return
         self.meta["sumo_version"] = sumo_version or self.meta.get("sumo_version", "unknown")
-        if finished:
+        if closing:
             self.faults.write(self.out / "faults.csv")
         write_json(self.out / "run.json", {
-            **self.meta, "finished": finished, "model": self.model, "settings": self.settings,
-            "config": self.config,
+            **self.meta, "finished": finished, "interrupted": interrupted, "closed": closing,
+            "model": self.model, "settings": self.settings, "config": self.config,
             "versions": {"sumo_dncimm": __version__, "torch": torch.__version__,
                          "python": platform.python_version(), "interface": interface},
             "summary": self.summary(),

@@ -20,6 +20,7 @@ from ..common.errors import InputError
 from ..common.sumo_home import sumo_binary
 from ..progress import Progress
 from ..sources.recording import RecordingData, load_imported
+from . import signals
 from .hook import DNCIMMListener
 from .log import logged_posteriors, read_log
 
@@ -99,7 +100,7 @@ def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: 
     bar = Progress(plan.frames, f"replay {rec.rid}", "frames") if progress else None
     t0 = time.perf_counter()
     sumo_seconds = 0.0
-    removed: set[str] = set()  # by us: SUMO then lists them as arrived
+    ended = None  # what stopped the run early, if anything
     try:
         for frame in range(1, plan.frames + 1):
             rows = plan.rows(frame)
@@ -119,32 +120,34 @@ def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: 
             for vid in conn.simulation.getDepartedIDList():
                 v.setSpeedMode(vid, 0)
                 v.setLaneChangeMode(vid, 0)
-            for vid in conn.simulation.getArrivedIDList():
-                if vid in removed:
-                    removed.discard(vid)
-                else:
-                    hook.faults.add(frame * settings.DT, vid, "removed by SUMO")
-            for vid in plan.vid[rows[plan.last[rows]]].tolist():
+            ending = plan.vid[rows[plan.last[rows]]].tolist()
+            hook.expect_removal(ending)  # the track ends here: not a fault (others SUMO ends are)
+            for vid in ending:
                 try:
                     v.remove(vid)
-                    removed.add(vid)
                 except exc_type as err:
                     hook.faults.add(frame * settings.DT, vid, "remove failed", str(err))
             if bar:
                 bar.update()
+    except BaseException as exc:  # a signal (see signals.stop_on_signals), Ctrl-C, an error
+        ended = signals.ended_by(exc)
+        raise
     finally:
         wall = time.perf_counter() - t0
         if bar:
             bar.close()
-        hook.add_meta(wall_seconds=wall, simulated_seconds=plan.frames * settings.DT,
-                      real_time_factor=plan.frames * settings.DT / wall if wall > 0 else None,
-                      step_seconds_incl_hook=sumo_seconds)
-        summary = hook.close()
+        # The time simulated is that of the last step the hook ran (= the log's last time):
+        # a stopped run says how far it got.
+        simulated = hook.record.last_time or 0.0
+        rtf = simulated / wall if wall > 0 else None
+        hook.add_meta(wall_seconds=wall, simulated_seconds=simulated, real_time_factor=rtf,
+                      frames=plan.frames, frames_run=hook.steps, step_seconds_incl_hook=sumo_seconds)
+        summary = hook.close(interrupted=ended)
         try:
             conn.close()
         except Exception:
             pass
-    summary.update(wall_seconds=wall, real_time_factor=plan.frames * settings.DT / wall)
+    summary.update(wall_seconds=wall, real_time_factor=rtf)
     return summary
 
 

@@ -3,6 +3,10 @@
 Each vehicle gets ``dncimm.h<H>.pLK`` ... ``dncimm.h<H>.intention`` for every horizon H and
 ``dncimm.pLK``, ``dncimm.pLCL``, ``dncimm.pLCR``, ``dncimm.intention`` for the headline one,
 as texts with three decimals. A value is only sent when its text changes.
+
+A vehicle left out of a step (its state is not sane, see :mod:`sumo_dncimm.predictor`)
+gets ``"nan"`` as every probability and ``"unknown"`` as every intention (``float()``
+reads "nan"), and, with colours, UNKNOWN_COLOUR; once, when it is left out.
 """
 from __future__ import annotations
 
@@ -18,6 +22,8 @@ PROB_DECIMALS = 3  # parameters are written with this many decimals
 _PROB_TEXT = [f"{i / 10 ** PROB_DECIMALS:.{PROB_DECIMALS}f}" for i in range(10 ** PROB_DECIMALS + 1)]
 _VALUE_TEXT = np.array(_PROB_TEXT + list(settings.MODES), object)  # code -> parameter text
 INTENTION_COLOURS = {0: (200, 200, 200, 255), 1: (40, 120, 255, 255), 2: (255, 140, 0, 255)}
+UNKNOWN_PROBABILITY, UNKNOWN_INTENTION = "nan", "unknown"  # the parameters of a vehicle left out
+UNKNOWN_COLOUR = (160, 0, 160, 255)
 
 
 def parameter_keys(horizons) -> list[str]:
@@ -37,6 +43,9 @@ class VehicleWriter:
         self.keys = parameter_keys(horizons)
         self._keys_obj = np.array(self.keys, object)
         self._last_codes = np.zeros((0, len(self.keys)), np.int32)  # per slot: what SUMO has
+        self._unknown_text = [UNKNOWN_INTENTION if k.endswith(".intention") else UNKNOWN_PROBABILITY
+                              for k in self.keys]
+        self._shown_unknown: set[str] = set()  # vehicles that carry the unknown values now
 
     def codes(self, out: BankOutput) -> np.ndarray:
         """[N, 4H + 4] the value of every parameter as a code: probability x 1000, or the
@@ -51,10 +60,21 @@ class VehicleWriter:
         codes[:, 4 * H:] = codes[:, 4 * self.headline:4 * self.headline + 4]
         return codes
 
-    def write(self, ids: list[str], slots: np.ndarray, entering: np.ndarray, out: BankOutput) -> None:
-        """Send what changed since each vehicle's (slot's) last step; everything for entering ones."""
+    def write(self, ids: list[str], slots: np.ndarray, entering: np.ndarray, out: BankOutput,
+              fault: np.ndarray | None = None) -> None:
+        """Send what changed since each vehicle's (slot's) last step; everything for
+        entering ones; the unknown values to vehicles left out (``fault`` != 0)."""
         if len(ids) == 0 or not (self.parameters or self.colour):
             return
+        if fault is not None and fault.any():
+            keep = np.flatnonzero(fault == 0)
+            self._write_unknown([ids[i] for i in np.flatnonzero(fault).tolist()])
+            if len(keep) == 0:
+                return
+            ids, slots, entering = [ids[i] for i in keep.tolist()], slots[keep], entering[keep]
+            out = BankOutput(out.keys[keep], out.log_mu[keep], out.delta[keep], out.r_centred[keep])
+        elif self._shown_unknown:
+            self._shown_unknown = set()  # all back (they enter afresh: everything is sent) or gone
         codes = self.codes(out)
         cap = int(slots.max()) + 1
         if cap > len(self._last_codes):
@@ -77,3 +97,16 @@ class VehicleWriter:
             col = len(self.keys) - 1  # the headline intention
             for i in np.flatnonzero(changed[:, col]).tolist():
                 v.setColor(ids[i], INTENTION_COLOURS[int(codes[i, col])])
+
+    def _write_unknown(self, ids: list[str]) -> None:
+        """The unknown values onto the vehicles left out this step that do not carry them yet."""
+        v = self.conn.vehicle
+        for vid in ids:
+            if vid in self._shown_unknown:
+                continue
+            if self.parameters:
+                for key, text in zip(self.keys, self._unknown_text):
+                    v.setParameter(vid, key, text)
+            if self.colour:
+                v.setColor(vid, UNKNOWN_COLOUR)
+        self._shown_unknown = set(ids)

@@ -5,6 +5,9 @@ when a vehicle will cross, so every vehicle carries one IMM state per horizon an
 bank reports all three posteriors. Vehicles come and go: an entering vehicle gets a
 fresh state (the entry probabilities, no calibration on its first frame), a leaving
 one is dropped. Offline evaluation drives the same bank with a recording's tracks.
+A vehicle whose state turns non-finite (a NaN fed in) reports NaN for that step and is
+dropped, so that it starts afresh the next (:meth:`IntentionBank._drop_non_finite`); the
+rows never mix, so the others do not notice.
 
 Cost: the first encoder layer is computed once per vehicle for all horizons (only the
 one-hot horizon columns differ), and every IMM of every horizon runs in one batched
@@ -45,6 +48,9 @@ class BankOutput:
     def intention(self) -> np.ndarray:
         """[N, H] argmax class per horizon (0 LK, 1 LCL, 2 LCR)."""
         return self.log_mu.argmax(axis=-1)
+
+
+DROPPED_KEY = np.iinfo(np.int64).min  # the key of a state row dropped for being non-finite
 
 
 class IntentionBank:
@@ -125,6 +131,7 @@ class IntentionBank:
             res = imm_step(self.state, z, None, targets, self.models, cal.log_Pi, cal.correction,
                            combine=False)
             self.state = res.state
+            self._drop_non_finite()
             return BankOutput(keys, res.log_mu.reshape(N, H, 3).numpy(),
                               cal.delta.reshape(N, H, 3, 3).numpy(), cal.r_centred.reshape(N, H, 3).numpy())
         # Which vehicles continue, and where their rows are in the current state.
@@ -158,6 +165,20 @@ class IntentionBank:
         self.state = state.index(torch.from_numpy(hrows(inverse)))
         self.keys = keys
         log_mu = self.state.log_mu.reshape(N, H, 3).numpy()
+        self._drop_non_finite()
         delta = torch.cat(parts_delta).reshape(N, H, 3, 3).numpy()[inverse]
         r_c = torch.cat(parts_r).reshape(N, H, 3).numpy()[inverse]
         return BankOutput(keys, log_mu, delta, r_c)
+
+    def _drop_non_finite(self) -> None:
+        """Vehicles with a non-finite posterior or estimate in any horizon get the key
+        DROPPED_KEY: the next step does not find them and starts them afresh. (A NaN
+        input keeps its row NaN; the covariances follow the estimates one step later.)"""
+        N = len(self.keys)
+        s = self.state
+        finite = torch.isfinite(s.log_mu).all(dim=-1) & torch.isfinite(s.x).flatten(1).all(dim=-1)
+        if bool(finite.all()):
+            return
+        bad = ~finite.reshape(N, self.H).all(dim=1).numpy()
+        self.keys = self.keys.copy()
+        self.keys[bad] = DROPPED_KEY

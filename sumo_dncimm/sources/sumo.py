@@ -22,16 +22,40 @@ location 6's merging lane) names each edge's place in it with the edge parameter
 ``dncimm.carriageway``, ``dncimm.s0`` (s of the edge's start) and ``dncimm.laneOffset``
 (carriageway lane of the edge's lane 0); all its edges then form one group with the
 carriageway's lane boundaries, and s and d are the carriageway's.
+
+What only SUMO can tell is reported as a fault code per vehicle (``read`` returns them;
+the predictor adds its own checks, :func:`~sumo_dncimm.snapshot.vehicle_faults`): no lane
+(a vehicle placed off the road by ``moveToXY``, keepRoute 2, has lane ``""`` and SUMO's
+invalid value as its positions), or a lane whose edge cannot be read (an unknown edge).
+Such a vehicle is never asked about its neighbours. ``departures`` lists the vehicles that
+were present at the previous read and are gone now, with where they were last seen.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from ..snapshot import LaneTable, Neighbours, Snapshot
+from ..snapshot import FAULT_NO_LANE, FAULT_OK, FAULT_UNKNOWN_EDGE, LaneTable, Neighbours, Snapshot, lane_geometry
 
 TRUCK_CLASSES = ("truck", "trailer", "bus", "coach", "delivery")
 SEARCH_RANGE = 150.0  # [m] how far SUMO looks for leaders/followers (sumo neighbour mode)
 FORGET_EVERY = 250  # [steps] how often the cache drops vehicles that left
+_NO_LANE = (-1, np.nan, 0.0, np.nan, -1, FAULT_NO_LANE)  # lane-cache entry of lane "" (off the road)
+
+
+class Departure(NamedTuple):
+    """A vehicle present at the previous read and gone at this one, as last seen: its
+    ``lane`` ("" off the road), front bumper ``position`` [m] on it, ``remaining`` [m] from
+    there to the end of its route (inf when not on the route's last edge, NaN without a
+    lane), ``speed`` [m/s]; ``dt`` [s] simulated between the two reads."""
+
+    vehicle: str
+    lane: str
+    position: float
+    remaining: float
+    speed: float
+    dt: float
 
 
 class SumoWorld:
@@ -48,21 +72,34 @@ class SumoWorld:
         self._table: LaneTable | None = None
         self._edges: dict[str, tuple[int, np.ndarray, float, int]] = {}  # edge -> (group, boundaries, s0, lane offset)
         self._groups: dict[object, tuple[int, np.ndarray]] = {}  # carriageway or edge -> (group, boundaries)
-        self._lanes: dict[str, tuple[int, float, float]] = {}  # lane -> (group, d of its centre, s0)
+        self._edge_no: dict[str, int] = {}  # edge -> a number (to tell a route's last edge by)
+        self._bad_edges: set[str] = set()  # edges whose lanes could not be read
+        self._lanes: dict[str, tuple] = {"": _NO_LANE}  # lane -> (group, d of its centre, s0 of its
+        # edge, its length, its edge's number, fault code)
+        self._seen = np.zeros(0, np.int64)  # per key: the read that last saw it
+        self._last = None  # the previous read: (time, ids, keys, lane ids, per-vehicle arrays)
+        self.departures: list[Departure] = []  # gone since the previous read
+        self.lane_ids: list[str] = []  # of the last read, in its order
 
     # --- caches ---------------------------------------------------------------------
-    def _vehicle(self, vid: str) -> tuple[int, float, float, bool, float]:
-        """(key, length, width, truck, minGap) of a vehicle, read once."""
+    def _vehicle(self, vid: str) -> tuple:
+        """(key, length, width, truck, minGap, number of its route's last edge) of a
+        vehicle, read once."""
         st = self._static.get(vid)
         if st is None:
             v = self.conn.vehicle
+            route = v.getRoute(vid)
+            final = self._number(route[-1]) if route else -1
             st = self._static[vid] = (self._next_key, v.getLength(vid), v.getWidth(vid),
-                                      v.getVehicleClass(vid) in TRUCK_CLASSES, v.getMinGap(vid))
+                                      v.getVehicleClass(vid) in TRUCK_CLASSES, v.getMinGap(vid), final)
             self._next_key += 1
         return st
 
     def _static_of(self, vid: str) -> tuple[float, float, bool, float]:
-        return self._vehicle(vid)[1:]
+        return self._vehicle(vid)[1:5]
+
+    def _number(self, edge: str) -> int:
+        return self._edge_no.setdefault(edge, len(self._edge_no))
 
     def _forget_departed(self, ids) -> None:
         """Drop cached data of vehicles that left (their keys are never reused)."""
@@ -71,12 +108,15 @@ class SumoWorld:
             del self._static[vid]
 
     def _edge(self, edge: str) -> tuple[int, np.ndarray, float, int]:
-        """(group, lane boundaries of its carriageway, s of its start, lane offset) of an edge."""
+        """(group, lane boundaries of its carriageway, s of its start, lane offset) of an
+        edge, cached; raises where SUMO cannot read it."""
         geo = self._edges.get(edge)
         if geo is None:
             c = self.conn
             n = c.edge.getLaneNumber(edge)
-            widths = np.array([c.lane.getWidth(f"{edge}_{k}") for k in range(n)])
+            widths = np.array([c.lane.getWidth(f"{edge}_{k}") for k in range(n)], np.float64)
+            if n < 1 or not np.isfinite(widths).all() or (widths <= 0).any():
+                raise ValueError(f"edge {edge!r}: lane widths {widths.tolist()}")
             carriageway = c.edge.getParameter(edge, "dncimm.carriageway")
             if carriageway:  # one edge of a chain: the carriageway's frame
                 offset = int(c.edge.getParameter(edge, "dncimm.laneOffset") or 0)
@@ -104,41 +144,79 @@ class SumoWorld:
         w = np.array([widths[k] for k in sorted(widths)])
         return np.r_[0.0, np.cumsum(w)]
 
-    def _lane(self, lane_id: str) -> tuple[int, float, float]:
-        """(group, d of the lane centre, s of its edge's start) of a lane, cached."""
+    def _lane(self, lane_id: str) -> tuple:
+        """(group, d of the lane centre, s of its edge's start, lane length, edge number,
+        fault code) of a lane, cached. A lane whose edge or length cannot be read: group
+        -1 and FAULT_UNKNOWN_EDGE."""
         hit = self._lanes.get(lane_id)
         if hit is None:
             edge, _, idx = lane_id.rpartition("_")
-            g, bounds, s0, offset = self._edge(edge)
-            k = min((int(idx) if idx.isdigit() else 0) + offset, len(bounds) - 2)
-            hit = self._lanes[lane_id] = (g, 0.5 * (bounds[k] + bounds[k + 1]), s0)
+            try:
+                g, bounds, s0, offset = self._edge(edge)
+                length = float(self.conn.lane.getLength(lane_id))
+            except Exception:  # the connection's TraCIException, or a geometry that is no lane
+                self._bad_edges.add(edge)
+                hit = (-1, np.nan, 0.0, np.nan, -1, FAULT_UNKNOWN_EDGE)
+            else:
+                k = min((int(idx) if idx.isdigit() else 0) + offset, len(bounds) - 2)
+                hit = (g, 0.5 * (bounds[k] + bounds[k + 1]), s0, length, self._number(edge), FAULT_OK)
+            self._lanes[lane_id] = hit
         return hit
 
     # --- one step ---------------------------------------------------------------------
-    def read(self) -> tuple[list[str], Snapshot, Neighbours | None]:
-        """(vehicle ids, snapshot, neighbours or None for geometry) of the current step."""
+    def read(self, now: float | None = None) -> tuple[list[str], Snapshot, Neighbours | None, np.ndarray]:
+        """(vehicle ids, snapshot, neighbours or None for geometry, fault codes [N]) of
+        the current step (simulation time ``now`` [s]); fills :attr:`departures`."""
         v = self.conn.vehicle
         ids = list(v.getIDList())
         n = len(ids)
         # libsumo has no batched getters: one call per value, one comprehension per
         # quantity (cheaper than a Python loop building tuples).
         static, lanes = self._static, self._lanes
-        st = np.array([static.get(x) or self._vehicle(x) for x in ids], np.float64).reshape(n, 5)
-        lane_ids = [v.getLaneID(x) for x in ids]
-        ln = np.array([lanes.get(x) or self._lane(x) for x in lane_ids], np.float64).reshape(n, 3)
+        st = np.array([static.get(x) or self._vehicle(x) for x in ids], np.float64).reshape(n, 6)
+        self.lane_ids = lane_ids = [v.getLaneID(x) for x in ids]
+        ln = np.array([lanes.get(x) or self._lane(x) for x in lane_ids], np.float64).reshape(n, 6)
         keys, length, width, truck = st[:, 0].astype(np.int64), st[:, 1], st[:, 2], st[:, 3] > 0.5
         group = ln[:, 0].astype(np.int64)
+        source_faults = ln[:, 5].astype(np.int8)
         d = ln[:, 1] + np.array([v.getLateralLanePosition(x) for x in ids], np.float64)
-        s = np.array([v.getLanePosition(x) for x in ids], np.float64) + ln[:, 2] - 0.5 * length
+        front = np.array([v.getLanePosition(x) for x in ids], np.float64)  # on its lane
+        s = front + ln[:, 2] - 0.5 * length
         speed = np.array([v.getSpeed(x) for x in ids], np.float64)
         self._steps += 1
+        self._note_departures(now, ids, keys, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 5]))
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
             self._forget_departed(ids)
-        geo_fields = self._lanes_table().geometry(group, d)
+        known = group >= 0
+        table = self._lanes_table()
+        if table.groups and known.any():
+            geo_fields = table.geometry(np.where(known, group, 0), np.where(known, d, 0.0))
+        else:  # no lane of anyone can be read: placeholders (every vehicle is left out)
+            geo_fields = lane_geometry(np.zeros(n), np.array([0.0, 1.0]))
         snap = Snapshot(key=keys, group=group, s=s, d=d, v_s=speed, length=length, width=width,
                         truck=truck, **geo_fields)
-        nb = self._sumo_neighbours(ids, snap) if self.neighbour_mode == "sumo" else None
-        return ids, snap, nb
+        nb = self._sumo_neighbours(ids, snap, source_faults) if self.neighbour_mode == "sumo" else None
+        return ids, snap, nb, source_faults
+
+    def _note_departures(self, now, ids, keys, lane_ids, arrays) -> None:
+        """Compare with the previous read: who is gone, and where were they last seen."""
+        if len(keys) and keys.max() >= len(self._seen):
+            grown = np.zeros(max(int(keys.max()) + 1, 2 * len(self._seen)), np.int64)
+            grown[:len(self._seen)] = self._seen
+            self._seen = grown
+        self._seen[keys] = self._steps
+        last, self._last = self._last, (now, ids, keys, lane_ids, arrays)
+        self.departures = []
+        if last is None:
+            return
+        t_last, ids_last, keys_last, lanes_last, (edge, lane_len, front, speed, final) = last
+        gone = np.flatnonzero(self._seen[keys_last] != self._steps)
+        dt = (now - t_last) if now is not None and t_last is not None else float("nan")
+        for i in gone.tolist():  # the few that left this step
+            remaining = lane_len[i] - front[i] if edge[i] >= 0 and edge[i] == final[i] else \
+                (np.inf if edge[i] >= 0 else np.nan)
+            self.departures.append(Departure(ids_last[i], lanes_last[i], float(front[i]), float(remaining),
+                                             float(speed[i]), dt))
 
     def _lanes_table(self) -> LaneTable:
         if self._table is None or self._table.groups != len(self._groups):
@@ -146,18 +224,20 @@ class SumoWorld:
             self._table = LaneTable(bounds)
         return self._table
 
-    def _sumo_neighbours(self, ids: list[str], snap: Snapshot) -> Neighbours:
+    def _sumo_neighbours(self, ids: list[str], snap: Snapshot, faults: np.ndarray) -> Neighbours:
         """Neighbours from SUMO's own search (any network). SUMO's gaps exclude the
-        follower's minGap; it is added back so gaps are bumper to bumper."""
+        follower's minGap; it is added back so gaps are bumper to bumper. Vehicles the
+        source already left out (no lane, unknown edge) are not asked, nor listed."""
         v = self.conn.vehicle
-        pos = {vid: i for i, vid in enumerate(ids)}
+        ok = faults == FAULT_OK
+        pos = {ids[i]: i for i in np.flatnonzero(ok).tolist()}
         n = len(ids)
         index = np.full((n, 6), -1, np.int64)
         gap = np.full((n, 6), np.nan)
         alongside = np.full((n, 2), -1, np.int64)
         # getNeighbors modes: bit 1 right, bit 2 leaders -> (slot, mode)
         side = ((2, 2), (3, 0), (4, 3), (5, 1))
-        for i, vid in enumerate(ids):
+        for vid, i in pos.items():
             min_gap = self._static_of(vid)[3]
             lead = v.getLeader(vid, SEARCH_RANGE)
             if lead and lead[0] in pos:

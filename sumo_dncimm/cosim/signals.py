@@ -1,0 +1,107 @@
+"""Clean ends on SIGTERM and SIGINT (Ctrl-C), for runs that a batch scheduler, ``timeout``
+or a user stops.
+
+Inside :func:`stop_on_signals` the first SIGTERM or SIGINT raises :class:`Interrupted` (a
+``KeyboardInterrupt``) in the main thread; when it arrives during the hook's step the
+exception waits for the end of that step (:func:`step_guard`), so a step is never half
+logged. The run's ``finally`` then closes the hook: the log's last chunk, ``faults.csv``
+and a ``run.json`` that says ``finished: false``, ``interrupted: "SIGTERM"`` and the time
+actually simulated. The command line exits with 128 + the signal's number (130, 143), as
+shells report a process ended by that signal. A second signal ends the process at once,
+by that signal itself (the parent sees it killed by SIGTERM / SIGINT).
+
+The command line installs the handlers for ``cosim`` and ``sweep`` (so batch runs, which
+are ``cosim`` processes, have them too). A user's script opts in, as its handlers are its
+own business::
+
+    with stop_on_signals():
+        for _ in range(steps):
+            libsumo.simulationStep()
+"""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from contextlib import contextmanager
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+_received: str | None = None  # the first signal caught by our handler, e.g. "SIGTERM"
+_deferring = 0  # > 0 while a step runs: the exception waits for its end
+_pending = False
+
+
+class Interrupted(KeyboardInterrupt):
+    """Raised by the first SIGTERM / SIGINT inside :func:`stop_on_signals`."""
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.signal = name
+        self.exit_code = 128 + int(getattr(signal, name))
+
+
+def received() -> str | None:
+    """The name of the signal that stopped the run ("SIGTERM", "SIGINT"), or None."""
+    return _received
+
+
+def ended_by(exc: BaseException) -> str:
+    """What to write into run.json's ``interrupted`` for an exception that ended a run:
+    the signal's name, or the exception's type."""
+    if isinstance(exc, Interrupted):
+        return exc.signal
+    if isinstance(exc, KeyboardInterrupt):
+        return "SIGINT"  # Python's own Ctrl-C
+    return type(exc).__name__
+
+
+def _handler(signum, frame) -> None:
+    global _received, _pending
+    name = signal.Signals(signum).name
+    if _received is not None:  # the second: at once, by the signal itself
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
+    _received = name
+    if _deferring:
+        _pending = True
+        return
+    raise Interrupted(name)
+
+
+@contextmanager
+def stop_on_signals(signals=SIGNALS):
+    """SIGTERM / SIGINT end the run cleanly inside this block (see the module). Outside
+    the main thread (where Python allows no handlers) it changes nothing."""
+    global _received, _pending
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _received, _pending = None, False
+    previous = {s: signal.signal(s, _handler) for s in signals}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+class _StepGuard:
+    """``with step_guard:`` a signal caught inside raises at the end of the block (unless
+    the block raises anyway). Cheap: two counter updates per step."""
+
+    def __enter__(self):
+        global _deferring
+        _deferring += 1
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        global _deferring, _pending
+        _deferring -= 1
+        if _pending and not _deferring:
+            _pending = False
+            if exc_type is None:
+                raise Interrupted(_received)
+
+
+step_guard = _StepGuard()
