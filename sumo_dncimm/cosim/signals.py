@@ -14,9 +14,13 @@ The command line installs the handlers for ``cosim`` and ``sweep`` (so batch run
 are ``cosim`` processes, have them too). A user's script opts in, as its handlers are its
 own business::
 
-    with stop_on_signals():
+    with stop_on_signals(exit=True):   # SIGTERM: exit 143 with every file closed
         for _ in range(steps):
             libsumo.simulationStep()
+
+Without it, Ctrl-C still raises Python's KeyboardInterrupt and the hook, closed at exit,
+says ``interrupted: "SIGINT"``; SIGTERM kills Python at once, as ``kill -9`` would
+(run.json stays ``finished: false``, the log loses its last chunk).
 """
 from __future__ import annotations
 
@@ -71,9 +75,12 @@ def _handler(signum, frame) -> None:
 
 
 @contextmanager
-def stop_on_signals(signals=SIGNALS):
-    """SIGTERM / SIGINT end the run cleanly inside this block (see the module). Outside
-    the main thread (where Python allows no handlers) it changes nothing."""
+def stop_on_signals(signals=SIGNALS, exit: bool = False):
+    """SIGTERM / SIGINT end the run cleanly inside this block (see the module); the
+    handlers that were there before come back at its end. ``exit``: a signal ends the
+    process (SystemExit with 128 + its number, after the ``finally`` blocks and the hook's
+    close at exit) instead of raising :class:`Interrupted` out of the block. Outside the
+    main thread (where Python allows no handlers) it changes nothing."""
     global _received, _pending
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -82,6 +89,10 @@ def stop_on_signals(signals=SIGNALS):
     previous = {s: signal.signal(s, _handler) for s in signals}
     try:
         yield
+    except Interrupted as exc:
+        if exit:
+            raise SystemExit(exc.exit_code) from None
+        raise
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
