@@ -104,17 +104,19 @@ def vehicle_faults(snap: Snapshot, source: np.ndarray | None = None) -> np.ndarr
     so every rule is written so that NaN fails it.
     """
     s, d, v = snap.s, snap.d, snap.v_s
-    finite = np.isfinite(s) & np.isfinite(d) & np.isfinite(v) & np.isfinite(snap.length) & np.isfinite(snap.width)
+    right = snap.lane_right
+    # The range rules alone refuse a NaN or infinite s, d or v_s (every comparison with
+    # NaN is False): one pass for the common case, the reasons only when one fails.
     position = np.abs(s) <= POSITION_MAX
-    beyond = np.maximum(snap.lane_right - d, d - (snap.lane_right + snap.lane_width))
-    lateral = beyond <= LATERAL_MARGIN
+    lateral = np.maximum(right - d, d - (right + snap.lane_width)) <= LATERAL_MARGIN
     speed = (v >= SPEED_MIN) & (v <= SPEED_MAX)
-    sane = finite & position & lateral & speed
+    sane = position & lateral & speed & np.isfinite(snap.length + snap.width)
     if source is not None:
         sane &= source == FAULT_OK
     codes = np.zeros(len(snap), np.int8)
     if sane.all():
         return codes
+    finite = np.isfinite(s) & np.isfinite(d) & np.isfinite(v) & np.isfinite(snap.length) & np.isfinite(snap.width)
     codes[~speed] = FAULT_SPEED  # the lowest first: the first rule that applies wins
     codes[~lateral] = FAULT_OFF_CARRIAGEWAY
     codes[~position] = FAULT_POSITION

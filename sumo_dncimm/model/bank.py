@@ -131,9 +131,10 @@ class IntentionBank:
             res = imm_step(self.state, z, None, targets, self.models, cal.log_Pi, cal.correction,
                            combine=False)
             self.state = res.state
-            self._drop_non_finite()
-            return BankOutput(keys, res.log_mu.reshape(N, H, 3).numpy(),
-                              cal.delta.reshape(N, H, 3, 3).numpy(), cal.r_centred.reshape(N, H, 3).numpy())
+            log_mu = res.log_mu.reshape(N, H, 3).numpy()
+            self._drop_non_finite(log_mu)
+            return BankOutput(keys, log_mu, cal.delta.reshape(N, H, 3, 3).numpy(),
+                              cal.r_centred.reshape(N, H, 3).numpy())
         # Which vehicles continue, and where their rows are in the current state.
         order = np.argsort(self.keys)
         sorted_keys = self.keys[order]
@@ -165,20 +166,18 @@ class IntentionBank:
         self.state = state.index(torch.from_numpy(hrows(inverse)))
         self.keys = keys
         log_mu = self.state.log_mu.reshape(N, H, 3).numpy()
-        self._drop_non_finite()
+        self._drop_non_finite(log_mu)
         delta = torch.cat(parts_delta).reshape(N, H, 3, 3).numpy()[inverse]
         r_c = torch.cat(parts_r).reshape(N, H, 3).numpy()[inverse]
         return BankOutput(keys, log_mu, delta, r_c)
 
-    def _drop_non_finite(self) -> None:
-        """Vehicles with a non-finite posterior or estimate in any horizon get the key
-        DROPPED_KEY: the next step does not find them and starts them afresh. (A NaN
-        input keeps its row NaN; the covariances follow the estimates one step later.)"""
-        N = len(self.keys)
-        s = self.state
-        finite = torch.isfinite(s.log_mu).all(dim=-1) & torch.isfinite(s.x).flatten(1).all(dim=-1)
-        if bool(finite.all()):
+    def _drop_non_finite(self, log_mu: np.ndarray) -> None:
+        """Vehicles with a non-finite posterior ``log_mu [N, H, 3]`` in any horizon get the
+        key DROPPED_KEY: the next step does not find them and starts them afresh. (A
+        non-finite input or estimate makes the posterior non-finite in the same step: the
+        likelihood is computed from the estimate.)"""
+        if np.isfinite(log_mu).all():
             return
-        bad = ~finite.reshape(N, self.H).all(dim=1).numpy()
+        bad = ~np.isfinite(log_mu).all(axis=(1, 2))
         self.keys = self.keys.copy()
         self.keys[bad] = DROPPED_KEY

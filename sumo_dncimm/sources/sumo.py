@@ -67,36 +67,42 @@ class SumoWorld:
         self.conn = conn
         self.neighbour_mode = neighbours
         self._next_key = 1
-        self._static: dict[str, tuple] = {}  # vid -> key, length, width, truck, minGap
+        self._static: dict[str, int] = {}  # vid -> key (a row of _per_key)
+        self._per_key = np.zeros((64, 5))  # per key: length, width, truck, minGap, its route's last edge
         self._steps = 0
         self._table: LaneTable | None = None
         self._edges: dict[str, tuple[int, np.ndarray, float, int]] = {}  # edge -> (group, boundaries, s0, lane offset)
         self._groups: dict[object, tuple[int, np.ndarray]] = {}  # carriageway or edge -> (group, boundaries)
         self._edge_no: dict[str, int] = {}  # edge -> a number (to tell a route's last edge by)
         self._bad_edges: set[str] = set()  # edges whose lanes could not be read
-        self._lanes: dict[str, tuple] = {"": _NO_LANE}  # lane -> (group, d of its centre, s0 of its
-        # edge, its length, its edge's number, fault code)
+        self._lanes: dict[str, int] = {"": 0}  # lane -> its row of _per_lane
+        self._per_lane = np.array([_NO_LANE], np.float64)  # per lane: group, d of its centre, s0 of
+        # its edge, its length, its edge's number, fault code
         self._seen = np.zeros(0, np.int64)  # per key: the read that last saw it
         self._last = None  # the previous read: (time, ids, keys, lane ids, per-vehicle arrays)
         self.departures: list[Departure] = []  # gone since the previous read
         self.lane_ids: list[str] = []  # of the last read, in its order
 
     # --- caches ---------------------------------------------------------------------
-    def _vehicle(self, vid: str) -> tuple:
-        """(key, length, width, truck, minGap, number of its route's last edge) of a
-        vehicle, read once."""
-        st = self._static.get(vid)
-        if st is None:
+    def _vehicle(self, vid: str) -> int:
+        """The key of a vehicle; its length, width, truck, minGap and the number of its
+        route's last edge are read once, into its row of ``_per_key``."""
+        key = self._static.get(vid)
+        if key is None:
             v = self.conn.vehicle
             route = v.getRoute(vid)
             final = self._number(route[-1]) if route else -1
-            st = self._static[vid] = (self._next_key, v.getLength(vid), v.getWidth(vid),
-                                      v.getVehicleClass(vid) in TRUCK_CLASSES, v.getMinGap(vid), final)
+            key = self._static[vid] = self._next_key
             self._next_key += 1
-        return st
+            if key >= len(self._per_key):
+                self._per_key = np.concatenate([self._per_key, np.zeros_like(self._per_key)])
+            self._per_key[key] = (v.getLength(vid), v.getWidth(vid), v.getVehicleClass(vid) in TRUCK_CLASSES,
+                                  v.getMinGap(vid), final)
+        return key
 
-    def _static_of(self, vid: str) -> tuple[float, float, bool, float]:
-        return self._vehicle(vid)[1:5]
+    def _static_of(self, vid: str) -> np.ndarray:
+        """length, width, truck, minGap of a vehicle."""
+        return self._per_key[self._vehicle(vid), :4]
 
     def _number(self, edge: str) -> int:
         return self._edge_no.setdefault(edge, len(self._edge_no))
@@ -144,12 +150,12 @@ class SumoWorld:
         w = np.array([widths[k] for k in sorted(widths)])
         return np.r_[0.0, np.cumsum(w)]
 
-    def _lane(self, lane_id: str) -> tuple:
-        """(group, d of the lane centre, s of its edge's start, lane length, edge number,
-        fault code) of a lane, cached. A lane whose edge or length cannot be read: group
-        -1 and FAULT_UNKNOWN_EDGE."""
-        hit = self._lanes.get(lane_id)
-        if hit is None:
+    def _lane(self, lane_id: str) -> int:
+        """The row of a lane in ``_per_lane``: (group, d of the lane centre, s of its edge's
+        start, lane length, edge number, fault code), read once. A lane whose edge or
+        length cannot be read: group -1 and FAULT_UNKNOWN_EDGE."""
+        row = self._lanes.get(lane_id)
+        if row is None:
             edge, _, idx = lane_id.rpartition("_")
             try:
                 g, bounds, s0, offset = self._edge(edge)
@@ -160,8 +166,9 @@ class SumoWorld:
             else:
                 k = min((int(idx) if idx.isdigit() else 0) + offset, len(bounds) - 2)
                 hit = (g, 0.5 * (bounds[k] + bounds[k + 1]), s0, length, self._number(edge), FAULT_OK)
-            self._lanes[lane_id] = hit
-        return hit
+            row = self._lanes[lane_id] = len(self._per_lane)
+            self._per_lane = np.vstack([self._per_lane, hit])
+        return row
 
     # --- one step ---------------------------------------------------------------------
     def read(self, now: float | None = None) -> tuple[list[str], Snapshot, Neighbours | None, np.ndarray]:
@@ -172,11 +179,13 @@ class SumoWorld:
         n = len(ids)
         # libsumo has no batched getters: one call per value, one comprehension per
         # quantity (cheaper than a Python loop building tuples).
+        # Keys and lane rows by dict look-ups, everything else by one index into a table.
         static, lanes = self._static, self._lanes
-        st = np.array([static.get(x) or self._vehicle(x) for x in ids], np.float64).reshape(n, 6)
+        keys = np.fromiter((static.get(x) or self._vehicle(x) for x in ids), np.int64, n)
         self.lane_ids = lane_ids = [v.getLaneID(x) for x in ids]
-        ln = np.array([lanes.get(x) or self._lane(x) for x in lane_ids], np.float64).reshape(n, 6)
-        keys, length, width, truck = st[:, 0].astype(np.int64), st[:, 1], st[:, 2], st[:, 3] > 0.5
+        rows = np.fromiter((lanes.get(x) or self._lane(x) for x in lane_ids), np.int64, n)
+        st, ln = self._per_key[keys], self._per_lane[rows]  # (the tables grow in the look-ups)
+        length, width, truck = st[:, 0], st[:, 1], st[:, 2] > 0.5
         group = ln[:, 0].astype(np.int64)
         source_faults = ln[:, 5].astype(np.int8)
         d = ln[:, 1] + np.array([v.getLateralLanePosition(x) for x in ids], np.float64)
@@ -184,7 +193,7 @@ class SumoWorld:
         s = front + ln[:, 2] - 0.5 * length
         speed = np.array([v.getSpeed(x) for x in ids], np.float64)
         self._steps += 1
-        self._note_departures(now, ids, keys, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 5]))
+        self._note_departures(now, ids, keys, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 4]))
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
             self._forget_departed(ids)
         known = group >= 0
