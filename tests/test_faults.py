@@ -248,3 +248,29 @@ def test_the_sanity_rules_by_hand():
     assert [FAULT_NAMES[c] for c in codes] == [
         "ok", "no lane", "non-finite state", "non-finite state", "implausible position",
         "off the carriageway", "off the carriageway", "implausible speed", "implausible speed", "ok"]
+
+
+def test_a_sources_neighbours_never_point_at_a_vehicle_left_out():
+    """neighbours="sumo": SUMO's own neighbour lists may name a vehicle left out; for the
+    others it becomes absent (index -1, gap NaN), the rest are renumbered into the kept rows."""
+    from sumo_dncimm.predictor import _restrict
+    from sumo_dncimm.snapshot import Neighbours
+
+    # vehicles 0..4; 2 is left out. 0's leader is 2, 1's leader is 3, 3's follower is 2, 4 alongside 2
+    index = np.full((5, 6), -1, np.int64)
+    gap = np.full((5, 6), np.nan)
+    index[0, 0], gap[0, 0] = 2, 10.0
+    index[1, 0], gap[1, 0] = 3, 12.0
+    index[3, 1], gap[3, 1] = 2, 7.0
+    index[3, 2], gap[3, 2] = 4, 20.0
+    alongside = np.full((5, 2), -1, np.int64)
+    alongside[4, 0] = 2
+    alongside[0, 1] = 1
+    keep = np.array([0, 1, 3, 4])
+    nb = _restrict(Neighbours(index, gap, alongside), keep, 5)
+    assert nb.index[0, 0] == -1 and np.isnan(nb.gap[0, 0])  # its leader was left out
+    assert nb.index[1, 0] == 2 and nb.gap[1, 0] == 12.0  # vehicle 3 is row 2 of the kept
+    assert nb.index[2, 1] == -1 and np.isnan(nb.gap[2, 1])
+    assert nb.index[2, 2] == 3 and nb.gap[2, 2] == 20.0
+    assert nb.alongside[3, 0] == -1 and nb.alongside[0, 1] == 1
+    assert (nb.index[np.isnan(nb.gap)] == -1).all() and nb.index.shape == (4, 6)

@@ -173,3 +173,30 @@ with stop_on_signals():
     rc, _, err = _run_script(script, tmp_path, signal.SIGTERM, then=second)
     assert rc == -signal.SIGTERM, err[-2000:]
     assert not (tmp_path / "cleaned").exists()
+
+
+def test_a_signal_during_a_step_waits_for_the_end_of_the_step():
+    """In the process: the handler notes the signal inside a step and raises at its end;
+    the handlers that were there before are back afterwards, and a later hook does not
+    take an earlier run's signal for its own."""
+    from fake_sumo import Car, FakeSumo
+    from sumo_dncimm.cosim import signals
+    from sumo_dncimm.cosim.hook import DNCIMMListener
+
+    before = signal.getsignal(signal.SIGTERM)
+    done = []
+    with pytest.raises(signals.Interrupted) as caught:
+        with signals.stop_on_signals():
+            with signals.step_guard:
+                os.kill(os.getpid(), signal.SIGTERM)
+                for _ in range(10_000):  # the handler runs in here (between bytecodes) ...
+                    pass
+                done.append("the rest of the step")  # ... and the step still ends
+    assert done and caught.value.signal == "SIGTERM" and caught.value.exit_code == 143
+    assert signal.getsignal(signal.SIGTERM) is before
+    sumo = FakeSumo()
+    sumo.cars["a"] = Car(s=50.0, d=1.8)
+    hook = DNCIMMListener(None, conn=sumo, threads=None)
+    sumo.step(hook)
+    assert hook.close() and hook._ended_by is None
+    assert signals.received_since(hook._signals_mark) is None

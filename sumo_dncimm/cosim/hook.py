@@ -113,6 +113,7 @@ class DNCIMMListener(StepListener):
         self._collisions: set[tuple[str, str]] = set()  # (collider, victim) pairs of the last step
         self._expected: set[str] = set()  # vehicles the driving script removes on purpose
         self._ended_by: str | None = None  # what ended the run, when an exception passed through a step
+        self._signals_mark = signals.mark()  # a signal caught later stops this run
         if self.out:
             self._write_record(finished=False)
             atexit.register(self._close_at_exit)
@@ -129,12 +130,12 @@ class DNCIMMListener(StepListener):
     def update(self) -> BankOutput:
         """One step: read, predict, write back, note faults, log. A signal caught by
         :func:`~.signals.stop_on_signals` meanwhile stops the run at the end of the step."""
-        with signals.step_guard:
-            try:
+        try:
+            with signals.step_guard:
                 return self._update()
-            except BaseException as exc:
-                self._ended_by = signals.ended_by(exc)
-                raise
+        except BaseException as exc:
+            self._ended_by = signals.ended_by(exc)
+            raise
 
     def _update(self) -> BankOutput:
         t0 = time.perf_counter()
@@ -287,13 +288,13 @@ class DNCIMMListener(StepListener):
         """Flush the log and write ``faults.csv`` and ``run.json``. Safe to call twice.
 
         ``interrupted``: what stopped the run early (a signal's name, an exception's type),
-        if the caller knows; else a signal caught by :func:`~.signals.stop_on_signals`, or
-        an exception that went through a step, says so. run.json then has ``finished:
+        if the caller knows; else a signal caught by :func:`~.signals.stop_on_signals` while
+        the hook lived, or an exception that went through a step, says so. run.json then has ``finished:
         false`` and ``interrupted``; its summary says how far the run got."""
         if self._closed:
             return self.summary()
         self._closed = True
-        interrupted = interrupted or signals.received() or self._ended_by
+        interrupted = interrupted or signals.received_since(self._signals_mark) or self._ended_by
         # Unregister: libsumo keeps listeners across close() and start().
         listener_id = getattr(self, "_ID", None)
         if listener_id is not None and not getattr(self, "_unregistered", False) \

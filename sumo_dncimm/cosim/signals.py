@@ -31,7 +31,8 @@ from contextlib import contextmanager
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-_received: str | None = None  # the first signal caught by our handler, e.g. "SIGTERM"
+_received: str | None = None  # the first signal caught in the current block, e.g. "SIGTERM"
+_caught = 0  # signals caught (first ones) since the process began: hooks compare marks
 _deferring = 0  # > 0 while a step runs: the exception waits for its end
 _pending = False
 
@@ -45,9 +46,15 @@ class Interrupted(KeyboardInterrupt):
         self.exit_code = 128 + int(getattr(signal, name))
 
 
-def received() -> str | None:
-    """The name of the signal that stopped the run ("SIGTERM", "SIGINT"), or None."""
-    return _received
+def mark() -> int:
+    """A mark to ask :func:`received_since` about later (a hook takes one when made)."""
+    return _caught
+
+
+def received_since(since: int) -> str | None:
+    """The name of the signal that stopped the run ("SIGTERM", "SIGINT") if one was
+    caught after ``since`` (a :func:`mark`), else None."""
+    return _received if _caught > since else None
 
 
 def ended_by(exc: BaseException) -> str:
@@ -61,13 +68,14 @@ def ended_by(exc: BaseException) -> str:
 
 
 def _handler(signum, frame) -> None:
-    global _received, _pending
+    global _received, _pending, _caught
     name = signal.Signals(signum).name
     if _received is not None:  # the second: at once, by the signal itself
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
     _received = name
+    _caught += 1
     if _deferring:
         _pending = True
         return
