@@ -175,7 +175,7 @@ with stop_on_signals():
     assert not (tmp_path / "cleaned").exists()
 
 
-def test_a_signal_during_a_step_waits_for_the_end_of_the_step():
+def test_a_signal_during_a_step_waits_for_the_end_of_the_step(tmp_path):
     """In the process: the handler notes the signal inside a step and raises at its end;
     the handlers that were there before are back afterwards, and a later hook does not
     take an earlier run's signal for its own."""
@@ -196,7 +196,8 @@ def test_a_signal_during_a_step_waits_for_the_end_of_the_step():
     assert signal.getsignal(signal.SIGTERM) is before
     sumo = FakeSumo()
     sumo.cars["a"] = Car(s=50.0, d=1.8)
-    hook = DNCIMMListener(None, conn=sumo, threads=None)
+    hook = DNCIMMListener(None, conn=sumo, threads=None, out=tmp_path / "later")
     sumo.step(hook)
-    assert hook.close() and hook._ended_by is None
-    assert signals.received_since(hook._signals_mark) is None
+    hook.close()
+    run = json.loads((tmp_path / "later" / "run.json").read_text())
+    assert run["finished"] is True and run["interrupted"] is None
