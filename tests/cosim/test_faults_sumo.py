@@ -13,7 +13,7 @@ import pytest
 
 from sumo_dncimm import settings
 
-NET = Path(__file__).resolve().parents[1] / "networks" / "highway2x2" / "highway2x2.net.xml"
+NET = Path(__file__).resolve().parents[2] / "networks" / "highway2x2" / "highway2x2.net.xml"
 EDGE_LENGTH = 2320.0  # [m] of d1 and d2 in highway2x2
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from sumo_dncimm.cosim.log import read_log
 
-NET = Path(__file__).resolve().parents[1] / "networks" / "highway2x2" / "highway2x2.net.xml"
+NET = Path(__file__).resolve().parents[2] / "networks" / "highway2x2" / "highway2x2.net.xml"
 ROUTES = """<routes>
   <vType id="car" speedFactor="1.2"/>
   <route id="r2" edges="d2"/><route id="r1" edges="d1"/>
