@@ -4,7 +4,7 @@ A vehicle with a non-finite or implausible state, no lane or an unknown edge is 
 of the step (bank, feature history and everyone's neighbour search), shown as
 ``dncimm.intention = "unknown"`` with probabilities "nan", logged once in faults.csv, and
 picked up again with a fresh state when it is sane. Track ends that are not arrivals at
-the route's end are logged too. The same through real SUMO: tests/test_faults_sumo.py.
+the route's end are logged too. The same through real SUMO: tests/cosim/test_faults_sumo.py.
 """
 from __future__ import annotations
 
