@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 OUTPUT_LIMIT = 200_000  # [characters] of a run's output sent back (the tail)
+TERM_GRACE_S = 60.0  # [s] a run past its timeout gets SIGTERM (a clean end) and this long before SIGKILL
 
 
 def execute(job: dict, attempt: int) -> dict:
@@ -30,13 +31,27 @@ def execute(job: dict, attempt: int) -> dict:
     env = {**os.environ, **job.get("env", {})}
     start = time.time()
     t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True,
+                            errors="replace")
     try:
-        proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-                              timeout=job["timeout_s"], text=True, errors="replace")
-        rc, output, error = proc.returncode, proc.stdout, None
-    except subprocess.TimeoutExpired as exc:
-        text = exc.output.decode(errors="replace") if isinstance(exc.output, bytes) else (exc.output or "")
-        rc, output, error = None, text, f"timed out after {job['timeout_s'] / 60:g} min"
+        output, _ = proc.communicate(timeout=job["timeout_s"])
+        rc, error = proc.returncode, None
+    except subprocess.TimeoutExpired:
+        # SIGTERM first: the run closes its log, faults.csv and a run.json that says how far
+        # it got (cosim/signals.py); SIGKILL only if it does not end within TERM_GRACE_S.
+        proc.terminate()
+        try:
+            output, _ = proc.communicate(timeout=TERM_GRACE_S)
+            how = "stopped with SIGTERM"
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            output, _ = proc.communicate()
+            how = f"killed: no clean end {TERM_GRACE_S:g} s after SIGTERM"
+        rc, error = None, f"timed out after {job['timeout_s'] / 60:g} min ({how})"
+    except BaseException:  # the batch itself is stopped: so is its run
+        proc.kill()
+        proc.wait()
+        raise
     wall = time.perf_counter() - t0
     metrics = None
     metrics_file = out / "metrics.json"
