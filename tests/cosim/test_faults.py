@@ -274,3 +274,35 @@ def test_a_sources_neighbours_never_point_at_a_vehicle_left_out():
     assert nb.index[2, 2] == 3 and nb.gap[2, 2] == 20.0
     assert nb.alongside[3, 0] == -1 and nb.alongside[0, 1] == 1
     assert (nb.index[np.isnan(nb.gap)] == -1).all() and nb.index.shape == (4, 6)
+
+
+def test_a_collision_is_logged_once_per_spell(tmp_path):
+    """SUMO reports a collision every step while it lasts (collision.action warn): one row
+    per pair and spell, a new row when the same pair collides again later."""
+    from types import SimpleNamespace
+
+    from fake_sumo import _Simulation
+
+    class _Colliding(_Simulation):
+        def getCollidingVehiclesNumber(self):
+            return 2 * len(self.w.collisions)
+
+        def getCollisions(self):
+            return list(self.w.collisions)
+
+    sumo = FakeSumo()
+    sumo.collisions = []
+    sumo.simulation = _Colliding(sumo)
+    _traffic(sumo, 6)
+    hook = DNCIMMListener(None, out=tmp_path / "run", conn=sumo, threads=None)
+    crash = SimpleNamespace(collider="c1", victim="c4", type="collision")
+    other = SimpleNamespace(collider="c2", victim="c5", type="frontal")
+    for k in range(60):
+        sumo.collisions = ([crash] if 10 <= k < 20 or 40 <= k < 45 else []) + ([other] if 15 <= k < 30 else [])
+        sumo.step(hook)
+    hook.close()
+    faults = pd.read_csv(tmp_path / "run" / "faults.csv")
+    assert faults[["vehicle", "kind", "detail"]].values.tolist() == [
+        ["c1", "collision", "with c4 (collision)"], ["c2", "collision", "with c5 (frontal)"],
+        ["c1", "collision", "with c4 (collision)"]]
+    assert faults["time"].round(2).tolist() == [0.44, 0.64, 1.64]
