@@ -178,8 +178,8 @@ class FeatureHistory:
         slots = slots[slots < self.capacity]
         for name in ("head", "n", "age"):
             getattr(self, name)[slots] = 0
-        for name in ("s1", "s2", "stx"):
-            getattr(self, name)[slots] = 0.0
+        for name in ("s1", "s2", "stx", "lat", "speeds", "ring"):  # no value of the last vehicle
+            getattr(self, name)[slots] = 0.0  # survives, not even a NaN under a zero weight
 
     def step(self, snap: Snapshot, slots: np.ndarray, neighbours: Neighbours | None = None) -> RowFeatures:
         slots = np.asarray(slots, np.int64)
