@@ -127,19 +127,22 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     from .commands.cosim import cosim_free, cosim_replay
     from .cosim.signals import stop_on_signals
 
+    from .sensor import check_noise_sd
+
+    noise = _option_value(check_noise_sd, args.position_noise, "--position-noise")
     with stop_on_signals():  # SIGTERM / SIGINT: the run closes its files truthfully, exit 143 / 130
         if args.free:
             if args.recording is not None:
                 raise InputError("give either a recording folder or --free, not both", column="--free",
                                  expected="cosim WORK/XX ... or cosim --free --network NAME ...")
             cosim_free(args.network, args.demand, args.minutes, args.model, args.out, args.seed,
-                       not args.no_sublane, args.log_format, args.gui, args.fcd)
+                       not args.no_sublane, args.log_format, args.gui, args.fcd, position_noise=noise)
         else:
             if args.recording is None:
                 raise InputError("no recording folder given", column="WORK/XX",
                                  expected="an imported recording folder, or --free for free traffic")
             cosim_replay(args.recording, args.model, args.out, args.log_format, args.gui, args.fcd,
-                         args.compare_offline, args.neighbours)
+                         args.compare_offline, args.neighbours, position_noise=noise)
     return 0
 
 
@@ -353,6 +356,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fcd", action="store_true", help="also write SUMO's FCD output with the dncimm.* parameters")
     p.add_argument("--compare-offline", action="store_true",
                    help="replay: also evaluate offline and report the differences")
+    p.add_argument("--position-noise", default="0", metavar="SD",
+                   help="sd [m] of the sensor model applied to the positions the hook reads (default 0: "
+                   f"off; {POSITION_NOISE_SD} stands for a tracker like highD's)")
     p.add_argument("--neighbours", choices=("geometry", "sumo"), default="geometry",
                    help="neighbour search: by geometry (exact on straight highways) or SUMO's getLeader/getNeighbors")
     p.set_defaults(func=cmd_cosim)

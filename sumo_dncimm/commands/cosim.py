@@ -35,10 +35,10 @@ def _model(model):
 
 def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: str = "parquet",
                  gui: bool = False, fcd: bool = False, compare_offline: bool = False,
-                 neighbours: str = "geometry") -> Metrics:
+                 neighbours: str = "geometry", position_noise: float = 0.0) -> Metrics:
     rec = load_imported(folder)  # checks the folder before SUMO starts
     path, loaded, info = _model(model)
-    summary = replay(folder, path, out, log_format, gui, fcd, neighbours)
+    summary = replay(folder, path, out, log_format, gui, fcd, neighbours, position_noise=position_noise)
     lm = replay_log_posteriors(rec, out)
     samples = recording_samples(rec)
     metrics = score([rec], [lm], samples)
@@ -105,11 +105,12 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
-               gui: bool = False, fcd: bool = False, quiet: bool = False) -> Metrics:
+               gui: bool = False, fcd: bool = False, quiet: bool = False,
+               position_noise: float = 0.0) -> Metrics:
     resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
-                   progress=not quiet)
+                   progress=not quiet, position_noise=position_noise)
     rec, lm, wish, _ = run_as_recording(Path(out))
     samples = recording_samples(rec, seed=seed)
     metrics = score([rec], [lm], samples)

@@ -75,12 +75,15 @@ class DNCIMMListener(StepListener):
         meta: extra entries for ``run.json``.
         threads: torch threads for the bank (see :class:`~sumo_dncimm.predictor.OnlinePredictor`;
             ``"auto"`` by default: SUMO is single-threaded and waits for the hook meanwhile).
+        position_noise: sd [m] of the sensor model applied to the positions read (0: off,
+            the default; :mod:`sumo_dncimm.sensor`), ``noise_seed`` its seed.
     """
 
     def __init__(self, model=None, out: str | Path | None = None, conn=None,
                  headline: int = settings.HEADLINE_HORIZON_S, neighbours: str = "geometry",
                  log_format: str = "parquet", parameters: bool = True, colour: bool = False,
-                 sumo_intention: bool = False, meta: dict | None = None, threads: int | str | None = "auto"):
+                 sumo_intention: bool = False, meta: dict | None = None, threads: int | str | None = "auto",
+                 position_noise: float = 0.0, noise_seed: int = 0):
         super().__init__()
         info: dict = {}
         if model is None:
@@ -95,7 +98,7 @@ class DNCIMMListener(StepListener):
         if headline not in self.horizons:
             raise ValueError(f"headline horizon must be one of {self.horizons}")
         self.headline = self.horizons.index(headline)
-        self.world = SumoWorld(self.conn, neighbours)
+        self.world = SumoWorld(self.conn, neighbours, position_noise, noise_seed)
         self.predictor = OnlinePredictor(model, self.horizons, threads)
         self.writer = VehicleWriter(self.conn, self.horizons, self.headline, parameters, colour)
         self.sumo_intention = sumo_intention
@@ -106,7 +109,8 @@ class DNCIMMListener(StepListener):
             self.out, {"file_sha256": info.get("file_sha256"), "variant": model.variant, "split": info.get("split"),
                        "settings": Config.of_model(info).to_dict()},
             {"headline_horizon_s": headline, "horizons_s": list(self.horizons), "neighbours": neighbours,
-             "step_length_s": settings.DT, "log_format": log_format if self.out else None},
+             "step_length_s": settings.DT, "log_format": log_format if self.out else None,
+             "position_noise_m": position_noise, "noise_seed": noise_seed},
             DEFAULT.to_dict(), meta)
         self._closed = False
         self._excluded: set[str] = set()  # vehicles left out of the last step

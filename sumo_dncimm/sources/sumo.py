@@ -29,6 +29,11 @@ the predictor adds its own checks, :func:`~sumo_dncimm.snapshot.vehicle_faults`)
 invalid value as its positions), or a lane whose edge cannot be read (an unknown edge).
 Such a vehicle is never asked about its neighbours. ``departures`` lists the vehicles that
 were present at the previous read and are gone now, with where they were last seen.
+
+With ``position_noise`` (off by default) the positions read pass through the project's
+sensor model (:mod:`sumo_dncimm.sensor`: independent Gaussian error of that sd on the two
+position axes, per vehicle and step) before anything is derived from them, so a
+researcher can probe inside SUMO what a tracker's noise does.
 """
 from __future__ import annotations
 
@@ -36,6 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..sensor import add_position_noise, check_noise_sd
 from ..snapshot import FAULT_NO_LANE, FAULT_OK, FAULT_UNKNOWN_EDGE, LaneTable, Neighbours, Snapshot, lane_geometry
 
 TRUCK_CLASSES = ("truck", "trailer", "bus", "coach", "delivery")
@@ -61,10 +67,13 @@ class Departure(NamedTuple):
 class SumoWorld:
     """Reads all vehicles of a running SUMO (``conn`` = the libsumo or traci module)."""
 
-    def __init__(self, conn, neighbours: str = "geometry"):
+    def __init__(self, conn, neighbours: str = "geometry", position_noise: float = 0.0,
+                 noise_seed: int = 0):
         if neighbours not in ("geometry", "sumo"):
             raise ValueError("neighbours must be 'geometry' or 'sumo'")
         self.conn = conn
+        self.position_noise = check_noise_sd(position_noise)
+        self._noise_rng = np.random.default_rng(noise_seed)
         self.neighbour_mode = neighbours
         self._next_key = 1
         self._static: dict[str, int] = {}  # vid -> key (a row of _per_key)
@@ -206,6 +215,8 @@ class SumoWorld:
         front = np.array([v.getLanePosition(x) for x in ids], np.float64)  # on its lane
         s = front + ln[:, 2] - 0.5 * length
         speed = np.array([v.getSpeed(x) for x in ids], np.float64)
+        if self.position_noise > 0:  # the sensor model, on the straight road's two axes
+            s, d = add_position_noise(s, d, self.position_noise, self._noise_rng)
         self._steps += 1
         self._note_departures(now, ids, keys, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 4]))
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
