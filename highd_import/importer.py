@@ -106,9 +106,11 @@ def import_recordings(data: str | Path, out: str | Path, recordings: str | None 
     chosen = parse_selection(recordings, discover_recordings(data))
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a folder", file=out, expected="an output folder")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".import-", dir=out))
     summaries = []
+    done = False
     try:
         for rid in chosen:
             rec = read_recording(data, rid)
@@ -123,6 +125,9 @@ def import_recordings(data: str | Path, out: str | Path, recordings: str | None 
             os.replace(staging / rid, target)
         with atomic_write(out / "summary.csv") as tmp:
             pd.DataFrame([asdict(s) for s in summaries]).to_csv(tmp, index=False)
+        done = True
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+        if not done and created:  # a failed import leaves no trace of the folder it made
+            shutil.rmtree(out, ignore_errors=True)
     return summaries

@@ -277,7 +277,7 @@ def test_import_refuses_with_one_line_exit_2_and_nothing_in_out(case, base, tmp_
     captured = capsys.readouterr()
     assert rc == 2, captured.err
     _assert_one_line(captured.err, data, name, line, column, fragment)
-    assert not out.exists() or list(out.iterdir()) == []
+    assert not out.exists()
 
 
 EVALUATED = ["x -1e308", "xVelocity -1e308", "xVelocity 1e4", "tracks not UTF-8", "class not UTF-8",

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from .. import settings
+from ..common.errors import InputError
 from ..evaluation.metrics import f1_scores
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
@@ -131,13 +132,38 @@ def _validate(model, val: WindowSet, cfg: TrainConfig, val_g=None) -> dict:
             "val_mean_macro_f1": float(np.mean(list(per_h.values()))) if per_h else 0.0}
 
 
+def train_threads() -> int:
+    """Torch threads for training: ``settings.TRAIN_THREADS``, else the environment's
+    ``SUMO_DNCIMM_TRAIN_THREADS``, else every core this process may run on.
+
+    Set it to 1 on a machine whose other cores are busy: torch's threads wait for each
+    other at every operation, and with a core taken by another process two threads run
+    many times slower than one.
+    """
+    if settings.TRAIN_THREADS:
+        return int(settings.TRAIN_THREADS)
+    env = os.environ.get("SUMO_DNCIMM_TRAIN_THREADS", "").strip()
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            raise InputError(f"SUMO_DNCIMM_TRAIN_THREADS={env!r}", expected="a whole number of threads >= 1") from None
+        if n < 1:
+            raise InputError(f"SUMO_DNCIMM_TRAIN_THREADS={env!r}", expected="a whole number of threads >= 1")
+        return n
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainResult:
     """Train one variant (or the direct classifier) and return the best checkpoint.
 
-    Runs on ``settings.TRAIN_THREADS`` torch threads (default: every core), whatever the
-    process set before: a seed then gives the same model on the same machine.
+    Runs on ``train_threads()`` torch threads, whatever the process set before: a seed
+    then gives the same model on the same machine and thread count.
     """
-    with torch_threads(settings.TRAIN_THREADS or os.cpu_count() or 1):
+    with torch_threads(train_threads()):
         return _train(train_set, val_set, cfg)
 
 
