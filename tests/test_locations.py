@@ -36,9 +36,12 @@ def test_location_table_is_the_envelope(loc_id):
     assert loc.lanes == lanes and set(loc.speed_limits) == limits
     assert loc.lane_width == width and loc.median == median and loc.tracks == tracks and loc.trucks == trucks
     assert loc.merging_lane == (loc_id == 6)
-    # the demand gives the location's tracks per recording at highD's mean length (rounded to 10 veh/h)
+    # the demand gives the location's tracks per recording at highD's mean length (rounded to
+    # 10 veh/h), but free flow is kept below 1,200 veh/h/lane
+    at_cap = 2 * 1200.0 * lanes[1] * HIGHD_MEAN_DURATION / 3600
     for d, t in zip(loc.demand, tracks):
-        assert abs(2 * d * HIGHD_MEAN_DURATION / 3600 - t) <= 2 * 5 * HIGHD_MEAN_DURATION / 3600
+        assert abs(2 * d * HIGHD_MEAN_DURATION / 3600 - min(t, at_cap)) <= 2 * 5 * HIGHD_MEAN_DURATION / 3600
+    assert loc.demand[0] < loc.demand[1]
 
 
 @pytest.mark.parametrize("loc_id", sorted(ENVELOPE))

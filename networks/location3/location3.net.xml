@@ -5,14 +5,14 @@
     <location netOffset="0.0000,0.0000" convBoundary="-1600.0000,-23.2100,2020.0000,-21.2500" origBoundary="-1600.0000,-23.2100,2020.0000,-21.2500" projParameter="!"/>
 
     <edge id="d1" from="u0" to="u1" priority="10">
-        <lane id="d1_0" index="0" speed="33.5000" length="2320.0000" width="3.7500" shape="2020.0000,-11.8750 -300.0000,-11.8750"/>
-        <lane id="d1_1" index="1" speed="33.5000" length="2320.0000" width="3.7500" shape="2020.0000,-15.6250 -300.0000,-15.6250"/>
-        <lane id="d1_2" index="2" speed="33.5000" length="2320.0000" width="3.7500" shape="2020.0000,-19.3750 -300.0000,-19.3750"/>
+        <lane id="d1_0" index="0" speed="39.0000" length="2320.0000" width="3.7500" shape="2020.0000,-11.8750 -300.0000,-11.8750"/>
+        <lane id="d1_1" index="1" speed="39.0000" length="2320.0000" width="3.7500" shape="2020.0000,-15.6250 -300.0000,-15.6250"/>
+        <lane id="d1_2" index="2" speed="39.0000" length="2320.0000" width="3.7500" shape="2020.0000,-19.3750 -300.0000,-19.3750"/>
     </edge>
     <edge id="d2" from="l0" to="l1" priority="10">
-        <lane id="d2_0" index="0" speed="33.5000" length="2320.0000" width="3.7500" shape="-1600.0000,-32.5850 720.0000,-32.5850"/>
-        <lane id="d2_1" index="1" speed="33.5000" length="2320.0000" width="3.7500" shape="-1600.0000,-28.8350 720.0000,-28.8350"/>
-        <lane id="d2_2" index="2" speed="33.5000" length="2320.0000" width="3.7500" shape="-1600.0000,-25.0850 720.0000,-25.0850"/>
+        <lane id="d2_0" index="0" speed="39.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-32.5850 720.0000,-32.5850"/>
+        <lane id="d2_1" index="1" speed="39.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-28.8350 720.0000,-28.8350"/>
+        <lane id="d2_2" index="2" speed="39.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-25.0850 720.0000,-25.0850"/>
     </edge>
 
     <junction id="l0" type="dead_end" x="-1600.0000" y="-23.2100" incLanes="" intLanes="" shape="-1600.0000,-23.2100 -1600.0000,-34.4600"/>

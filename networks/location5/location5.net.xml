@@ -5,12 +5,12 @@
     <location netOffset="0.0000,0.0000" convBoundary="-1600.0000,-22.8000,2020.0000,-18.0000" origBoundary="-1600.0000,-22.8000,2020.0000,-18.0000" projParameter="!"/>
 
     <edge id="d1" from="u0" to="u1" priority="10">
-        <lane id="d1_0" index="0" speed="32.0000" length="2320.0000" width="4.0000" shape="2020.0000,-12.0000 -300.0000,-12.0000"/>
-        <lane id="d1_1" index="1" speed="32.0000" length="2320.0000" width="4.0000" shape="2020.0000,-16.0000 -300.0000,-16.0000"/>
+        <lane id="d1_0" index="0" speed="37.0000" length="2320.0000" width="4.0000" shape="2020.0000,-12.0000 -300.0000,-12.0000"/>
+        <lane id="d1_1" index="1" speed="37.0000" length="2320.0000" width="4.0000" shape="2020.0000,-16.0000 -300.0000,-16.0000"/>
     </edge>
     <edge id="d2" from="l0" to="l1" priority="10">
-        <lane id="d2_0" index="0" speed="32.0000" length="2320.0000" width="4.0000" shape="-1600.0000,-28.8000 720.0000,-28.8000"/>
-        <lane id="d2_1" index="1" speed="32.0000" length="2320.0000" width="4.0000" shape="-1600.0000,-24.8000 720.0000,-24.8000"/>
+        <lane id="d2_0" index="0" speed="37.0000" length="2320.0000" width="4.0000" shape="-1600.0000,-28.8000 720.0000,-28.8000"/>
+        <lane id="d2_1" index="1" speed="37.0000" length="2320.0000" width="4.0000" shape="-1600.0000,-24.8000 720.0000,-24.8000"/>
     </edge>
 
     <junction id="l0" type="dead_end" x="-1600.0000" y="-22.8000" incLanes="" intLanes="" shape="-1600.0000,-22.8000 -1600.0000,-30.8000"/>

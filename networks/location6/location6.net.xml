@@ -5,34 +5,34 @@
     <location netOffset="0.0000,0.0000" convBoundary="-1600.0000,-29.3300,2020.0000,-13.2500" origBoundary="-1600.0000,-29.3300,2020.0000,-13.2500" projParameter="!"/>
 
     <edge id="d1a" from="u0" to="u1" priority="10">
-        <lane id="d1a_0" index="0" speed="32.0000" length="1606.0000" width="3.7500" shape="2020.0000,-15.1250 414.0000,-15.1250"/>
-        <lane id="d1a_1" index="1" speed="32.0000" length="1606.0000" width="3.7500" shape="2020.0000,-18.8750 414.0000,-18.8750"/>
-        <lane id="d1a_2" index="2" speed="32.0000" length="1606.0000" width="3.7500" shape="2020.0000,-22.6250 414.0000,-22.6250"/>
+        <lane id="d1a_0" index="0" speed="35.0000" length="1606.0000" width="3.7500" shape="2020.0000,-15.1250 414.0000,-15.1250"/>
+        <lane id="d1a_1" index="1" speed="35.0000" length="1606.0000" width="3.7500" shape="2020.0000,-18.8750 414.0000,-18.8750"/>
+        <lane id="d1a_2" index="2" speed="35.0000" length="1606.0000" width="3.7500" shape="2020.0000,-22.6250 414.0000,-22.6250"/>
         <param key="dncimm.carriageway" value="1"/>
         <param key="dncimm.laneOffset" value="1"/>
         <param key="dncimm.s0" value="0.00"/>
     </edge>
     <edge id="d1b" from="u1" to="u2" priority="10">
-        <lane id="d1b_0" index="0" speed="32.0000" length="234.0000" width="3.2500" acceleration="1" shape="414.0000,-11.6250 180.0000,-11.6250"/>
-        <lane id="d1b_1" index="1" speed="32.0000" length="234.0000" width="3.7500" shape="414.0000,-15.1250 180.0000,-15.1250"/>
-        <lane id="d1b_2" index="2" speed="32.0000" length="234.0000" width="3.7500" shape="414.0000,-18.8750 180.0000,-18.8750"/>
-        <lane id="d1b_3" index="3" speed="32.0000" length="234.0000" width="3.7500" shape="414.0000,-22.6250 180.0000,-22.6250"/>
+        <lane id="d1b_0" index="0" speed="35.0000" length="234.0000" width="3.2500" acceleration="1" shape="414.0000,-11.6250 180.0000,-11.6250"/>
+        <lane id="d1b_1" index="1" speed="35.0000" length="234.0000" width="3.7500" shape="414.0000,-15.1250 180.0000,-15.1250"/>
+        <lane id="d1b_2" index="2" speed="35.0000" length="234.0000" width="3.7500" shape="414.0000,-18.8750 180.0000,-18.8750"/>
+        <lane id="d1b_3" index="3" speed="35.0000" length="234.0000" width="3.7500" shape="414.0000,-22.6250 180.0000,-22.6250"/>
         <param key="dncimm.carriageway" value="1"/>
         <param key="dncimm.laneOffset" value="0"/>
         <param key="dncimm.s0" value="1606.00"/>
     </edge>
     <edge id="d1c" from="u2" to="u3" priority="10">
-        <lane id="d1c_0" index="0" speed="32.0000" length="480.0000" width="3.7500" shape="180.0000,-15.1250 -300.0000,-15.1250"/>
-        <lane id="d1c_1" index="1" speed="32.0000" length="480.0000" width="3.7500" shape="180.0000,-18.8750 -300.0000,-18.8750"/>
-        <lane id="d1c_2" index="2" speed="32.0000" length="480.0000" width="3.7500" shape="180.0000,-22.6250 -300.0000,-22.6250"/>
+        <lane id="d1c_0" index="0" speed="35.0000" length="480.0000" width="3.7500" shape="180.0000,-15.1250 -300.0000,-15.1250"/>
+        <lane id="d1c_1" index="1" speed="35.0000" length="480.0000" width="3.7500" shape="180.0000,-18.8750 -300.0000,-18.8750"/>
+        <lane id="d1c_2" index="2" speed="35.0000" length="480.0000" width="3.7500" shape="180.0000,-22.6250 -300.0000,-22.6250"/>
         <param key="dncimm.carriageway" value="1"/>
         <param key="dncimm.laneOffset" value="1"/>
         <param key="dncimm.s0" value="1840.00"/>
     </edge>
     <edge id="d2" from="l0" to="l1" priority="10">
-        <lane id="d2_0" index="0" speed="32.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-38.7050 720.0000,-38.7050"/>
-        <lane id="d2_1" index="1" speed="32.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-34.9550 720.0000,-34.9550"/>
-        <lane id="d2_2" index="2" speed="32.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-31.2050 720.0000,-31.2050"/>
+        <lane id="d2_0" index="0" speed="35.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-38.7050 720.0000,-38.7050"/>
+        <lane id="d2_1" index="1" speed="35.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-34.9550 720.0000,-34.9550"/>
+        <lane id="d2_2" index="2" speed="35.0000" length="2320.0000" width="3.7500" shape="-1600.0000,-31.2050 720.0000,-31.2050"/>
         <param key="dncimm.carriageway" value="2"/>
         <param key="dncimm.laneOffset" value="0"/>
         <param key="dncimm.s0" value="0.00"/>

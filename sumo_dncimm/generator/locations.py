@@ -35,6 +35,7 @@ NO_LIMIT = -1.0  # highD's speedLimit where there is none
 RESOLUTIONS = tuple(round(0.20 + 0.01 * k, 2) for k in range(11))  # [m] sublane widths drawn from
 LANE_JITTER = 0.08  # [m] sd of a lane's width around its carriageway's drawn width
 UPPER_TOP = (8.0, 14.0)  # [m] image y of the upper carriageway's outer marking
+FREE_FLOW_MAX = 1200.0  # [veh/h/lane] highest demand of a free-flowing recording
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,8 @@ class Location:
     mean_speed: tuple[float, float]  # [m/s] per recording
     slowest: float  # [m/s] slowest vehicle seen at the location
     # generator settings
-    lane_speed: float  # [m/s] SUMO lane speed = reference of the cars' desired speeds
+    lane_speed: float  # [m/s] SUMO lane speed = reference of the cars' desired speeds (tuned so that
+    # the mean speed lands in the location's range; SUMO's cars drive ~12 % below their desired speed here)
     congested_share: float  # [-] share of its recordings with jams (vehicles near standstill)
     merging_lane: bool = False  # the upper outer lane is a merging lane ending in the section
     merge_lane_width: tuple[float, float] | None = None  # [m] (narrower than the others)
@@ -67,8 +69,11 @@ class Location:
     @property
     def demand(self) -> tuple[float, float]:
         """[veh/h per carriageway] that gives the location's tracks per recording in a
-        recording of highD's mean length."""
-        return tuple(round(t / (2 * HIGHD_MEAN_DURATION) * 3600.0, -1) for t in self.tracks)
+        recording of highD's mean length, at most ``FREE_FLOW_MAX`` per lane (location 1's
+        2,949 tracks would need 5,300 veh/h on three lanes in 1,002 s: its longest
+        recordings are longer, and SUMO's drivers are near capacity there)."""
+        cap = FREE_FLOW_MAX * self.lanes[1]
+        return tuple(min(round(t / (2 * HIGHD_MEAN_DURATION) * 3600.0, -1), cap) for t in self.tracks)
 
     def congested_demand(self, rng: np.random.Generator) -> float:
         """[veh/h per carriageway] of a congested recording, drawn: above what the
@@ -82,17 +87,17 @@ CONGESTED_DEMAND_PER_LANE = (1000.0, 1300.0)  # [veh/h/lane]
 
 LOCATIONS = {loc.id: loc for loc in (
     Location(1, "11-14, 25-57", (3, 3), (33.33,), (3.60, 4.41), (5.27, 6.10), (1410, 2949), (0.08, 0.25),
-             (0.051, 0.160), (17.5, 31.4), 0.0, lane_speed=32.0, congested_share=5 / 37),
+             (0.051, 0.160), (17.5, 31.4), 0.0, lane_speed=35.0, congested_share=5 / 37),
     Location(2, "01-03", (2, 2), (NO_LIMIT,), (3.84, 4.08), (4.57, 4.69), (914, 1113), (0.18, 0.25),
-             (0.112, 0.133), (30.7, 31.7), 17.2, lane_speed=32.5, congested_share=0.0),
+             (0.112, 0.133), (30.7, 31.7), 17.2, lane_speed=37.0, congested_share=0.0),
     Location(3, "04-06", (3, 3), (36.11,), (3.56, 4.00), (1.91, 2.00), (1163, 1368), (0.27, 0.29),
-             (0.218, 0.225), (31.1, 31.5), 20.1, lane_speed=33.5, congested_share=0.0),
+             (0.218, 0.225), (31.1, 31.5), 20.1, lane_speed=39.0, congested_share=0.0),
     Location(4, "07-10", (3, 3), (NO_LIMIT,), (3.53, 4.06), (4.86, 5.04), (855, 1620), (0.18, 0.22),
-             (0.156, 0.174), (34.0, 34.9), 17.2, lane_speed=36.5, congested_share=0.0),
+             (0.156, 0.174), (34.0, 34.9), 17.2, lane_speed=39.0, congested_share=0.0),
     Location(5, "15-24", (2, 2), (NO_LIMIT,), (3.72, 4.21), (4.68, 4.92), (607, 1314), (0.16, 0.23),
-             (0.087, 0.158), (29.1, 33.0), 16.7, lane_speed=32.0, congested_share=0.0),
+             (0.087, 0.158), (29.1, 33.0), 16.7, lane_speed=37.0, congested_share=0.0),
     Location(6, "58-60", (4, 3), (NO_LIMIT, NO_LIMIT, 33.33), (3.12, 4.06), (4.75, 4.92), (714, 1467),
-             (0.18, 0.22), (0.163, 0.192), (30.5, 31.5), 0.0, lane_speed=32.0, congested_share=1 / 3,
+             (0.18, 0.22), (0.163, 0.192), (30.5, 31.5), 0.0, lane_speed=35.0, congested_share=1 / 3,
              merging_lane=True, merge_lane_width=(3.12, 3.50), ramp_share=0.12),
 )}
 LOCATION_NAMES = {loc.name: loc for loc in LOCATIONS.values()}
