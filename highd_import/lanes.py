@@ -102,6 +102,30 @@ class LaneExtents:
         return [[val(self.begin[c, k]), val(self.end[c, k])] for k in range(n_lanes)]
 
     @classmethod
+    def from_edges(cls, edges) -> "LaneExtents":
+        """From the edges of a network's carriageways: ``(direction, s_from, s_to,
+        lane_offset, n_lanes)`` each (ramps left out). A lane exists over the edges that
+        carry it; where it reaches the first edge's start or the last edge's end it runs on
+        beyond the road (``-inf`` / ``+inf``). (A lane is taken to exist from its first to
+        its last edge: lanes that end and begin again are not built here.)"""
+        edges = list(edges)
+        width = max(off + n for _, _, _, off, n in edges)
+        begin = np.full((2, width), np.nan)
+        end = np.full((2, width), np.nan)
+        for d in (1, 2):
+            mine = [e for e in edges if e[0] == d]
+            if not mine:
+                continue
+            start, stop = min(e[1] for e in mine), max(e[2] for e in mine)
+            for k in range(width):
+                on = [e for e in mine if e[3] <= k < e[3] + e[4]]
+                if on:
+                    b, e_ = min(e[1] for e in on), max(e[2] for e in on)
+                    begin[d - 1, k] = -np.inf if b <= start else b
+                    end[d - 1, k] = np.inf if e_ >= stop else e_
+        return cls(begin, end)
+
+    @classmethod
     def from_lists(cls, per_direction: dict[int, list]) -> "LaneExtents":
         width = max(len(v) for v in per_direction.values())
         begin = np.full((2, width), np.nan)

@@ -8,7 +8,7 @@ of the road (:mod:`highd_import.lanes`: location 6's merging lane) is a chain of
 there, it has no successor where it ends (SUMO's drivers must leave it), and where it
 begins inside the road an on-ramp (``r1`` / ``r2``) feeds it. Every edge carries its
 place in the carriageway as parameters (``dncimm.carriageway``, ``dncimm.s0``,
-``dncimm.laneOffset``) so that a reader of the running network can put its vehicles
+``dncimm.laneOffset``; a ramp also ``dncimm.ramp``) so that a reader of the running network can put its vehicles
 into the carriageway's road frame. SUMO's y axis points up, highD's down, so
 y_sumo = -y_image. With ``spreadType="right"`` the edge geometry is the edge's left
 border, so each edge runs along its median-side marking and its lanes fill the space
@@ -83,6 +83,10 @@ def write_plain_network(road: RoadGeometry, folder: Path, name: str, speed_limit
                                     shape=f"{x0:.3f},{y_left:.3f} {x1:.3f},{y_left:.3f}",
                                     length=f"{RAMP_LENGTH:.3f}")
             etree.SubElement(edge, "lane", index="0", width=f"{cw.widths[0]:.3f}", speed=speed)
+            for key, value in (("dncimm.carriageway", str(cw.direction)),
+                               ("dncimm.s0", f"{g.s_from - RAMP_LENGTH:.3f}"), ("dncimm.laneOffset", "0"),
+                               ("dncimm.ramp", "1")):
+                etree.SubElement(edge, "param", key=key, value=value)
             etree.SubElement(connections, "connection", attrib={"from": ramp, "to": g.edge,
                                                                 "fromLane": "0", "toLane": "0"})
     nod, edg = folder / f"{name}.nod.xml", folder / f"{name}.edg.xml"

@@ -193,3 +193,40 @@ def test_generated_location6_network_and_replay_in_the_carriageways_frame(locati
     diff = metrics.consistency["posterior_abs_diff_at_samples"]
     assert diff["samples"] > 0 and diff["max"] < 1e-3
     assert metrics.run["faults"] == {}
+
+
+def _sumo_extents(net_file):
+    """LaneExtents as the SUMO source reads them from a running network's edge parameters."""
+    import libsumo
+
+    from sumo_dncimm.common.sumo_home import sumo_home
+    from sumo_dncimm.sources.sumo import SumoWorld
+
+    sumo_home()
+    libsumo.start(["sumo", "-n", str(net_file), "--end", "1", "--no-step-log", "true"])
+    try:
+        return SumoWorld(libsumo).lane_extents()
+    finally:
+        libsumo.close()
+
+
+@pytest.mark.slow
+def test_the_sumo_source_reads_the_lane_extents_from_the_network(tmp_path):
+    from highd_import.sumo_network import build_network
+    from sumo_dncimm.generator.networks import load_layout
+
+    # an imported network: the same extents as road.json's
+    road = _road()
+    road = road.with_lanes(lane_extents(road, _rows(_merging(MIN_TRACKS, 180.0))))
+    got = _sumo_extents(build_network(road, tmp_path, "m", -1))
+    np.testing.assert_allclose(got.begin, road.lane_extents.begin, atol=1e-3)
+    np.testing.assert_allclose(got.end, road.lane_extents.end, atol=1e-3)
+    # the shipped location 6: the merging lane from x 414 to 180 (its on-ramp is no lane of the road)
+    layout = load_layout("location6")
+    got = _sumo_extents(layout["netPath"])
+    x0 = 420.0 + layout["leadIn"]  # the upper carriageway's s = 0
+    assert (got.lane_begin_s(1, 0), got.lane_end_s(1, 0)) == pytest.approx((x0 - 414.0, x0 - 180.0))
+    for d, lanes in ((1, (1, 2, 3)), (2, (0, 1, 2))):
+        for k in lanes:
+            assert np.isneginf(got.lane_begin_s(d, k)) and np.isposinf(got.lane_end_s(d, k))
+    assert _sumo_extents(load_layout("highway3x3")["netPath"]) is None

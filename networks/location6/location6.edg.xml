@@ -38,5 +38,6 @@
         <param key="dncimm.carriageway" value="1"/>
         <param key="dncimm.s0" value="1206.00"/>
         <param key="dncimm.laneOffset" value="0"/>
+        <param key="dncimm.ramp" value="1"/>
     </edge>
 </edges>

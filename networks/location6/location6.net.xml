@@ -41,6 +41,7 @@
         <lane id="r1_0" index="0" speed="27.7800" length="400.0000" width="3.2500" shape="814.0000,-11.6250 414.0000,-11.6250"/>
         <param key="dncimm.carriageway" value="1"/>
         <param key="dncimm.laneOffset" value="0"/>
+        <param key="dncimm.ramp" value="1"/>
         <param key="dncimm.s0" value="1206.00"/>
     </edge>
 

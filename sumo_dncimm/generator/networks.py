@@ -253,7 +253,7 @@ def _edges_xml(spec: LayoutSpec) -> str:
         body.append(_edge_xml(RAMP_EDGE, f"{RAMP_EDGE}s", merge_node, [spec.upper_lane_widths[0]],
                               m.ramp_speed, f' shape="{x0:.2f},{y:.2f} {x1:.2f},{y:.2f}" '
                                             f'length="{m.ramp_length:.2f}"',
-                              params=_place(1, spec.chain_x(1)[0] - x0, 0)))
+                              params={**_place(1, spec.chain_x(1)[0] - x0, 0), "dncimm.ramp": 1}))
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         '<edges xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
@@ -273,8 +273,9 @@ def _chained(spec: LayoutSpec) -> bool:
 
 def _place(direction: int, s0: float, lane_offset: int) -> dict:
     """Edge parameters that place an edge of a chain in its carriageway's road frame
-    (read by :class:`sumo_dncimm.cosim.world.SumoWorld`): s of its start [m] along the
-    carriageway, and the carriageway lane of its lane 0."""
+    (read by :class:`sumo_dncimm.sources.sumo.SumoWorld`): s of its start [m] along the
+    carriageway, and the carriageway lane of its lane 0 (an on-ramp is marked
+    ``dncimm.ramp``: it runs beside the carriageway, it is not one of its lanes)."""
     return {"dncimm.carriageway": direction, "dncimm.s0": f"{s0:.2f}", "dncimm.laneOffset": lane_offset}
 
 

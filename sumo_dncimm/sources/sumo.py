@@ -36,6 +36,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from highd_import.lanes import LaneExtents
+
 from ..snapshot import FAULT_NO_LANE, FAULT_OK, FAULT_UNKNOWN_EDGE, LaneTable, Neighbours, Snapshot, lane_geometry
 
 TRUCK_CLASSES = ("truck", "trailer", "bus", "coach", "delivery")
@@ -149,6 +151,21 @@ class SumoWorld:
                 widths.setdefault(k + off, c.lane.getWidth(f"{e}_{k}"))
         w = np.array([widths[k] for k in sorted(widths)])
         return np.r_[0.0, np.cumsum(w)]
+
+    def lane_extents(self):
+        """Where each lane of the network's chained carriageways exists
+        (:class:`highd_import.lanes.LaneExtents`, road-frame s), read from the edge
+        parameters; None on a network without them (every lane everywhere)."""
+        c, edges = self.conn, []
+        for e in c.edge.getIDList():
+            if e.startswith(":") or not c.edge.getParameter(e, "dncimm.carriageway") \
+                    or c.edge.getParameter(e, "dncimm.ramp"):
+                continue
+            s0 = float(c.edge.getParameter(e, "dncimm.s0") or 0.0)
+            n = c.edge.getLaneNumber(e)
+            edges.append((int(c.edge.getParameter(e, "dncimm.carriageway")), s0, s0 + c.lane.getLength(f"{e}_0"),
+                          int(c.edge.getParameter(e, "dncimm.laneOffset") or 0), n))
+        return LaneExtents.from_edges(edges) if edges else None
 
     def _lane(self, lane_id: str) -> int:
         """The row of a lane in ``_per_lane``: (group, d of the lane centre, s of its edge's
