@@ -70,7 +70,7 @@ def test_free_flow_ends_at_the_largest_flow_when_denser_runs_are_congested(tmp_p
 
 
 def test_behind_a_bottleneck_only_the_section_is_scored(tmp_path):
-    """A vehicle moved across a lane at the zipper (outside the section) is no lane change."""
+    """A vehicle moved across a lane at the zipper (past the section) is no lane change."""
     import json
 
     from sumo_dncimm.cosim.free import SECTION_FILE, run_as_recording
@@ -85,10 +85,44 @@ def test_behind_a_bottleneck_only_the_section_is_scored(tmp_path):
                              "pLCL": 0.01, "pLCR": 0.01, "intention": "LK", "lane": lane, "d": 1.8 + 3.5 * lane,
                              "sumo_intention": "LK"})
     pd.DataFrame(rows).to_csv(tmp_path / "predictions.csv", index=False)
-    # the section holds both vehicles up to frame 120 (vehicle 7 changes at 150, beyond it)
+    # both vehicles are upstream of the section's end up to frame 120 (vehicle 7 changes at 150)
     pd.DataFrame({"frame": frames[:120] * 2, "vehicle": ["7"] * 120 + ["8"] * 120, "speed": 10.0,
-                  "direction": 2}).to_parquet(tmp_path / SECTION_FILE)
+                  "direction": 2, "in_section": True}).to_parquet(tmp_path / SECTION_FILE)
     for only, changes, rows_kept in ((False, 1, 400), (True, 0, 240)):
         (tmp_path / "run.json").write_text(json.dumps({"score_section_only": only}))
         rec, log_mu, wish, _ = run_as_recording(tmp_path)
         assert len(rec.events) == changes and len(rec.table) == rows_kept == len(log_mu) == len(wish)
+
+
+def test_section_detector_counts_the_section_and_keeps_the_road_up_to_its_end(tmp_path):
+    """Density, speed and flow from the vehicles whose centre is in the 420 m section; the
+    rows kept for scoring are those not yet past the section's downstream end."""
+    from types import SimpleNamespace
+
+    import numpy as np
+    from traci.constants import VAR_POSITION, VAR_SPEED
+
+    from sumo_dncimm.cosim.free import SectionDetector
+    from sumo_dncimm.generator.networks import load_layout
+
+    # vehicles 0-3, 5 m long: direction 2 (+x) at centre x 100 (in), -500 (lead-in), 600 (past);
+    # direction 1 (-x) at centre x 300 (in)
+    fleet = SimpleNamespace(length=np.full(4, 5.0), direction=np.array([2, 2, 2, 1]))
+    front = {"0": 102.5, "1": -497.5, "2": 602.5, "3": 297.5}
+    speeds = {"0": 20.0, "1": 30.0, "2": 30.0, "3": 10.0}
+    conn = SimpleNamespace(
+        vehicle=SimpleNamespace(getIDList=lambda: list(front), subscribe=lambda vid, vars: None,
+                                getAllSubscriptionResults=lambda: {
+                                    v: {VAR_POSITION: (front[v], 0.0), VAR_SPEED: speeds[v]} for v in front}),
+        simulation=SimpleNamespace(getDepartedIDList=lambda: [], getTime=lambda: 4.0))
+    det = SectionDetector(conn, load_layout("highway3x3-bottleneck"), fleet)
+    for _ in range(5):
+        det.step()
+    out = det.write(tmp_path / "section.parquet", score_section_only=True)
+    rows = pd.read_parquet(tmp_path / "section.parquet")
+    assert sorted(rows["vehicle"].unique()) == ["0", "1", "3"] and len(rows) == 15
+    assert set(rows.loc[rows["in_section"], "vehicle"]) == {"0", "3"} and (rows["frame"] == 100).all()
+    assert out["section_density_veh_per_km_lane"] == pytest.approx(2 / (0.42 * 6))
+    assert out["section_speed_m_s"] == pytest.approx(15.0)
+    assert out["section_flow_veh_per_h_lane"] == pytest.approx(2 / (0.42 * 6) * 15.0 * 3.6)
+    assert out["score_section_only"] is True
