@@ -7,6 +7,14 @@ generated recordings are the same traffic. After a warm-up the hook is attached;
 comes from the lane crossings observed in the run (the lane of the vehicle centre
 changes), and SUMO's own lane-change wish (``getLaneChangeState``) is logged and
 scored beside the model's.
+
+The recorded section of the network (image x in ``sectionX``, 420 m) is measured as a
+detector would: every step the vehicles whose centre is in it, with their speeds
+(``section.parquet``, column ``in_section``), giving the section's density, space-mean
+speed and flow. On a network with a downstream bottleneck (``highway3x3-bottleneck``:
+the outer lane zips into its neighbour 150 m after the section) only the rows up to the
+section's downstream end are scored (lead-in and section, also in ``section.parquet``):
+at the zipper SUMO moves vehicles across a lane without a manoeuvre.
 """
 from __future__ import annotations
 
@@ -154,8 +162,9 @@ RAMP_SHARE = 0.12  # [-] of the upper carriageway's vehicles entering by an on-r
 
 
 class SectionDetector:
-    """The vehicles whose centre is in the recorded section, every step (subscriptions:
-    one batched read per step): frame, vehicle, speed, carriageway."""
+    """Every step (subscriptions: one batched read per step) the vehicles whose centre is
+    upstream of the section's downstream end: frame, vehicle, speed, carriageway and
+    whether the centre is in the section."""
 
     def __init__(self, conn, layout: dict, fleet):
         self.conn, self.vars = conn, (VAR_POSITION, VAR_SPEED)
@@ -181,22 +190,25 @@ class SectionDetector:
         vals = list(res.values())
         pos, speed = self.vars
         xc = np.fromiter((r[pos][0] for r in vals), float, len(vals)) - self.sign[idx] * self.half[idx]
-        inside = (xc >= self.x0) & (xc <= self.x1)
+        upstream = np.where(self.sign[idx] > 0, xc <= self.x1, xc >= self.x0)  # not yet past the section
+        inside = upstream & (xc >= self.x0) & (xc <= self.x1)
         frame = int(round(self.conn.simulation.getTime() / settings.DT))
         sp = np.fromiter((r[speed] for r in vals), float, len(vals))
-        self.rows.append((np.full(int(inside.sum()), frame, np.int64), idx[inside], sp[inside]))
+        self.rows.append((np.full(int(upstream.sum()), frame, np.int64), idx[upstream], sp[upstream],
+                          inside[upstream]))
 
     def write(self, path: Path, score_section_only: bool) -> dict:
         """Write the rows; return the section's density [veh/km/lane], space-mean speed [m/s]
         and flow [veh/h/lane] over the run."""
-        cols = [np.concatenate(c) if self.rows else np.zeros(0) for c in zip(*self.rows)] \
-            if self.rows else [np.zeros(0, np.int64)] * 2 + [np.zeros(0)]
-        frame, vehicle, speed = cols
+        cols = [np.concatenate(c) for c in zip(*self.rows)] if self.rows else \
+            [np.zeros(0, np.int64)] * 2 + [np.zeros(0), np.zeros(0, bool)]
+        frame, vehicle, speed, inside = cols
         pd.DataFrame({"frame": frame, "vehicle": vehicle.astype(str), "speed": speed,
-                      "direction": self.direction[vehicle.astype(np.int64)].astype(np.int8)
-                      }).to_parquet(path, index=False)
+                      "direction": self.direction[vehicle.astype(np.int64)].astype(np.int8),
+                      "in_section": inside}).to_parquet(path, index=False)
         km_lanes = (self.x1 - self.x0) / 1000.0 * self.lanes
-        density = len(frame) / max(self.steps, 1) / km_lanes
+        speed = speed[inside]
+        density = len(speed) / max(self.steps, 1) / km_lanes
         mean_speed = float(np.mean(speed)) if len(speed) else float("nan")
         return {"section_density_veh_per_km_lane": density, "section_speed_m_s": mean_speed,
                 "section_flow_veh_per_h_lane": density * mean_speed * 3.6,
@@ -206,7 +218,7 @@ class SectionDetector:
 
 
 def _section_rows(run: Path):
-    """(frame:vehicle) keys of the rows in the section, if this run scores only those."""
+    """(frame:vehicle) keys of the rows up to the section's end, if this run scores only those."""
     meta = run / "run.json"
     if not (run / SECTION_FILE).exists() or not meta.exists():
         return None
@@ -237,7 +249,7 @@ def run_as_recording(run: Path, horizons=settings.HORIZONS_S) -> FreeRunLog:
     """The free run's log as a recording (see :class:`FreeRunLog`)."""
     log = read_log(run)
     section = _section_rows(run)
-    if section is not None:  # score only what a highD recording of the section would hold
+    if section is not None:  # score only the road up to the section's end (not the bottleneck)
         key = log["frame"].astype(np.int64).astype(str) + ":" + log["vehicle"].astype(str)
         log = log[key.isin(section)]
     if len(log) == 0:
