@@ -139,7 +139,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from .cosim.signals import stop_on_signals
 
     with stop_on_signals():
-        sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane)
+        sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane,
+              resume=args.resume)
     return 0
 
 
@@ -348,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="one run folder per demand, and the sweep files")
     p.add_argument("--seed", type=int, default=settings.SEED, help="SUMO and demand seed")
     p.add_argument("--no-sublane", action="store_true", help="SUMO's plain lane-change model instead of sublane")
+    p.add_argument("--resume", action="store_true",
+                   help="read the demands already run in DIR with the same settings instead of running them again")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("bench", help="speed and memory benchmark, ratios measured in one run",

@@ -126,3 +126,20 @@ def test_section_detector_counts_the_section_and_keeps_the_road_up_to_its_end(tm
     assert out["section_speed_m_s"] == pytest.approx(15.0)
     assert out["section_flow_veh_per_h_lane"] == pytest.approx(2 / (0.42 * 6) * 15.0 * 3.6)
     assert out["score_section_only"] is True
+
+
+def test_sweep_resume_reads_finished_runs_of_the_same_settings_only(tmp_path):
+    import json
+
+    from sumo_dncimm.commands.sweep import _finished_run
+
+    run = tmp_path / "demand-3000"
+    run.mkdir()
+    assert _finished_run(run, "highway3x3-bottleneck", 2.0, 0, True) is None
+    (run / "metrics.json").write_text(json.dumps({"horizons": {}}))
+    meta = {"finished": True, "network": "highway3x3-bottleneck", "minutes": 2.0, "seed": 0, "sublane": True}
+    (run / "run.json").write_text(json.dumps(meta))
+    assert _finished_run(run, "highway3x3-bottleneck", 2.0, 0, True) == {"horizons": {}}
+    for changed in ({"finished": False}, {"minutes": 5.0}, {"seed": 1}, {"sublane": False}, {"network": "highway3x3"}):
+        (run / "run.json").write_text(json.dumps({**meta, **changed}))
+        assert _finished_run(run, "highway3x3-bottleneck", 2.0, 0, True) is None, changed

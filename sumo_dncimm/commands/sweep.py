@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import shutil
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import pandas as pd
 
 from .. import settings
 from ..common.files import atomic_write, write_text
+from ..evaluation.metrics import Metrics
 from ..plots.sweep import free_flow_end, plot_sweep
 from ..progress import say
 from ..reports.builders import FIGURES, sweep_report
@@ -18,19 +20,31 @@ from .figures import attempt
 
 
 def sweep(network: str, demands: list[float], minutes: float, model=None, out: Path = Path("sweep"),
-          seed: int = settings.SEED, sublane: bool = True) -> pd.DataFrame:
+          seed: int = settings.SEED, sublane: bool = True, resume: bool = False) -> pd.DataFrame:
     """One free run per demand; a table (CSV, Markdown) and the figure against density
     (``sweep.png``, also in the report).
 
     Density, space-mean speed and flow are measured in the network's 420 m section (on a
     network with a downstream bottleneck, such as the default ``highway3x3-bottleneck``,
     the queue reaches back through it at high demand: free flow, capacity, stop-and-go);
-    the figure marks where free flow ends (the density of the largest flow)."""
+    the figure marks where free flow ends (the density of the largest flow).
+
+    ``resume``: a demand whose run folder holds a finished run of the same network,
+    minutes, seed and lane-change model is read, not run again (an unfinished one is
+    removed and run)."""
     out = Path(out)
     rows = []
     for demand in demands:
-        say(f"--- demand {demand:g} veh/h per carriageway ---")
-        m = cosim_free(network, demand, minutes, model, out / f"demand-{demand:g}", seed, sublane, quiet=True)
+        folder = out / f"demand-{demand:g}"
+        done = _finished_run(folder, network, minutes, seed, sublane) if resume else None
+        if done is not None:
+            say(f"--- demand {demand:g} veh/h per carriageway: read from {folder} ---")
+            m = Metrics.from_dict(done)
+        else:
+            say(f"--- demand {demand:g} veh/h per carriageway ---")
+            if resume and folder.exists():
+                shutil.rmtree(folder)
+            m = cosim_free(network, demand, minutes, model, folder, seed, sublane, quiet=True)
         run = m.run
         row = {"demand_veh_per_h": demand,
                # the section's density where measured (the whole road's otherwise)
@@ -61,3 +75,14 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
     say(f"wrote {out / 'sweep.csv'}, sweep.md and sweep.png")
     sweep_report(out, table, network, minutes, model, seed, sublane, [figure])
     return table
+
+
+def _finished_run(folder: Path, network: str, minutes: float, seed: int, sublane: bool) -> dict | None:
+    """The metrics JSON of a finished free run in ``folder`` made with these settings, else None."""
+    metrics, record = folder / "metrics.json", folder / "run.json"
+    if not (metrics.exists() and record.exists()):
+        return None
+    meta = json.loads(record.read_text())
+    same = (meta.get("finished") and Path(str(meta.get("network"))).name == Path(network).name
+            and meta.get("minutes") == minutes and meta.get("seed") == seed and meta.get("sublane") == sublane)
+    return json.loads(metrics.read_text()) if same else None
