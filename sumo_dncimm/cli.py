@@ -140,7 +140,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     with stop_on_signals():
         sweep(args.network, args.demands, args.minutes, args.model, args.out, args.seed, not args.no_sublane,
-              resume=args.resume)
+              resume=args.resume, warmup=args.warmup)
     return 0
 
 
@@ -349,6 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="one run folder per demand, and the sweep files")
     p.add_argument("--seed", type=int, default=settings.SEED, help="SUMO and demand seed")
     p.add_argument("--no-sublane", action="store_true", help="SUMO's plain lane-change model instead of sublane")
+    p.add_argument("--warmup", type=_positive_float, default=None, metavar="S",
+                   help="seconds of SUMO alone before each run is scored (default 420 on a network with a "
+                   "bottleneck, so that a queue covers the section; 120 otherwise)")
     p.add_argument("--resume", action="store_true",
                    help="read the demands already run in DIR with the same settings instead of running them again")
     p.set_defaults(func=cmd_sweep)

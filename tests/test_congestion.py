@@ -137,9 +137,11 @@ def test_sweep_resume_reads_finished_runs_of_the_same_settings_only(tmp_path):
     run.mkdir()
     assert _finished_run(run, "highway3x3-bottleneck", 2.0, 0, True) is None
     (run / "metrics.json").write_text(json.dumps({"horizons": {}}))
-    meta = {"finished": True, "network": "highway3x3-bottleneck", "minutes": 2.0, "seed": 0, "sublane": True}
+    meta = {"finished": True, "network": "highway3x3-bottleneck", "minutes": 2.0, "seed": 0, "sublane": True,
+            "warmup_s": 120.0}
     (run / "run.json").write_text(json.dumps(meta))
     assert _finished_run(run, "highway3x3-bottleneck", 2.0, 0, True) == {"horizons": {}}
-    for changed in ({"finished": False}, {"minutes": 5.0}, {"seed": 1}, {"sublane": False}, {"network": "highway3x3"}):
+    for changed in ({"finished": False}, {"minutes": 5.0}, {"seed": 1}, {"sublane": False}, {"network": "highway3x3"},
+                    {"warmup_s": 420.0}):
         (run / "run.json").write_text(json.dumps({**meta, **changed}))
         assert _finished_run(run, "highway3x3-bottleneck", 2.0, 0, True) is None, changed

@@ -10,7 +10,7 @@ import pandas as pd
 
 from .. import settings
 from ..common.files import write_json
-from ..cosim.free import free, resolve_network, run_as_recording
+from ..cosim.free import WARMUP_S, free, resolve_network, run_as_recording
 from ..cosim.replay import replay, replay_log_posteriors
 from ..evaluation.metrics import Metrics
 from ..evaluation.offline import run_recording
@@ -105,11 +105,11 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
-               gui: bool = False, fcd: bool = False, quiet: bool = False) -> Metrics:
+               gui: bool = False, fcd: bool = False, quiet: bool = False, warmup: float | None = None) -> Metrics:
     resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
-                   progress=not quiet)
+                   warmup=WARMUP_S if warmup is None else warmup, progress=not quiet)
     rec, lm, wish, _ = run_as_recording(Path(out))
     samples = recording_samples(rec, seed=seed)
     metrics = score([rec], [lm], samples)

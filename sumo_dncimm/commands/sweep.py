@@ -10,6 +10,7 @@ import pandas as pd
 
 from .. import settings
 from ..common.files import atomic_write, write_text
+from ..cosim.free import WARMUP_S, resolve_network
 from ..evaluation.metrics import Metrics
 from ..plots.sweep import free_flow_end, plot_sweep
 from ..progress import say
@@ -18,25 +19,36 @@ from ..reports.tables import horizon_columns, lane_changes_scored
 from .cosim import cosim_free
 from .figures import attempt
 
+# [s] before each sweep run is scored: at 5,000 veh/h the queue of highway3x3-bottleneck
+# needs about 200 s to grow back over the section (measured: with 120 s the congested runs
+# caught the queue arriving, and the section's flow still rose with demand).
+SWEEP_WARMUP_S = 420.0
+
 
 def sweep(network: str, demands: list[float], minutes: float, model=None, out: Path = Path("sweep"),
-          seed: int = settings.SEED, sublane: bool = True, resume: bool = False) -> pd.DataFrame:
+          seed: int = settings.SEED, sublane: bool = True, resume: bool = False,
+          warmup: float | None = None) -> pd.DataFrame:
     """One free run per demand; a table (CSV, Markdown) and the figure against density
     (``sweep.png``, also in the report).
 
     Density, space-mean speed and flow are measured in the network's 420 m section (on a
     network with a downstream bottleneck, such as the default ``highway3x3-bottleneck``,
     the queue reaches back through it at high demand: free flow, capacity, stop-and-go);
-    the figure marks where free flow ends (the density of the largest flow).
+    the figure marks where free flow ends (the density of the largest flow). ``warmup``
+    [s] of SUMO alone before each run is scored; by default ``SWEEP_WARMUP_S`` on a
+    network with a bottleneck (long enough for a queue to cover the section, so that a
+    congested run measures the queue, not its arrival), free mode's 120 s otherwise.
 
     ``resume``: a demand whose run folder holds a finished run of the same network,
     minutes, seed and lane-change model is read, not run again (an unfinished one is
     removed and run)."""
+    if warmup is None:
+        warmup = SWEEP_WARMUP_S if "bottleneck" in resolve_network(network)[1] else WARMUP_S
     out = Path(out)
     rows = []
     for demand in demands:
         folder = out / f"demand-{demand:g}"
-        done = _finished_run(folder, network, minutes, seed, sublane) if resume else None
+        done = _finished_run(folder, network, minutes, seed, sublane, warmup) if resume else None
         if done is not None:
             say(f"--- demand {demand:g} veh/h per carriageway: read from {folder} ---")
             m = Metrics.from_dict(done)
@@ -44,7 +56,7 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
             say(f"--- demand {demand:g} veh/h per carriageway ---")
             if resume and folder.exists():
                 shutil.rmtree(folder)
-            m = cosim_free(network, demand, minutes, model, folder, seed, sublane, quiet=True)
+            m = cosim_free(network, demand, minutes, model, folder, seed, sublane, quiet=True, warmup=warmup)
         run = m.run
         row = {"demand_veh_per_h": demand,
                # the section's density where measured (the whole road's otherwise)
@@ -77,12 +89,14 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
     return table
 
 
-def _finished_run(folder: Path, network: str, minutes: float, seed: int, sublane: bool) -> dict | None:
+def _finished_run(folder: Path, network: str, minutes: float, seed: int, sublane: bool,
+                  warmup: float = WARMUP_S) -> dict | None:
     """The metrics JSON of a finished free run in ``folder`` made with these settings, else None."""
     metrics, record = folder / "metrics.json", folder / "run.json"
     if not (metrics.exists() and record.exists()):
         return None
     meta = json.loads(record.read_text())
     same = (meta.get("finished") and Path(str(meta.get("network"))).name == Path(network).name
-            and meta.get("minutes") == minutes and meta.get("seed") == seed and meta.get("sublane") == sublane)
+            and meta.get("minutes") == minutes and meta.get("seed") == seed and meta.get("sublane") == sublane
+            and meta.get("warmup_s") == warmup)
     return json.loads(metrics.read_text()) if same else None
