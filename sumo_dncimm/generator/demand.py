@@ -73,6 +73,11 @@ LC_LANE_DISCIPLINE = 1.0  # [-] reluctance to straddle a marking for speed gain 
 RAMP_IMPATIENCE = 1.0  # [-] lcImpatience of ramp drivers
 RAMP_TIME_TO_IMPATIENCE = 5.0  # [s] lcTimeToImpatience
 RAMP_ASSERTIVE = 3.0  # [-] lcAssertive
+# With SUMO's strategic eagerness (1) ramp drivers all merged within the lane's first
+# 130 m (x 283-347 of 414-180, 10-90 %): the imported lane then ended 120 m early.
+# At 0.1 they merge along the lane (x 207-337, the last at 181; 1-2 % of its
+# vehicle-seconds below 5 m/s at 1,800-2,400 veh/h), as drivers do on an acceleration lane.
+RAMP_STRATEGIC = 0.1  # [-] lcStrategic of ramp drivers
 CAR_FOLLOW_MODEL = "IDM"
 ACTION_STEP_LENGTH = 0.2  # [s] how often drivers decide: a reaction time, and 2.5x faster than every step
 
@@ -170,7 +175,8 @@ def draw_fleet_and_write_routes(rng: np.random.Generator, demand: float, sim_end
         route = np.where(on_ramp, "1ramp", route)
         assertive = np.where(on_ramp, RAMP_ASSERTIVE, assertive)
         impatience = np.where(on_ramp, f' lcImpatience="{RAMP_IMPATIENCE}" '
-                                       f'lcTimeToImpatience="{RAMP_TIME_TO_IMPATIENCE}"', "")
+                                       f'lcTimeToImpatience="{RAMP_TIME_TO_IMPATIENCE}" '
+                                       f'lcStrategic="{RAMP_STRATEGIC}"', "")
         lines.append(f'    <route id="r1ramp" edges="{ramp[0]}"/>')
     for i in range(n):  # writing XML is inherently per vehicle
         vclass = "truck" if truck[i] else "passenger"
