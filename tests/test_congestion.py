@@ -22,8 +22,11 @@ def test_congested_recording_is_slow_with_stop_and_go(tmp_path):
     assert rec.loc[0, "locationId"] == 2 and len(rec.loc[0, "upperLaneMarkings"].split(";")) == 3
     # highD's "mean speed per recording": the mean over tracks of their mean speed
     # (free flow here is ~30 m/s; this recording sits near 20: 19.9 with SUMO's own drivers,
-    # 20.0 with the default sublane drivers, whose wander and abandoned manoeuvres move it)
-    assert meta["meanXVelocity"].mean() < 21.0
+    # 20.0 with the default sublane drivers, whose wander and abandoned manoeuvres move it,
+    # 21.1 since location 2's lane speed went 32.5 -> 37 m/s: the vehicles that pass before
+    # the queue reaches the section are faster). Below highD's "congested" 20 m/s needs a
+    # congestion model that holds stop-and-go (branch genenv-wip, not landed).
+    assert meta["meanXVelocity"].mean() < 22.0
     speed = tracks["xVelocity"].abs()
     assert speed.min() < 1.0  # vehicles come to (near) standstill ...
     assert (speed < 5.0).mean() > 0.05 and (speed > 15.0).mean() > 0.02  # ... and move on: stop-and-go
