@@ -41,6 +41,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from highd_import.lanes import LaneExtents
+
 from ..sensor import add_position_noise, check_noise_sd
 from ..snapshot import FAULT_NO_LANE, FAULT_OK, FAULT_UNKNOWN_EDGE, LaneTable, Neighbours, Snapshot, lane_geometry
 
@@ -157,7 +159,8 @@ class SumoWorld:
         spans: dict[int, list[float]] = {}
         first, last = np.inf, -np.inf
         for e in c.edge.getIDList():
-            if e.startswith(":") or c.edge.getParameter(e, "dncimm.carriageway") != carriageway:
+            if e.startswith(":") or c.edge.getParameter(e, "dncimm.carriageway") != carriageway \
+                    or c.edge.getParameter(e, "dncimm.ramp"):
                 continue
             off = int(c.edge.getParameter(e, "dncimm.laneOffset") or 0)
             s0 = float(c.edge.getParameter(e, "dncimm.s0") or 0.0)
@@ -172,6 +175,21 @@ class SumoWorld:
         begin = np.array([-np.inf if spans[k][0] <= first else spans[k][0] for k in lanes])
         end = np.array([np.inf if spans[k][1] >= last else spans[k][1] for k in lanes])
         return np.r_[0.0, np.cumsum(w)], (begin, end)
+
+    def lane_extents(self):
+        """Where each lane of the network's chained carriageways exists
+        (:class:`highd_import.lanes.LaneExtents`, road-frame s), read from the edge
+        parameters; None on a network without them (every lane everywhere)."""
+        c, edges = self.conn, []
+        for e in c.edge.getIDList():
+            if e.startswith(":") or not c.edge.getParameter(e, "dncimm.carriageway") \
+                    or c.edge.getParameter(e, "dncimm.ramp"):
+                continue
+            s0 = float(c.edge.getParameter(e, "dncimm.s0") or 0.0)
+            n = c.edge.getLaneNumber(e)
+            edges.append((int(c.edge.getParameter(e, "dncimm.carriageway")), s0, s0 + c.lane.getLength(f"{e}_0"),
+                          int(c.edge.getParameter(e, "dncimm.laneOffset") or 0), n))
+        return LaneExtents.from_edges(edges) if edges else None
 
     def _lane(self, lane_id: str) -> int:
         """The row of a lane in ``_per_lane``: (group, d of the lane centre, s of its edge's
