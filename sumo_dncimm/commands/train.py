@@ -56,7 +56,8 @@ def training_settings(cfg: TrainConfig, lk_ratio: float) -> Config:
     return replace(DEFAULT, training=replace(
         DEFAULT.training, epochs=cfg.epochs, batch_size=cfg.batch_size, learning_rate=cfg.lr,
         weight_decay=cfg.weight_decay, lambda_delta=cfg.lambda_delta, lambda_invalid=cfg.lambda_invalid,
-        seed=cfg.seed, lk_ratio=lk_ratio))
+        seed=cfg.seed, train_lk_ratio=lk_ratio, lk_loss_share=cfg.lk_loss_share,
+        lambda_lk_path=cfg.lambda_lk_path))
 
 
 def model_info(cfg: TrainConfig, split: dict, result: TrainResult, data: Path, lk_ratio: float,

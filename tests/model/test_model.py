@@ -43,7 +43,7 @@ def test_model_file_loads_with_weights_only_and_gives_the_same_posteriors(tmp_pa
     m = _random_model()
     path = save_model(tmp_path / "m.pt", m, {"note": "test"})
     raw = torch.load(path, weights_only=True)  # no arbitrary unpickling
-    assert raw["feature_schema_version"] == 1 and raw["format"] == "sumo-dncimm-model"
+    assert raw["feature_schema_version"] == 2 and raw["format"] == "sumo-dncimm-model"
     loaded, info = load_model(path)
     assert info["note"] == "test" and len(info["file_sha256"]) == 64
     z, g, targets = _windows()

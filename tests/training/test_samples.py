@@ -65,3 +65,12 @@ def test_lk_weights_sum_to_the_share_of_the_lc_weight():
     w = sample_weights(label, 0.5)
     assert w[label != 0].tolist() == [1.0] * 10
     assert w[label == 0].sum() == pytest.approx(0.5 * 10)
+
+
+def test_the_recorded_settings_name_the_training_lk_ratio_not_the_scoring_one():
+    from sumo_dncimm.commands.train import training_settings
+    from sumo_dncimm.training.train import TrainConfig
+
+    cfg = training_settings(TrainConfig(variant="full", epochs=3, lk_loss_share=0.7, lambda_lk_path=0.2), 2.0)
+    assert cfg.training.train_lk_ratio == 2.0 and cfg.training.lk_ratio == 0.5  # scoring: LK = (LCL + LCR) / 2
+    assert cfg.training.lk_loss_share == 0.7 and cfg.training.lambda_lk_path == 0.2 and cfg.training.epochs == 3
