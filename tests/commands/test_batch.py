@@ -3,6 +3,7 @@ identical metrics; a failing run is retried once, reported, and the rest complet
 a bad spec stops with one line and exit code 2."""
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -11,6 +12,8 @@ import pandas as pd
 import pytest
 
 from sumo_dncimm.cli import main
+from sumo_dncimm.commands.batch.spec import load_spec
+from sumo_dncimm.pretrained import pretrained_path
 
 pytestmark = [pytest.mark.slow, pytest.mark.sumo]
 
@@ -43,7 +46,9 @@ METRICS = ["density_veh_per_km_lane", "mean_vehicles", "lane_changes_scored", "m
 @pytest.fixture(scope="module")
 def spec(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("batch")
-    (folder / "broken.pt").write_bytes(b"this is not a model file")  # every attempt of its run fails
+    # a valid model when the spec is read (it is validated then), broken before the runs
+    # start (see _broken_after_loading): every attempt of its run fails
+    shutil.copy(pretrained_path(), folder / "broken.pt")
     (folder / "spec.toml").write_text(SPEC)
     return folder / "spec.toml"
 
@@ -70,20 +75,28 @@ def _check(result, out: Path) -> pd.DataFrame:
     return table
 
 
+def _broken_after_loading(spec: Path, out: Path):
+    """The spec, read and checked, with its 'broken' model file damaged afterwards."""
+    shutil.copy(pretrained_path(), spec.parent / "broken.pt")
+    loaded = load_spec(spec, out)
+    (spec.parent / "broken.pt").write_bytes(b"this is not a model file")
+    return loaded
+
+
 def test_serial_and_dask_give_identical_metrics_and_a_failure_is_retried_once(spec, capsys):
     from distributed import LocalCluster
 
     from sumo_dncimm.commands.batch import run_batch
 
     t0 = time.perf_counter()
-    serial = run_batch(spec, workers=1, out=spec.parent / "serial")
+    serial = run_batch(_broken_after_loading(spec, spec.parent / "serial"), workers=1)
     t_serial = time.perf_counter() - t0
     a = _check(serial, spec.parent / "serial")
     t0 = time.perf_counter()
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         t_cluster = time.perf_counter() - t0
         t0 = time.perf_counter()
-        parallel = run_batch(spec, scheduler=cluster.scheduler_address, out=spec.parent / "dask")
+        parallel = run_batch(_broken_after_loading(spec, spec.parent / "dask"), scheduler=cluster.scheduler_address)
         t_dask = time.perf_counter() - t0
     b = _check(parallel, spec.parent / "dask")
     pd.testing.assert_frame_equal(a[METRICS], b[METRICS])
@@ -105,7 +118,9 @@ def test_cli_batch_exit_code_and_bad_specs(spec, tmp_path, capsys):
         ("[batch]\nname = 'x'", "no runs", True),
         ("[models]\nm = 'missing.pt'\n[[free]]\ndemands = [1000]", "missing.pt, column '[models] m'", False),
         ("[[replay]]\ndata = 'no-such-folder'", "no-such-folder, column '[[replay]] #1 data'", False),
+        ("[models]\nm = 'garbage.pt'\n[[free]]\ndemands = [1000]", "not a sumo-dncimm model file", False),
     ]
+    (tmp_path / "garbage.pt").write_bytes(b"this is not a model file")
     for text, message, names_spec in cases:
         bad.write_text(text)
         assert main(["batch", str(bad)]) == 2, text

@@ -1,7 +1,8 @@
 """The batch spec (TOML, read with :mod:`tomllib`) and the jobs it expands to.
 
 Every key is checked: an unknown section or key, a wrong type, a missing recording,
-network or model file stops the batch before anything runs, with an
+network or model file stops the batch before anything runs (model files validated as ``cosim`` would: keys, shapes,
+finiteness, a DNC-IMM and not the direct classifier), with an
 :class:`~sumo_dncimm.common.errors.InputError` naming the file, the key and what was expected.
 Relative paths are relative to the spec file. See :mod:`sumo_dncimm.commands.batch` for the format.
 """
@@ -15,6 +16,7 @@ from pathlib import Path
 from ...common.errors import InputError
 from ...common.selection import parse_selection
 from ...cosim.free import resolve_network
+from ...model.modelfile import read_payload
 from ...pretrained import pretrained_path
 from ...sources.recording import available
 
@@ -129,6 +131,7 @@ def _models(path: Path, table) -> dict[str, Path]:
         if not p.is_file():
             raise InputError("model file not found", file=p, column=f"[models] {name}",
                              expected="a file written by 'sumo-dncimm train'")
+        read_payload(p, "dncimm")  # a broken or wrong model stops the batch before any run starts
         models[name] = p
     return models
 
