@@ -66,6 +66,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
             raise InputError("--locations chooses the roads: leave out --lanes and --demand-2lane",
                              column="--locations", expected="either --locations or --lanes")
         demand = args.demand  # None: each location's own demand range
+        if args.locations == "highd" and args.recordings > 60:
+            raise InputError(f"--recordings {args.recordings} with --locations highd", column="--recordings",
+                             expected="at most highD's 60 (recording k gets highD recording k's location)")
     else:
         base = args.demand if args.demand is not None else 3000.0
         demand = {"3": base, "2": args.demand_2lane if args.demand_2lane else base * DEMAND_2LANE_SHARE}
@@ -101,6 +104,25 @@ def cmd_ablate(args: argparse.Namespace) -> int:
 
     ablate(args.data, args.out, args.epochs, args.seed, args.recordings, args.val, args.lk_ratio)
     print(f"wrote {Path(args.out).resolve() / 'ablation.md'} and ablation.json")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    if args.job:  # a local job dies with its reproduce: asked first, before the slow imports
+        from .common.parent import follow_parent
+
+        follow_parent()
+    from .commands.reproduce import JobFailed, reproduce, run_job
+
+    if args.job:  # one job of a run, started by reproduce itself
+        return run_job(args.out, args.job, args.threads)
+    try:
+        report = reproduce(args.data, args.out, args.split, args.recordings, args.workers, args.scheduler,
+                           args.epochs, args.seed, args.lk_ratio, args.threads)
+    except JobFailed as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_RUNS_FAILED
+    print(f"wrote {report}, report.html, results/tables.md and timings.md")
     return 0
 
 
@@ -254,8 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lanes", choices=("2", "3", "mixed"), default=None,
                    help="lanes per carriageway of the shipped highways; mixed alternates 3+3 and 2+2 (default)")
     p.add_argument("--locations", type=_locations, metavar="LIST",
-                   help="highD locations instead of --lanes: 1-6, 1,3,6, 6 or mixed (drawn in proportion "
-                   "to highD's recordings per location); lane widths, median, speed limit and truck share "
+                   help="highD locations instead of --lanes: 1-6, 1,3,6, 6, mixed (drawn in proportion "
+                   "to highD's recordings per location) or highd (recording k at highD recording k's location, "
+                   "at most 60); lane widths, median, speed limit and truck share "
                    "drawn per recording within the location's envelope")
     p.add_argument("--traffic", choices=("free", "congested", "mixed"), default="free",
                    help="congested: a downstream bottleneck and a demand above it (queues, stop-and-go); "
@@ -293,6 +316,36 @@ def build_parser() -> argparse.ArgumentParser:
                    help="full DNC-IMM, an ablation, or the direct classifier baseline")
     _training_options(p)
     p.set_defaults(func=cmd_train)
+
+    train_lk_ratio = p.get_default("lk_ratio")
+
+    p = sub.add_parser("reproduce", help="the paper's experiment on a highD folder: import, split, train the five "
+                       "models, evaluate at 1/2/3 s, tables, figures, report",
+                       description="From the released highD folder: validate and import every recording, split "
+                       "them, train DNC-IMM, its three ablation variants and a direct classifier, evaluate all "
+                       "at 1, 2 and 3 s on the test recordings, and write the paper-style tables, figures, "
+                       "report.md / report.html and the commands and versions that made them. A rerun on the "
+                       "same DIR resumes: finished stages are not redone.")
+    p.add_argument("data", type=Path, metavar="DATA", help="folder of highD CSV files (XX_tracks.csv, ...)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (resumed when it holds a run)")
+    p.add_argument("--split", default="paper", metavar="SPLIT",
+                   help="paper (43/5/12 by recording, seeded; the default), mozaffari (01-50/51-55/56-60), location "
+                   "(whole locations: train 1,4,5 / validation 2 / test 3,6), location:TRAIN/VAL/TEST (location ids), "
+                   "or recordings:TRAIN/VAL/TEST (e.g. recordings:01-43/44-48/49-60)")
+    p.add_argument("--recordings", metavar="LIST", help="use only these recordings of DATA, e.g. 01-20 (default: all)")
+    p.add_argument("--workers", type=_positive_int, metavar="N", help="local processes at a time (default: the CPUs)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the jobs on a Dask cluster, e.g. tcp://10.0.0.5:8786 "
+                   "(DIR and DATA on a filesystem the workers share)")
+    p.add_argument("--epochs", type=_positive_int, default=settings.EPOCHS,
+                   help=f"training epochs (default {settings.EPOCHS})")
+    p.add_argument("--seed", type=int, default=settings.SEED, help="seed of the split, sampling and training")
+    p.add_argument("--lk-ratio", type=_positive_float, default=train_lk_ratio,
+                   help=f"LK training samples per LC sample (default {train_lk_ratio:g}, as train's)")
+    p.add_argument("--threads", type=_positive_int, default=1,
+                   help="torch threads per job (default 1: on a shared machine more threads per process are "
+                   "slower; give processes with --workers instead)")
+    p.add_argument("--job", help=argparse.SUPPRESS)  # one job of a run (what reproduce starts)
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("evaluate", help="score a model on test recordings (F1 at 1/2/3 s, ...)",
                        description="Run the model over every track of the test recordings exactly as "

@@ -94,6 +94,15 @@ def test_location_selection():
     mixed = locations_for(600, "mixed", 0)
     assert np.mean(np.array(mixed) == 1) == pytest.approx(37 / 60, abs=0.06)  # highD's share of location 1
     assert locations_for(6, [2, 6], 0) in ([2, 6] * 3, [6, 2] * 3)
+    # highd: recording k where highD's recording k is (shared/spec/highd-envelope.md, typed in again)
+    assert parse_locations("highd") == "highd"
+    real = {**{k: 2 for k in (1, 2, 3)}, **{k: 3 for k in (4, 5, 6)}, **{k: 4 for k in range(7, 11)},
+            **{k: 1 for k in (*range(11, 15), *range(25, 58))}, **{k: 5 for k in range(15, 25)},
+            **{k: 6 for k in (58, 59, 60)}}
+    assert locations_for(60, "highd", 3) == [real[k] for k in range(1, 61)]
+    assert locations_for(6, "highd", 0) == [2, 2, 2, 3, 3, 3]
+    with pytest.raises(ValueError, match="at most 60"):
+        locations_for(61, "highd", 0)
 
 
 def _lanes_at(net, direction_edges, x):

@@ -284,8 +284,9 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
     direction gets that flow), or a mapping ``{"2": ..., "3": ...}`` by lanes per
     direction. A 2+2 road of this model is near capacity at 3000: its cars slow
     to ~24 m/s; ~2000 gives free traffic like highD's 2-lane roads.
-    locations: instead of ``lanes``, highD locations (``"1-6"``, ``"6"``, ``[1, 3]`` or
-    ``"mixed"``: drawn in proportion to highD's recordings per location), each
+    locations: instead of ``lanes``, highD locations (``"1-6"``, ``"6"``, ``[1, 3]``,
+    ``"mixed"``: drawn in proportion to highD's recordings per location, or ``"highd"``:
+    recording k at the location of highD's recording k), each
     recording with its own cross-section drawn within the location's envelope
     (:mod:`.locations`); ``demand=None`` takes each location's own demand range.
     traffic: ``"free"``, ``"congested"`` (a downstream bottleneck and a demand above

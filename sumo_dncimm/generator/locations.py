@@ -181,9 +181,10 @@ LOCATION_LAYOUTS = {loc.name: nominal_layout(loc) for loc in LOCATIONS.values()}
 
 def parse_locations(text: str) -> list[int] | str:
     """``"1-6"``, ``"1,3,6"``, ``"6"`` -> location ids; ``"mixed"`` -> ``"mixed"`` (all six,
-    drawn per recording in proportion to their highD recordings)."""
-    if text == "mixed":
-        return "mixed"
+    drawn per recording in proportion to their highD recordings); ``"highd"`` -> ``"highd"``
+    (recording k at the location of highD's recording k)."""
+    if text in ("mixed", "highd"):
+        return text
     out: list[int] = []
     for part in str(text).split(","):
         part = part.strip()
@@ -201,9 +202,26 @@ def parse_locations(text: str) -> list[int] | str:
 HIGHD_RECORDINGS = {1: 37, 2: 3, 3: 3, 4: 4, 5: 10, 6: 3}  # recordings per location in highD
 
 
+def highd_location_of() -> dict[int, int]:
+    """highD's recording number -> its location (from each location's ``recordings``)."""
+    out = {}
+    for loc in LOCATIONS.values():
+        for part in loc.recordings.split(","):
+            lo, _, hi = part.strip().partition("-")
+            out.update({k: loc.id for k in range(int(lo), int(hi or lo) + 1)})
+    return dict(sorted(out.items()))
+
+
 def locations_for(recordings: int, locations: list[int] | str, seed: int) -> list[int]:
     """Location per recording: cycling through the given ids (from one drawn from the
-    seed), or for ``mixed`` drawn in proportion to highD's recordings per location."""
+    seed), for ``mixed`` drawn in proportion to highD's recordings per location, for
+    ``highd`` recording k at highD recording k's location (at most highD's 60)."""
+    if locations == "highd":
+        where = highd_location_of()
+        if recordings > len(where):
+            raise ValueError(f"--locations highd gives recording k highD recording k's location: at most "
+                             f"{len(where)} recordings, got {recordings}")
+        return [where[k] for k in range(1, recordings + 1)]
     rng = np.random.default_rng(np.random.SeedSequence([seed, 10**9 + 6]))
     if locations == "mixed":
         ids = np.array(sorted(HIGHD_RECORDINGS))

@@ -79,7 +79,9 @@ def _read_imported(path: Path, read):
                          file=path, expected="the output of 'sumo-dncimm import' (import the recording again)") from None
 
 
-def load_imported(folder: Path) -> RecordingData:
+def load_imported(folder: Path, columns: list[str] | None = None) -> RecordingData:
+    """An imported recording; ``columns``: only these of its table (e.g. what scoring
+    reads), to keep many recordings in memory at once."""
     folder = Path(folder)
     for name in ("tracks.parquet", "road.json", "events.csv", "recording.json"):
         if not (folder / name).exists():
@@ -90,7 +92,7 @@ def load_imported(folder: Path) -> RecordingData:
     frame_rate = _read_imported(folder / "recording.json", lambda p: int(info["meta"]["frameRate"]))
     road = _read_imported(folder / "road.json", lambda p: RoadGeometry.from_dict(json.loads(p.read_text())))
     return RecordingData(
-        rid=rid, table=_read_imported(folder / "tracks.parquet", pd.read_parquet),
+        rid=rid, table=_read_imported(folder / "tracks.parquet", lambda p: pd.read_parquet(p, columns=columns)),
         events=_read_imported(folder / "events.csv", pd.read_csv),
         road=road, frame_rate=frame_rate, folder=folder)
 

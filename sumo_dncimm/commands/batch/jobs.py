@@ -3,7 +3,8 @@
 This is the function that executes on a worker, local or on a Dask cluster. It takes
 and returns plain dicts (picklable, no project objects), starts the run in its own
 process (libsumo holds one simulation per process; a crash or a leak stays there),
-and sends back the exit status, the output and the run's ``metrics.json``, so the
+and sends back the exit status, the output and the run's ``metrics.json`` (or the JSON
+file ``job["result"]`` names: ``reproduce``'s jobs send their records), so the
 batch's table is complete even where the workers' disks are not shared.
 """
 from __future__ import annotations
@@ -54,14 +55,14 @@ def execute(job: dict, attempt: int) -> dict:
         raise
     wall = time.perf_counter() - t0
     metrics = None
-    metrics_file = out / "metrics.json"
+    metrics_file = out / job.get("result", "metrics.json")  # the file that says the run finished
     if rc == 0 and metrics_file.exists():
         metrics = json.loads(metrics_file.read_text())
     if error is None and rc != 0:
         lines = [ln for ln in output.strip().splitlines() if ln.strip()]
         error = f"exit code {rc}: {lines[-1] if lines else 'no output'}"
     elif error is None and metrics is None:
-        error = "finished without metrics.json"
+        error = f"finished without {metrics_file.name}"
     return {"name": job["name"], "attempt": attempt, "ok": metrics is not None, "rc": rc, "error": error,
             "wall_s": wall, "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start)),
             "host": socket.gethostname(), "command": " ".join(cmd[1:]), "metrics": metrics,
