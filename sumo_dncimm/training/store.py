@@ -26,7 +26,7 @@ from .dataset import WindowSet
 
 PART_ARRAYS = ("z", "targets", "lanes_valid", "windows", "horizon", "label")  # small, loaded whole
 BASE_FILE = "base.f32"  # the feature rows [U, F], raw float32, C order
-MOMENT_CHUNK = 65536  # [rows] read at a time when computing feature moments
+MOMENT_CHUNK = 8192  # [rows] read at a time when computing feature moments
 
 
 class RowStore:
