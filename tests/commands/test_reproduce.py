@@ -1,6 +1,6 @@
 """reproduce end to end on six generated highD-shaped recordings: killed (SIGKILL) in the
-middle of training and run again, it finishes without redoing a finished job and its
-outputs are complete; its DNC-IMM scores are those of `evaluate` on the same model and
+middle of training, run again and stopped (SIGTERM) in the middle of evaluation, run a
+third time, it finishes without redoing a finished job and its outputs are complete; its DNC-IMM scores are those of `evaluate` on the same model and
 test recordings; its evaluation and report redone on a Dask cluster are the same. A
 recording that fails validation stops it before any training, naming file, line and
 column."""
@@ -61,23 +61,37 @@ def _done(layout: Layout) -> dict[str, float]:
     return {p.parent.name: p.stat().st_mtime_ns for p in layout.jobs.glob("*/done.json")}
 
 
-def test_killed_during_training_resumes_without_redoing(highd6, tmp_path):
-    out = tmp_path / "run"
-    layout = Layout(out)
-    proc = subprocess.Popen(_cli(highd6, out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+def _interrupt(highd6: Path, layout: Layout, after: str, sig: int) -> None:
+    """Start reproduce, and send ``sig`` to it (alone, not its jobs) as soon as this run's
+    stages.log says a job whose name starts with ``after`` finished; its jobs must die with it."""
+    skip = len(layout.stage_log.read_text().splitlines()) if layout.stage_log.exists() else 0
+    proc = subprocess.Popen(_cli(highd6, layout.out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     deadline = time.monotonic() + 900
     while time.monotonic() < deadline and proc.poll() is None:
-        if layout.stage_log.exists() and "finished train-" in layout.stage_log.read_text():
+        if layout.stage_log.exists() and any(f"finished {after}" in ln
+                                              for ln in layout.stage_log.read_text().splitlines()[skip:]):
             break
         time.sleep(0.2)
     assert proc.poll() is None, proc.stderr.read().decode()
-    os.kill(proc.pid, signal.SIGKILL)  # the reproduce process alone: its jobs must die with it
-    proc.wait()
+    os.kill(proc.pid, sig)
+    assert proc.wait() == -sig
     deadline = time.monotonic() + 20  # a job still importing dies when it gets to its first line
-    while _jobs_alive(out) and time.monotonic() < deadline:
+    while _jobs_alive(layout.out) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert _jobs_alive(out) == []
+    assert _jobs_alive(layout.out) == []
+
+
+def _skipped_not_rerun(log: list[str], names) -> None:
+    for name in names:
+        assert any(ln.endswith(f"skipped {name} (finished before)") for ln in log), name
+        assert not any(f"submitted {name}" in ln for ln in log), name
+
+
+def test_killed_during_training_resumes_without_redoing(highd6, tmp_path):
+    out = tmp_path / "run"
+    layout = Layout(out)
+    _interrupt(highd6, layout, "train-", signal.SIGKILL)
     before = _done(layout)
     trained = sorted(n for n in before if n.startswith("train-"))
     assert 1 <= len(trained) < len(MODELS)  # killed in the middle of training
@@ -86,19 +100,31 @@ def test_killed_during_training_resumes_without_redoing(highd6, tmp_path):
     models_before = {p.name: p.stat().st_mtime_ns for p in layout.models.glob("*.pt")}
     lines_before = len(layout.stage_log.read_text().splitlines())
 
+    # run 2: stopped with SIGTERM in the middle of evaluation
+    _interrupt(highd6, layout, "eval-", signal.SIGTERM)
+    middle = _done(layout)
+    assert {n: middle[n] for n in before} == before
+    assert all(f"train-{v}" in middle for v in MODELS)
+    evals = sorted(n for n in middle if n.startswith("eval-"))
+    assert 1 <= len(evals) < len(MODELS) and "report" not in middle
+    assert not (out / "report.md").exists()
+    second = layout.stage_log.read_text().splitlines()[lines_before:]
+    _skipped_not_rerun(second, before)
+    assert any("submitted train-" in ln for ln in second)
+    lines_middle = len(layout.stage_log.read_text().splitlines())
+
+    # run 3: to the end
     res = subprocess.run(_cli(highd6, out), capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stderr[-3000:]
     after = _done(layout)
     # nothing finished before was run again: same records, same model files, "skipped" in the log
-    assert {n: after[n] for n in before} == before
+    assert {n: after[n] for n in middle} == middle
     for name, mtime in models_before.items():
         if f"train-{name[:-3]}" in before:
             assert (layout.models / name).stat().st_mtime_ns == mtime
-    second = layout.stage_log.read_text().splitlines()[lines_before:]
-    for name in before:
-        assert any(ln.endswith(f"skipped {name} (finished before)") for ln in second)
-        assert not any(f"submitted {name}" in ln for ln in second)
-    assert any("submitted train-" in ln for ln in second)
+    third = layout.stage_log.read_text().splitlines()[lines_middle:]
+    _skipped_not_rerun(third, middle)
+    assert any("submitted eval-" in ln for ln in third) and any("submitted report" in ln for ln in third)
     # complete outputs
     for v in MODELS:
         assert layout.model(v).exists() and (layout.results / f"{v}.metrics.json").exists()
@@ -113,7 +139,7 @@ def test_killed_during_training_resumes_without_redoing(highd6, tmp_path):
     plan = json.loads(layout.plan.read_text())
     assert (plan["split"]["train"], plan["split"]["val"], plan["split"]["test"]) == (["01", "02", "03", "06"],
                                                                                   ["04"], ["05"])
-    assert (out / "commands.txt").read_text().count(f"sumo-dncimm reproduce {highd6} --out {out}") == 2
+    assert (out / "commands.txt").read_text().count(f"sumo-dncimm reproduce {highd6} --out {out}") == 3
     timings = json.loads((out / "timings.json").read_text())
     assert [r["stage"] for r in timings["stages"]] == ["import", "windows", "train", "evaluate", "report"]
     assert all(0 < r["peak_rss_mb"] < 2048 for r in timings["stages"])
@@ -141,9 +167,9 @@ def test_killed_during_training_resumes_without_redoing(highd6, tmp_path):
     np.testing.assert_array_equal(np.load(layout.eval_dir("transition-only", "05") / "log_mu.npy"), log_mu)
     assert json.loads((layout.results / "transition-only.metrics.json").read_text())["horizons"] == \
         json.loads(scores)["horizons"]
-    third = layout.stage_log.read_text().split("run started")[-1]
-    assert "Dask scheduler" in third and "submitted eval-transition-only-05" in third
-    assert "submitted eval-full-05" not in third and "skipped eval-full-05" in third
+    fourth = layout.stage_log.read_text().split("run started")[-1]
+    assert "Dask scheduler" in fourth and "submitted eval-transition-only-05" in fourth
+    assert "submitted eval-full-05" not in fourth and "skipped eval-full-05" in fourth
 
 
 def test_validation_failure_stops_before_training(tmp_path, capsys):
