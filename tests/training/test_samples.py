@@ -74,3 +74,25 @@ def test_the_recorded_settings_name_the_training_lk_ratio_not_the_scoring_one():
     cfg = training_settings(TrainConfig(variant="full", epochs=3, lk_loss_share=0.7, lambda_lk_path=0.2), 2.0)
     assert cfg.training.train_lk_ratio == 2.0 and cfg.training.lk_ratio == 0.5  # scoring: LK = (LCL + LCR) / 2
     assert cfg.training.lk_loss_share == 0.7 and cfg.training.lambda_lk_path == 0.2 and cfg.training.epochs == 3
+
+
+def test_training_threads_from_the_environment_else_the_cores_we_may_use(monkeypatch):
+    import os
+
+    import pytest
+
+    from sumo_dncimm import settings
+    from sumo_dncimm.common.errors import InputError
+    from sumo_dncimm.training.train import train_threads
+
+    monkeypatch.setattr(settings, "TRAIN_THREADS", None)
+    monkeypatch.delenv("SUMO_DNCIMM_TRAIN_THREADS", raising=False)
+    assert train_threads() == len(os.sched_getaffinity(0))
+    monkeypatch.setenv("SUMO_DNCIMM_TRAIN_THREADS", "1")
+    assert train_threads() == 1
+    for bad in ("0", "two", "-3"):
+        monkeypatch.setenv("SUMO_DNCIMM_TRAIN_THREADS", bad)
+        with pytest.raises(InputError, match="SUMO_DNCIMM_TRAIN_THREADS"):
+            train_threads()
+    monkeypatch.setattr(settings, "TRAIN_THREADS", 3)  # the configuration wins
+    assert train_threads() == 3
