@@ -34,11 +34,10 @@ NEVER_IMPORT_REPORTS = ("sumo_dncimm.evaluation", "sumo_dncimm.cosim", "sumo_dnc
 # Imports inside a function: the command line's (so that --help needs no torch or SUMO),
 # the package's lazy DNCIMMListener, and third-party packages that are heavy or optional.
 LAZY_MODULES = ("sumo_dncimm.cli", "sumo_dncimm")
-# Circles known and left to their owners (with the late import that hides each): the
-# generator's layouts and locations import each other (locations.py builds on networks.py's
-# layout types; networks.shipped_layouts() lists the locations' layouts).
-KNOWN_CIRCLES = [{"sumo_dncimm.generator.locations", "sumo_dncimm.generator.networks"}]
-KNOWN_LATE = {("sumo_dncimm.generator.networks", "sumo_dncimm.generator.locations")}
+# Circles known and left to their owners, with the late import that hides each: none
+# (the last, generator.networks <-> generator.locations, was cut by generator/shipped.py).
+KNOWN_CIRCLES: list[set[str]] = []
+KNOWN_LATE: set[tuple[str, str]] = set()
 LAZY_PACKAGES = {"libsumo": "loads SUMO; one simulation per process, imported when a run asks for it",
                  "distributed": "heavy; only for batch runs on a Dask cluster",
                  "filterpy": "a test extra, only for the bench's FilterPy comparison"}

@@ -9,8 +9,8 @@ import pytest
 
 from sumo_dncimm.generator.locations import (HIGHD_MEAN_DURATION, LOCATION_LAYOUTS, LOCATIONS, draw_layout,
                                              locations_for, parse_locations)
-from sumo_dncimm.generator.networks import (NETWORKS_DIR, SECTION_X_MAX, SECTION_X_MIN, build_network,
-                                            load_layout, shipped_layouts)
+from sumo_dncimm.generator.networks import NETWORKS_DIR, SECTION_X_MAX, SECTION_X_MIN, build_network, load_layout
+from sumo_dncimm.generator.shipped import shipped_layouts
 from sumo_dncimm.generator.recipes import location_recipe
 
 # shared/spec/highd-envelope.md, typed in again here (not imported from the code under test):

@@ -6,7 +6,7 @@ exactly as highD releases them, plus SUMO's own log of the lane changes inside
 the recorded rows, ``sumo_truth/XX_laneChanges.csv`` (id, frame of the first row
 in the new lane, SUMO fromLane/toLane index, direction left/right).
 ``python -m sumo_dncimm.generator --help`` is its command line and
-``python -m sumo_dncimm.generator.networks`` rebuilds the shipped networks.
+``python -m sumo_dncimm.generator.shipped`` rebuilds the shipped networks.
 
 How a recording is made: a per-vehicle demand (size, desired speed, car-following
 and lane-change style drawn with numpy from the seed) enters a 1.6 km lead-in of

@@ -27,7 +27,8 @@ import numpy as np
 
 from .demand import TRUCK_SHARE
 from .locations import HIGHD_DURATION, LOCATIONS, draw_layout, locations_for
-from .networks import Bottleneck, build_network, load_layout, shipped_layouts
+from .networks import Bottleneck, build_network, load_layout
+from .shipped import shipped_layouts
 
 TRAFFIC = ("free", "congested", "mixed")
 
