@@ -59,11 +59,17 @@ def _sweep_table():
     return t
 
 
-def test_free_flow_ends_at_the_largest_flow_when_denser_runs_are_congested(tmp_path):
+def test_free_flow_ends_at_the_densest_run_still_near_free_speed(tmp_path):
     from sumo_dncimm.plots.sweep import free_flow_end, plot_sweep
 
     t = _sweep_table()
-    assert free_flow_end(t) == 20.0  # 20 x 28 = 560 > 35 x 12 = 420
+    assert free_flow_end(t) == 20.0  # 28 >= 0.7 x 33; 12 < 0.7 x 33
+    # behind a bottleneck (measured in a sweep of highway3x3-bottleneck): the queue's flow
+    # beats the free runs', so the largest flow (at 66 veh/km/lane) is deep in congestion
+    queue = pd.DataFrame({"density_veh_per_km_lane": [3.3, 8.2, 51.7, 66.1, 69.7, 90.0],
+                          "section_speed_m_s": [27.9, 21.2, 4.2, 3.6, 3.1, 1.6],
+                          "section_flow_veh_per_h_lane": [327.0, 629.0, 787.0, 846.0, 785.0, 520.0]})
+    assert free_flow_end(queue) == 8.2
     assert free_flow_end(t.iloc[:3]) is None  # never left free flow
     assert free_flow_end(t.drop(columns=["section_speed_m_s"])) is None  # speed not measured
     fig = plot_sweep(t, tmp_path)

@@ -34,7 +34,8 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
     Density, space-mean speed and flow are measured in the network's 420 m section (on a
     network with a downstream bottleneck, such as the default ``highway3x3-bottleneck``,
     the queue reaches back through it at high demand: free flow, capacity, stop-and-go);
-    the figure marks where free flow ends (the density of the largest flow). ``warmup``
+    the figure marks where free flow ends (``plots.sweep.free_flow_end``: the densest run still
+    near the free-flow speed). ``warmup``
     [s] of SUMO alone before each run is scored; by default ``SWEEP_WARMUP_S`` on a
     network with a bottleneck (long enough for a queue to cover the section, so that a
     congested run measures the queue, not its arrival), free mode's 120 s otherwise.
@@ -73,8 +74,8 @@ def sweep(network: str, demands: list[float], minutes: float, model=None, out: P
     with atomic_write(out / "sweep.csv") as tmp:
         table.to_csv(tmp, index=False)
     k_end = free_flow_end(table)
-    note = (f"Free flow ends at {k_end:.1f} veh/km/lane (the density of the largest flow; denser runs are "
-            "congested).\n" if k_end is not None else "Free flow never ended in this sweep.\n")
+    note = (f"Free flow ends at {k_end:.1f} veh/km/lane (the densest run still at 70 % or more of the "
+            "free-flow speed; the next denser run is congested).\n" if k_end is not None else "Free flow never ended in this sweep.\n")
     write_text(out / "sweep.md", (table.to_markdown(index=False, floatfmt=".3f") + "\n"
                                   if importlib.util.find_spec("tabulate") else table.to_string(index=False) + "\n")
                + "\n" + note)

@@ -45,21 +45,26 @@ CONGESTED_SPEED_SHARE = 0.7  # [-] of the free-flow speed: slower runs are conge
 
 
 def free_flow_end(table: pd.DataFrame) -> float | None:
-    """Density [veh/km/lane] where free flow ends: that of the run with the largest flow
-    (q = k v, the capacity point), provided a denser run is congested (its space-mean
-    speed below ``CONGESTED_SPEED_SHARE`` of the free-flow speed, that of the sparsest
-    run); None when the sweep never leaves free flow or the speed was not measured."""
+    """Density [veh/km/lane] where free flow ends: that of the densest run still at
+    ``CONGESTED_SPEED_SHARE`` or more of the free-flow speed (that of the sparsest run),
+    below the first run that is slower; None when the sweep never leaves free flow or the
+    speed was not measured.
+
+    Not the density of the largest flow: behind a bottleneck the queue in the section
+    carries the bottleneck's discharge flow, which can exceed the flow of the last free
+    runs, so the largest flow may lie deep in congestion.
+    """
     if not {"section_flow_veh_per_h_lane", "section_speed_m_s"} <= set(table):
         return None
     t = table.dropna(subset=["section_flow_veh_per_h_lane", "section_speed_m_s"])
-    t = t.sort_values("density_veh_per_km_lane")
+    t = t.sort_values("density_veh_per_km_lane").reset_index(drop=True)
     if len(t) < 2:
         return None
-    free_speed = float(t["section_speed_m_s"].iloc[0])
-    k_cap = float(t.loc[t["section_flow_veh_per_h_lane"].idxmax(), "density_veh_per_km_lane"])
-    denser = t[t["density_veh_per_km_lane"] > k_cap]
-    congested = (denser["section_speed_m_s"] < CONGESTED_SPEED_SHARE * free_speed).any()
-    return k_cap if congested else None
+    free = (t["section_speed_m_s"] >= CONGESTED_SPEED_SHARE * float(t["section_speed_m_s"].iloc[0])).to_numpy()
+    if free.all():
+        return None
+    first_congested = int(np.argmin(free))
+    return float(t["density_veh_per_km_lane"].iloc[first_congested - 1]) if first_congested > 0 else None
 
 
 def _settings_of(csv: Path) -> str:
@@ -126,7 +131,7 @@ def plot_sweep(path: Path | pd.DataFrame, out: Path, name: str = "sweep-density"
         handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0, label="dashed: SUMO's own lane-change wish"))
     if k_end is not None:
         handles.append(Line2D([], [], color="#b2182b", ls=":", label=f"free flow ends ({k_end:.1f} veh/km/lane, "
-                                                                     "max flow); shaded: congested"))
+                                                                     "last free run); shaded: congested"))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9, frameon=False)
     if "demand_veh_per_h" in table:  # the demand that gave each density, on top of (a)
         top = axes[0].secondary_xaxis("top")
@@ -138,8 +143,8 @@ def plot_sweep(path: Path | pd.DataFrame, out: Path, name: str = "sweep-density"
                + ("; dashed in (a): SUMO's own lane-change wish scored as a predictor." if
                   "sumo_wish_macro_f1_1s" in table else ".")
                + (" (d): space-mean speed and flow in the 420 m section." if traffic else "")
-               + (f" Free flow ends at {k_end:.1f} veh/km/lane, the density of the largest flow (denser runs "
-                  f"are slower than {CONGESTED_SPEED_SHARE:.0%} of the free-flow speed)." if k_end is not None else "")
+               + (f" Free flow ends at {k_end:.1f} veh/km/lane, the densest run still at {CONGESTED_SPEED_SHARE:.0%} "
+                  f"or more of the free-flow speed (the next denser run is slower: congested, shaded)." if k_end is not None else "")
                + f" Points: {len(table)}.")
     return save(fig, out, name, "sweep", caption, {"csv": str(csv) if csv else None, "points": int(len(table)),
                                                    "free_flow_end_veh_per_km_lane": k_end})

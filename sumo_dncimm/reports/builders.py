@@ -237,8 +237,8 @@ def sweep_report(out: Path, table, network: str, minutes: float, model_path, see
              "the scored samples, false alarms per hour of lane keeping and median robust prediction time [s], "
              "per horizon IMM. Each run's own report has its confusion matrices and mode-probability figure.")
     k_end = free_flow_end(table)
-    rep.text(f"Free flow ends at {k_end:.1f} veh/km/lane (the density of the largest flow; the denser runs are "
-             "congested)." if k_end is not None else "Free flow did not end within this sweep.")
+    rep.text(f"Free flow ends at {k_end:.1f} veh/km/lane (the densest run still at 70 % or more of the "
+             "free-flow speed; the next denser run is congested)." if k_end is not None else "Free flow did not end within this sweep.")
     rep.paper_reference(["DNC-IMM"])
     rep.section("Figures")
     add_figures(rep, out, figures)
