@@ -152,19 +152,23 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     from .sensor import check_noise_sd
 
     noise = _option_value(check_noise_sd, args.position_noise, "--position-noise")
+    if args.fcd and args.parameters == "none":
+        raise InputError("--fcd writes the dncimm.* parameters, --parameters none writes none", column="--parameters",
+                         expected="headline or all with --fcd")
     with stop_on_signals():  # SIGTERM / SIGINT: the run closes its files truthfully, exit 143 / 130
         if args.free:
             if args.recording is not None:
                 raise InputError("give either a recording folder or --free, not both", column="--free",
                                  expected="cosim WORK/XX ... or cosim --free --network NAME ...")
             cosim_free(args.network, args.demand, args.minutes, args.model, args.out, args.seed,
-                       not args.no_sublane, args.log_format, args.gui, args.fcd, position_noise=noise)
+                       not args.no_sublane, args.log_format, args.gui, args.fcd, position_noise=noise,
+                       parameters=args.parameters)
         else:
             if args.recording is None:
                 raise InputError("no recording folder given", column="WORK/XX",
                                  expected="an imported recording folder, or --free for free traffic")
             cosim_replay(args.recording, args.model, args.out, args.log_format, args.gui, args.fcd,
-                         args.compare_offline, args.neighbours, position_noise=noise)
+                         args.compare_offline, args.neighbours, position_noise=noise, parameters=args.parameters)
     return 0
 
 
@@ -408,6 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-format", choices=("parquet", "csv"), default="parquet", help="prediction log format")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (TraCI), vehicles coloured by intention")
     p.add_argument("--fcd", action="store_true", help="also write SUMO's FCD output with the dncimm.* parameters")
+    p.add_argument("--parameters", choices=("all", "headline", "none"), default="all",
+                   help="dncimm.* parameters written onto the vehicles: every horizon and the headline (all, the "
+                   "default), the headline's four (headline: a quarter of the calls), or none (the log has them all)")
     p.add_argument("--compare-offline", action="store_true",
                    help="replay: also evaluate offline and report the differences")
     p.add_argument("--position-noise", default="0", metavar="SD",

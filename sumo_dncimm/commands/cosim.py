@@ -35,10 +35,11 @@ def _model(model):
 
 def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: str = "parquet",
                  gui: bool = False, fcd: bool = False, compare_offline: bool = False,
-                 neighbours: str = "geometry", position_noise: float = 0.0) -> Metrics:
+                 neighbours: str = "geometry", position_noise: float = 0.0, parameters: str = "all") -> Metrics:
     rec = load_imported(folder)  # checks the folder before SUMO starts
     path, loaded, info = _model(model)
-    summary = replay(folder, path, out, log_format, gui, fcd, neighbours, position_noise=position_noise)
+    summary = replay(folder, path, out, log_format, gui, fcd, neighbours, position_noise=position_noise,
+                     parameters=parameters)
     lm = replay_log_posteriors(rec, out)
     samples = recording_samples(rec)
     metrics = score([rec], [lm], samples)
@@ -106,12 +107,12 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
                gui: bool = False, fcd: bool = False, quiet: bool = False, warmup: float | None = None,
-               position_noise: float = 0.0) -> Metrics:
+               position_noise: float = 0.0, parameters: str = "all") -> Metrics:
     resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
                    warmup=WARMUP_S if warmup is None else warmup, progress=not quiet,
-                   position_noise=position_noise)
+                   position_noise=position_noise, parameters=parameters)
     rec, lm, wish, _ = run_as_recording(Path(out))
     samples = recording_samples(rec, seed=seed)
     metrics = score([rec], [lm], samples)

@@ -26,6 +26,7 @@ written there too (:meth:`DNCIMMListener._check_faults`).
 from __future__ import annotations
 
 import atexit
+import os
 import sys
 import time
 from pathlib import Path
@@ -46,10 +47,44 @@ from ..sources.sumo import SumoWorld
 from . import signals
 from .log import PredictionLog
 from .record import FaultLog, RunRecord
-from .vehicles import VehicleWriter
+from .vehicles import VehicleWriter, parameter_choice
 
 
 ARRIVAL_SLACK = 1.0  # [m] a vehicle last seen within its step's travel + this of its route's end arrived there
+AUTO_THREADS = 1  # torch threads of threads="auto" (measured: README, Performance, threads under contention)
+
+
+def cores_allowed() -> int:
+    """The CPUs this process may run on (``os.sched_getaffinity``; fewer where
+    OMP_NUM_THREADS says so)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    env = os.environ.get("OMP_NUM_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        n = min(n, int(env))
+    return max(1, n)
+
+
+def hook_threads(threads: int | str | None) -> int:
+    """Torch threads the hook runs with: ``"auto"`` -> AUTO_THREADS; a number, or None
+    (torch's own count), capped at :func:`cores_allowed`, so the hook never runs more
+    threads than it has cores (threads that wait for each other at every operation)."""
+    import torch
+
+    if threads == "auto":
+        want = AUTO_THREADS
+    elif threads is None:
+        want = torch.get_num_threads()
+    else:
+        try:
+            want = int(threads)
+        except (TypeError, ValueError):
+            raise ValueError(f"threads must be 'auto', None or a whole number >= 1 (got {threads!r})") from None
+        if want < 1:
+            raise ValueError(f"threads must be 'auto', None or a whole number >= 1 (got {threads!r})")
+    return max(1, min(want, cores_allowed()))
 
 
 def _import_libsumo():
@@ -69,19 +104,22 @@ class DNCIMMListener(StepListener):
         headline: horizon [s] whose posterior drives ``dncimm.intention``.
         neighbours: ``geometry`` (straight highways: exact and fast) or ``sumo`` (any network).
         log_format: ``parquet`` or ``csv``.
-        parameters: write the posteriors onto the vehicles (``vehicle.setParameter``).
+        parameters: which posteriors are written onto the vehicles (``vehicle.setParameter``):
+            ``"all"`` (every horizon and the headline, the default), ``"headline"`` (the
+            headline's four: a quarter of the calls), ``"none"``; True / False as ``all`` / ``none``.
         colour: colour vehicles by intention (for sumo-gui).
         sumo_intention: log SUMO's own lane-change wish beside the model's (free traffic).
         meta: extra entries for ``run.json``.
-        threads: torch threads for the bank (see :class:`~sumo_dncimm.predictor.OnlinePredictor`;
-            ``"auto"`` by default: SUMO is single-threaded and waits for the hook meanwhile).
+        threads: torch threads for the bank: ``"auto"`` (the default: AUTO_THREADS), a number,
+            or None (torch's own); never more than the cores this process may use
+            (:func:`hook_threads`).
         position_noise: sd [m] of the sensor model applied to the positions read (0: off,
             the default; :mod:`sumo_dncimm.sensor`), ``noise_seed`` its seed.
     """
 
     def __init__(self, model=None, out: str | Path | None = None, conn=None,
                  headline: int = settings.HEADLINE_HORIZON_S, neighbours: str = "geometry",
-                 log_format: str = "parquet", parameters: bool = True, colour: bool = False,
+                 log_format: str = "parquet", parameters: bool | str = "all", colour: bool = False,
                  sumo_intention: bool = False, meta: dict | None = None, threads: int | str | None = "auto",
                  position_noise: float = 0.0, noise_seed: int = 0):
         super().__init__()
@@ -99,7 +137,9 @@ class DNCIMMListener(StepListener):
             raise ValueError(f"headline horizon must be one of {self.horizons}")
         self.headline = self.horizons.index(headline)
         self.world = SumoWorld(self.conn, neighbours, position_noise, noise_seed)
-        self.predictor = OnlinePredictor(model, self.horizons, threads)
+        parameters = parameter_choice(parameters)
+        self.threads = hook_threads(threads)
+        self.predictor = OnlinePredictor(model, self.horizons, self.threads)
         self.writer = VehicleWriter(self.conn, self.horizons, self.headline, parameters, colour)
         self.sumo_intention = sumo_intention
         self.latest: tuple[list[str], BankOutput] | None = None
@@ -110,7 +150,8 @@ class DNCIMMListener(StepListener):
                        "settings": Config.of_model(info).to_dict()},
             {"headline_horizon_s": headline, "horizons_s": list(self.horizons), "neighbours": neighbours,
              "step_length_s": settings.DT, "log_format": log_format if self.out else None,
-             "position_noise_m": position_noise, "noise_seed": noise_seed},
+             "position_noise_m": position_noise, "noise_seed": noise_seed, "parameters": parameters,
+             "threads": self.threads},
             DEFAULT.to_dict(), meta)
         self._closed = False
         self._excluded: set[str] = set()  # vehicles left out of the last step
@@ -196,6 +237,8 @@ class DNCIMMListener(StepListener):
             self._note_excluded(now, ids, snap, fault)
         if self.world.departures:
             self._note_departures(now, set(teleported) | collided)
+        if self._expected:  # announced, not present and not seen to leave (never there): forget
+            self._expected.intersection_update(ids)
 
     def _note_excluded(self, now: float, ids: list[str], snap, fault: np.ndarray) -> None:
         """A row for every vehicle left out that was not left out the step before."""

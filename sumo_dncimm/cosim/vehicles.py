@@ -1,8 +1,12 @@
 """What the hook writes onto SUMO's vehicles: the posteriors as parameters, the intention as colour.
 
-Each vehicle gets ``dncimm.h<H>.pLK`` ... ``dncimm.h<H>.intention`` for every horizon H and
-``dncimm.pLK``, ``dncimm.pLCL``, ``dncimm.pLCR``, ``dncimm.intention`` for the headline one,
-as texts with three decimals. A value is only sent when its text changes.
+With ``parameters="all"`` (the default) each vehicle gets ``dncimm.h<H>.pLK`` ...
+``dncimm.h<H>.intention`` for every horizon H and ``dncimm.pLK``, ``dncimm.pLCL``,
+``dncimm.pLCR``, ``dncimm.intention`` for the headline one, as texts with three decimals;
+``"headline"`` writes only the headline's four, ``"none"`` nothing (the log and
+``hook.latest`` still have every horizon). A value is only sent when its text changes.
+Each ``setParameter`` costs about 1 us in libsumo: the 16 parameters were a sixth of the
+hook's time at 300 vehicles.
 
 A vehicle left out of a step (its state is not sane, see :mod:`sumo_dncimm.predictor`)
 gets ``"nan"`` as every probability and ``"unknown"`` as every intention (``float()``
@@ -26,23 +30,53 @@ UNKNOWN_PROBABILITY, UNKNOWN_INTENTION = "nan", "unknown"  # the parameters of a
 UNKNOWN_COLOUR = (160, 0, 160, 255)
 
 
-def parameter_keys(horizons) -> list[str]:
-    """The parameter names, in the order of the codes :class:`VehicleWriter` keeps: per
-    horizon pLK, pLCL, pLCR, intention; then the headline's four."""
-    return [f"{PARAM_PREFIX}.h{h}.{k}" for h in horizons for k in ("pLK", "pLCL", "pLCR", "intention")] + \
-        [f"{PARAM_PREFIX}.{k}" for k in ("pLK", "pLCL", "pLCR", "intention")]
+PARAMETER_CHOICES = ("all", "headline", "none")  # what parameters= may say
+
+
+def parameter_choice(parameters) -> str:
+    """``all`` / ``headline`` / ``none`` from the hook's ``parameters=`` (True and False,
+    as before, mean ``all`` and ``none``)."""
+    if parameters is True:
+        return "all"
+    if parameters is False or parameters is None:
+        return "none"
+    if parameters not in PARAMETER_CHOICES:
+        raise ValueError(f"parameters must be one of {', '.join(PARAMETER_CHOICES)} (got {parameters!r})")
+    return parameters
+
+
+def parameter_keys(horizons, which: str = "all") -> list[str]:
+    """The parameter names written for ``which`` (see :func:`parameter_choice`); for
+    ``all`` in the order of the codes of :meth:`VehicleWriter.codes`: per horizon pLK,
+    pLCL, pLCR, intention; then the headline's four."""
+    headline = [f"{PARAM_PREFIX}.{k}" for k in ("pLK", "pLCL", "pLCR", "intention")]
+    which = parameter_choice(which)
+    if which == "none":
+        return []
+    if which == "headline":
+        return headline
+    return [f"{PARAM_PREFIX}.h{h}.{k}" for h in horizons for k in ("pLK", "pLCL", "pLCR", "intention")] + headline
 
 
 class VehicleWriter:
     """Writes the bank's output onto the vehicles through ``conn.vehicle`` (libsumo or traci)."""
 
-    def __init__(self, conn, horizons, headline: int, parameters: bool = True, colour: bool = False):
+    def __init__(self, conn, horizons, headline: int, parameters: bool | str = "all", colour: bool = False):
         self.conn = conn
         self.headline = headline  # index into horizons
-        self.parameters, self.colour = parameters, colour
-        self.keys = parameter_keys(horizons)
-        self._keys_obj = np.array(self.keys, object)
-        self._last_codes = np.zeros((0, len(self.keys)), np.int32)  # per slot: what SUMO has
+        self.which = parameter_choice(parameters)
+        self.parameters, self.colour = self.which != "none", colour
+        self.keys = parameter_keys(horizons, self.which)  # the names written
+        n_all = 4 * len(horizons) + 4
+        # Columns of codes() kept per slot: those written, and the headline intention for colours.
+        cols = list(range(n_all - len(self.keys), n_all))
+        if colour and n_all - 1 not in cols:
+            cols.append(n_all - 1)
+        self._cols = np.array(cols, np.int64)
+        self._colour_col = len(cols) - 1  # the headline intention (the last kept column)
+        self._keys_obj = np.array(self.keys + [""] * (len(cols) - len(self.keys)), object)
+        self._intention_col = self._cols % 4 == 3
+        self._last_codes = np.zeros((0, len(cols)), np.int32)  # per slot: what SUMO has
         self._unknown_text = [UNKNOWN_INTENTION if k.endswith(".intention") else UNKNOWN_PROBABILITY
                               for k in self.keys]
         self._shown_unknown: set[str] = set()  # vehicles that carry the unknown values now
@@ -51,7 +85,7 @@ class VehicleWriter:
         """[N, 4H + 4] the value of every parameter as a code: probability x 1000, or the
         intention's class index."""
         n, H = out.log_mu.shape[:2]
-        codes = np.empty((n, len(self.keys)), np.int32)
+        codes = np.empty((n, 4 * H + 4), np.int32)
         probs, intent = out.probs, out.intention
         scale = 10 ** PROB_DECIMALS
         for h in range(H):
@@ -76,6 +110,8 @@ class VehicleWriter:
         elif self._shown_unknown:
             self._shown_unknown = set()  # all back (they enter afresh: everything is sent) or gone
         codes = self.codes(out)
+        if len(self._cols) != codes.shape[1]:
+            codes = codes[:, self._cols]
         cap = int(slots.max()) + 1
         if cap > len(self._last_codes):
             grown = np.full((max(cap, 2 * len(self._last_codes)), codes.shape[1]), -1, np.int32)
@@ -87,14 +123,14 @@ class VehicleWriter:
         self._last_codes[slots] = codes
         v = self.conn.vehicle
         if self.parameters:
-            rows, cols = np.nonzero(changed)
+            rows, cols = np.nonzero(changed[:, :len(self.keys)])
             # Texts by table lookup: probability codes index _VALUE_TEXT directly, intention
             # codes after them; then one C-level map over the calls, no Python loop body.
-            value = codes[rows, cols] + np.where(cols % 4 == 3, len(_PROB_TEXT), 0)
+            value = codes[rows, cols] + np.where(self._intention_col[cols], len(_PROB_TEXT), 0)
             deque(map(v.setParameter, np.asarray(ids, object)[rows], self._keys_obj[cols],
                       _VALUE_TEXT[value]), maxlen=0)
         if self.colour:
-            col = len(self.keys) - 1  # the headline intention
+            col = self._colour_col
             for i in np.flatnonzero(changed[:, col]).tolist():
                 v.setColor(ids[i], INTENTION_COLOURS[int(codes[i, col])])
 

@@ -78,8 +78,10 @@ class SumoWorld:
         self._noise_rng = np.random.default_rng(noise_seed)
         self.neighbour_mode = neighbours
         self._next_key = 1
-        self._static: dict[str, int] = {}  # vid -> key (a row of _per_key)
-        self._per_key = np.zeros((64, 5))  # per key: length, width, truck, minGap, its route's last edge
+        self._static: dict[str, int] = {}  # vid -> its row of _per_row (rows of vehicles that left are reused)
+        self._per_row = np.zeros((64, 5))  # per row: length, width, truck, minGap, its route's last edge
+        self._row_key = np.zeros(64, np.int64)  # per row: the key of the vehicle in it (0: free)
+        self._free_rows: list[int] = list(range(63, 0, -1))  # row 0 is never used
         self._steps = 0
         self._table: LaneTable | None = None
         self._edges: dict[str, tuple[int, np.ndarray, float, int]] = {}  # edge -> (group, boundaries, s0, lane offset)
@@ -89,41 +91,60 @@ class SumoWorld:
         self._lanes: dict[str, int] = {"": 0}  # lane -> its row of _per_lane
         self._per_lane = np.array([_NO_LANE], np.float64)  # per lane: group, d of its centre, s0 of
         # its edge, its length, its edge's number, fault code
-        self._seen = np.zeros(0, np.int64)  # per key: the read that last saw it
-        self._last = None  # the previous read: (time, ids, keys, lane ids, per-vehicle arrays)
+        self._seen = np.zeros(64, np.int64)  # per row: the read that last saw its vehicle
+        self._last = None  # the previous read: (time, ids, rows, lane ids, per-vehicle arrays)
         self.departures: list[Departure] = []  # gone since the previous read
         self.lane_ids: list[str] = []  # of the last read, in its order
         self._extents: dict[object, tuple[np.ndarray, np.ndarray]] = {}  # carriageway -> lane s ranges
 
     # --- caches ---------------------------------------------------------------------
     def _vehicle(self, vid: str) -> int:
-        """The key of a vehicle; its length, width, truck, minGap and the number of its
-        route's last edge are read once, into its row of ``_per_key``."""
-        key = self._static.get(vid)
-        if key is None:
+        """The row of a vehicle in ``_per_row``, taken when it is first seen: a new key
+        and its length, width, truck, minGap and the number of its route's last edge, read
+        once. Rows of vehicles that left are reused (:meth:`_forget_departed`), so the
+        tables are as long as the most vehicles present at once, whatever the run's length."""
+        row = self._static.get(vid)
+        if row is None:
             v = self.conn.vehicle
             route = v.getRoute(vid)
             final = self._number(route[-1]) if route else -1
-            key = self._static[vid] = self._next_key
+            if not self._free_rows:
+                self._grow()
+            row = self._static[vid] = self._free_rows.pop()
+            self._row_key[row] = self._next_key
             self._next_key += 1
-            if key >= len(self._per_key):
-                self._per_key = np.concatenate([self._per_key, np.zeros_like(self._per_key)])
-            self._per_key[key] = (v.getLength(vid), v.getWidth(vid), v.getVehicleClass(vid) in TRUCK_CLASSES,
+            self._per_row[row] = (v.getLength(vid), v.getWidth(vid), v.getVehicleClass(vid) in TRUCK_CLASSES,
                                   v.getMinGap(vid), final)
-        return key
+        return row
+
+    def _grow(self) -> None:
+        n = len(self._per_row)
+        self._per_row = np.concatenate([self._per_row, np.zeros_like(self._per_row)])
+        self._row_key = np.concatenate([self._row_key, np.zeros_like(self._row_key)])
+        self._seen = np.concatenate([self._seen, np.zeros_like(self._seen)])
+        self._free_rows.extend(range(2 * n - 1, n - 1, -1))
 
     def _static_of(self, vid: str) -> np.ndarray:
         """length, width, truck, minGap of a vehicle."""
-        return self._per_key[self._vehicle(vid), :4]
+        return self._per_row[self._vehicle(vid), :4]
 
     def _number(self, edge: str) -> int:
         return self._edge_no.setdefault(edge, len(self._edge_no))
 
     def _forget_departed(self, ids) -> None:
-        """Drop cached data of vehicles that left (their keys are never reused)."""
+        """Drop cached data of vehicles that left and free their rows (their keys are
+        never reused: one that comes back is a new vehicle)."""
         present = set(ids)
         for vid in [v for v in self._static if v not in present]:
-            del self._static[vid]
+            row = self._static.pop(vid)
+            self._row_key[row] = 0
+            self._free_rows.append(row)
+
+    @property
+    def cached_vehicles(self) -> int:
+        """How many vehicles the per-vehicle caches hold now (present ones, and those gone
+        since the last forgetting, at most FORGET_EVERY steps ago)."""
+        return len(self._static)
 
     def _edge(self, edge: str) -> tuple[int, np.ndarray, float, int]:
         """(group, lane boundaries of its carriageway, s of its start, lane offset) of an
@@ -222,10 +243,11 @@ class SumoWorld:
         # quantity (cheaper than a Python loop building tuples).
         # Keys and lane rows by dict look-ups, everything else by one index into a table.
         static, lanes = self._static, self._lanes
-        keys = np.fromiter((static.get(x) or self._vehicle(x) for x in ids), np.int64, n)
+        vrows = np.fromiter((static.get(x) or self._vehicle(x) for x in ids), np.int64, n)
+        keys = self._row_key[vrows]
         self.lane_ids = lane_ids = [v.getLaneID(x) for x in ids]
         rows = np.fromiter((lanes.get(x) or self._lane(x) for x in lane_ids), np.int64, n)
-        st, ln = self._per_key[keys], self._per_lane[rows]  # (the tables grow in the look-ups)
+        st, ln = self._per_row[vrows], self._per_lane[rows]  # (the tables grow in the look-ups)
         length, width, truck = st[:, 0], st[:, 1], st[:, 2] > 0.5
         group = ln[:, 0].astype(np.int64)
         source_faults = ln[:, 5].astype(np.int8)
@@ -236,7 +258,7 @@ class SumoWorld:
         if self.position_noise > 0:  # the sensor model, on the straight road's two axes
             s, d = add_position_noise(s, d, self.position_noise, self._noise_rng)
         self._steps += 1
-        self._note_departures(now, ids, keys, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 4]))
+        self._note_departures(now, ids, vrows, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 4]))
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
             self._forget_departed(ids)
         known = group >= 0
@@ -251,19 +273,17 @@ class SumoWorld:
         nb = self._sumo_neighbours(ids, snap, source_faults) if self.neighbour_mode == "sumo" else None
         return ids, snap, nb, source_faults
 
-    def _note_departures(self, now, ids, keys, lane_ids, arrays) -> None:
-        """Compare with the previous read: who is gone, and where were they last seen."""
-        if len(keys) and keys.max() >= len(self._seen):
-            grown = np.zeros(max(int(keys.max()) + 1, 2 * len(self._seen)), np.int64)
-            grown[:len(self._seen)] = self._seen
-            self._seen = grown
-        self._seen[keys] = self._steps
-        last, self._last = self._last, (now, ids, keys, lane_ids, arrays)
+    def _note_departures(self, now, ids, vrows, lane_ids, arrays) -> None:
+        """Compare with the previous read: who is gone, and where were they last seen.
+        (A row of the previous read is still its vehicle's: rows are freed only for
+        vehicles absent at a read, and reused at a later one.)"""
+        self._seen[vrows] = self._steps
+        last, self._last = self._last, (now, ids, vrows, lane_ids, arrays)
         self.departures = []
         if last is None:
             return
-        t_last, ids_last, keys_last, lanes_last, (edge, lane_len, front, speed, final) = last
-        gone = np.flatnonzero(self._seen[keys_last] != self._steps)
+        t_last, ids_last, rows_last, lanes_last, (edge, lane_len, front, speed, final) = last
+        gone = np.flatnonzero(self._seen[rows_last] != self._steps)
         dt = (now - t_last) if now is not None and t_last is not None else float("nan")
         for i in gone.tolist():  # the few that left this step
             remaining = lane_len[i] - front[i] if edge[i] >= 0 and edge[i] == final[i] else \
