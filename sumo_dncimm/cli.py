@@ -185,7 +185,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from .commands.bench import run_bench
 
-    run_bench(args.out, args.cache, args.quick, tuple(args.skip or ()))
+    only = (("contended",) if args.contended else ()) + (("scale",) if args.vehicles else ())
+    run_bench(args.out, args.cache, args.quick, tuple(args.skip or ()), only, args.vehicles)
     return 0
 
 
@@ -452,7 +453,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("dncimm-bench"), help="writes bench.json and bench.md")
     p.add_argument("--cache", type=Path, help="where the generated highD-size recording is kept")
     p.add_argument("--quick", action="store_true", help="tiny sizes, to check that it runs")
-    p.add_argument("--skip", nargs="*", choices=("sumo", "bank", "highd", "train"), help="parts to leave out")
+    p.add_argument("--skip", nargs="*", choices=("sumo", "io", "contended", "scale", "bank", "highd", "train"),
+                   help="parts to leave out")
+    p.add_argument("--contended", action="store_true",
+                   help="only the hook with a CPU-bound process on the other core vs without (300 vehicles)")
+    p.add_argument("--vehicles", type=_positive_int, metavar="N",
+                   help="only the scale part, with N vehicles (the full bench: 10,000) on a long highway")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("plot", help="figures (PNG + SVG) from runs, evaluations, ablations and sweeps",

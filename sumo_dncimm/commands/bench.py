@@ -3,7 +3,14 @@
 What it measures (every ratio from timings taken in this same run):
 
 * SUMO step time alone vs with the DNC-IMM hook (parameters written, Parquet log on)
-  at about 50 / 150 / 300 vehicles, with SUMO's sublane model and without;
+  at about 50 / 150 / 300 vehicles, with SUMO's sublane model and without, and at 300
+  plain with ``parameters="headline"``;
+* reading SUMO: the hook's four per-vehicle values by single getters vs subscriptions
+  (``getAllSubscriptionResults``), and what subscriptions add to SUMO's own step;
+* contended (``--contended``): the hook's time per step at 300 vehicles with a CPU-bound
+  process on the other core / without, for the hook's default threads and for two;
+* scale (``--vehicles N``, default 10,000): a long 2x4-lane highway, SUMO's plain
+  model, SUMO alone and with the hook: steps per second, real-time factor, peak memory;
 * the bank (three calibrated IMMs per vehicle, network included) per vehicle-step at
   100 and 1000 vehicles, and the whole per-step pipeline (features + bank);
 * the same IMM run as a per-vehicle loop of FilterPy's IMMEstimator (ratio);
@@ -29,6 +36,7 @@ import torch
 
 from .. import settings
 from ..common.files import write_json, write_text
+from ..common.sumo_home import sumo_binary
 from ..cosim.hook import DNCIMMListener
 from ..features import FeatureHistory
 from ..generator import generate
@@ -94,13 +102,16 @@ def _placed_routes(path: Path, n: int, seed: int) -> Path:
     return write_text(path, "\n".join(lines))
 
 
-def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) -> dict:
+def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path, threads="auto",
+              parameters: str = "all", net: str | None = None, routes: Path | None = None) -> dict:
     """Seconds per step of ``steps`` steps (after a short settling) in a fresh SUMO."""
     import libsumo  # loads SUMO: only when this part of the bench runs
 
-    layout = load_layout(BENCH_NETWORK)
-    routes = _placed_routes(work / f"bench-{n}.rou.xml", n, seed=n)
-    cmd = ["sumo", "-n", layout["netPath"], "-r", str(routes), "--step-length", f"{settings.DT}",
+    if net is None:
+        net = load_layout(BENCH_NETWORK)["netPath"]
+    if routes is None:
+        routes = _placed_routes(work / f"bench-{n}.rou.xml", n, seed=n)
+    cmd = ["sumo", "-n", net, "-r", str(routes), "--step-length", f"{settings.DT}",
            "--no-step-log", "true", "--no-warnings", "true", "--seed", "1",
            "--collision.action", "warn", "--time-to-teleport", "-1", "--duration-log.disable", "true"]
     if sublane:
@@ -111,48 +122,222 @@ def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path) ->
         for _ in range(10):
             libsumo.simulationStep()
         if with_hook:
-            hook = DNCIMMListener(None, out=work / f"run-{n}-{sublane}")
+            hook = DNCIMMListener(None, out=work / f"run-{n}-{sublane}", threads=threads, parameters=parameters)
             libsumo.addStepListener(hook)
             for _ in range(25):  # every vehicle through its first 1 s of history
                 libsumo.simulationStep()
         vehicles = 0
+        hook_s0, hook_k0 = (hook.seconds, hook.steps) if hook else (0.0, 0)
         t0 = time.perf_counter()
         for _ in range(steps):
             libsumo.simulationStep()
             vehicles += libsumo.vehicle.getIDCount()
         seconds = (time.perf_counter() - t0) / steps
-        hook_s = hook.seconds / max(hook.steps, 1) if hook else 0.0
+        hook_s = (hook.seconds - hook_s0) / max(hook.steps - hook_k0, 1) if hook else 0.0  # the timed steps
     finally:
         if hook is not None:
             hook.close()  # also unregisters it
         libsumo.close()
-    return {"step_s": seconds, "vehicles": vehicles / steps, "hook_step_s": hook_s}
+    return {"step_s": seconds, "vehicles": vehicles / steps, "hook_step_s": hook_s,
+            "threads": hook.threads if hook else None}
 
 
-def bench_sumo(counts=(50, 150, 300), steps: int = 250, repeats: int = 3) -> list[dict]:
+def bench_sumo(counts=(50, 150, 300), steps: int = 250, repeats: int = 3, headline_at: int | None = 300) -> list[dict]:
     """SUMO alone and SUMO + hook, alternately ``repeats`` times each (a shared machine's
     noise hits both alike); the medians give the ratio, the range of the ratios over the
     pairs of runs shows the noise."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:
         work = Path(tmp)
-        for sublane in (True, False):
-            for n in counts:
-                pairs = [(_sumo_run(n, sublane, steps, False, work), _sumo_run(n, sublane, steps, True, work))
-                         for _ in range(repeats)]
-                alone = float(np.median([a["step_s"] for a, _ in pairs]))
-                hooked = float(np.median([h["step_s"] for _, h in pairs]))
-                hook_s = float(np.median([h["hook_step_s"] for _, h in pairs]))
-                vehicles = float(np.median([h["vehicles"] for _, h in pairs]))
-                each = [h["step_s"] / a["step_s"] for a, h in pairs]
-                rows.append({"sublane": sublane, "vehicles": round(vehicles), "repeats": repeats,
-                             "sumo_ms": alone * 1e3, "sumo_hook_ms": hooked * 1e3, "ratio": hooked / alone,
-                             "ratio_min": min(each), "ratio_max": max(each),
-                             "hook_us_per_vehicle": hook_s * 1e6 / max(vehicles, 1)})
-                say(f"  SUMO {'sublane' if sublane else 'plain'} {rows[-1]['vehicles']} vehicles: "
-                    f"{rows[-1]['sumo_ms']:.2f} ms alone, {rows[-1]['sumo_hook_ms']:.2f} ms with the hook "
-                    f"(x{rows[-1]['ratio']:.2f}; pairs x{min(each):.2f}-{max(each):.2f})")
+        runs = [(sublane, n, "all") for sublane in (True, False) for n in counts]
+        if headline_at is not None:
+            runs.append((False, headline_at, "headline"))
+        for sublane, n, parameters in runs:
+            pairs = [(_sumo_run(n, sublane, steps, False, work),
+                      _sumo_run(n, sublane, steps, True, work, parameters=parameters))
+                     for _ in range(repeats)]
+            alone = float(np.median([a["step_s"] for a, _ in pairs]))
+            hooked = float(np.median([h["step_s"] for _, h in pairs]))
+            hook_s = float(np.median([h["hook_step_s"] for _, h in pairs]))
+            vehicles = float(np.median([h["vehicles"] for _, h in pairs]))
+            each = [h["step_s"] / a["step_s"] for a, h in pairs]
+            rows.append({"sublane": sublane, "vehicles": round(vehicles), "repeats": repeats,
+                         "parameters": parameters,
+                         "sumo_ms": alone * 1e3, "sumo_hook_ms": hooked * 1e3, "ratio": hooked / alone,
+                         "ratio_min": min(each), "ratio_max": max(each),
+                         "hook_us_per_vehicle": hook_s * 1e6 / max(vehicles, 1)})
+            say(f"  SUMO {'sublane' if sublane else 'plain'} {rows[-1]['vehicles']} vehicles "
+                f"(parameters {parameters}): "
+                f"{rows[-1]['sumo_ms']:.2f} ms alone, {rows[-1]['sumo_hook_ms']:.2f} ms with the hook "
+                f"(x{rows[-1]['ratio']:.2f}; pairs x{min(each):.2f}-{max(each):.2f})")
     return rows
+
+
+# --- reading SUMO: getters vs subscriptions ----------------------------------------------
+def bench_io(n: int = 300, steps: int = 200) -> dict:
+    """The four values the hook reads per vehicle and step (lane, position, lateral
+    position, speed) by single getters and through subscriptions, read alternately in
+    the same SUMO; and SUMO's step with and without those subscriptions."""
+    import libsumo
+    from traci.constants import VAR_LANE_ID, VAR_LANEPOSITION, VAR_LANEPOSITION_LAT, VAR_SPEED
+
+    variables = (VAR_LANE_ID, VAR_LANEPOSITION, VAR_LANEPOSITION_LAT, VAR_SPEED)
+    with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:
+        routes = _placed_routes(Path(tmp) / "io.rou.xml", n, seed=n)
+        libsumo.start(["sumo", "-n", load_layout(BENCH_NETWORK)["netPath"], "-r", str(routes),
+                       "--step-length", f"{settings.DT}", "--no-step-log", "true", "--no-warnings", "true",
+                       "--collision.action", "warn", "--time-to-teleport", "-1"])
+        try:
+            v = libsumo.vehicle
+            libsumo.simulationStep()
+
+            def getters():
+                ids = v.getIDList()
+                return ([v.getLaneID(x) for x in ids], np.array([v.getLanePosition(x) for x in ids]),
+                        np.array([v.getLateralLanePosition(x) for x in ids]), np.array([v.getSpeed(x) for x in ids]))
+
+            def subscribed():
+                res = v.getAllSubscriptionResults()
+                lane, pos, lat, speed = zip(*map(dict.values, res.values()))
+                return list(lane), np.array(pos), np.array(lat), np.array(speed)
+
+            def step_time():
+                t0 = time.perf_counter()
+                for _ in range(steps // 4):
+                    libsumo.simulationStep()
+                return (time.perf_counter() - t0) / (steps // 4)
+
+            plain_step = [step_time()]
+            for x in v.getIDList():
+                v.subscribe(x, variables)
+            libsumo.simulationStep()
+            count = v.getIDCount()
+            t_get, t_sub = [], []
+            for _ in range(3):  # alternately, so the machine's noise hits both
+                t_get.append(_time(getters, steps))
+                t_sub.append(_time(subscribed, steps))
+            sub_step = [step_time()]
+            for x in v.getIDList():
+                v.unsubscribe(x)
+            plain_step.append(step_time())
+        finally:
+            libsumo.close()
+    get_us, sub_us = np.median(t_get) / count * 1e6, np.median(t_sub) / count * 1e6
+    added = (sub_step[0] - np.mean(plain_step)) / count * 1e6
+    say(f"  reading 4 values of {count} vehicles: getters {get_us:.2f} us/vehicle, subscriptions {sub_us:.2f} "
+        f"(+{added:.2f} us/vehicle in SUMO's step)")
+    return {"vehicles": count, "getters_us": float(get_us), "subscriptions_us": float(sub_us),
+            "subscription_step_us": float(added)}
+
+
+# --- contended: a CPU-bound process on the other core ------------------------------------
+SPIN_CODE = "import os, sys\nos.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True: pass\n"
+
+
+class Spinner:
+    """A CPU-bound process pinned to one core (the last this process may use), for as
+    long as the ``with`` block runs; ended by its own handle."""
+
+    def __init__(self):
+        cores = sorted(os.sched_getaffinity(0))
+        self.core = cores[-1]
+        self.shared = len(cores) == 1  # no other core: it shares ours
+        self.proc = None
+
+    def __enter__(self) -> "Spinner":
+        self.proc = subprocess.Popen([sys.executable, "-c", SPIN_CODE, str(self.core)])
+        time.sleep(0.3)  # running before the timing starts
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.proc.kill()
+        self.proc.wait()
+
+
+def bench_contended(n: int = 300, steps: int = 150, repeats: int = 3, threads=("auto", 2)) -> list[dict]:
+    """The hook's time per step (and SUMO + hook's) at ``n`` plain vehicles without and
+    with a CPU-bound process on the other core, alternately, per thread setting."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:
+        work = Path(tmp)
+        for th in threads:
+            free, busy = [], []
+            for _ in range(repeats):
+                free.append(_sumo_run(n, False, steps, True, work, threads=th))
+                with Spinner():
+                    busy.append(_sumo_run(n, False, steps, True, work, threads=th))
+            hook_free = float(np.median([r["hook_step_s"] for r in free]))
+            hook_busy = float(np.median([r["hook_step_s"] for r in busy]))
+            step_free = float(np.median([r["step_s"] for r in free]))
+            step_busy = float(np.median([r["step_s"] for r in busy]))
+            rows.append({"threads": str(th), "torch_threads": free[0]["threads"], "vehicles": round(free[0]["vehicles"]),
+                         "hook_ms": hook_free * 1e3, "hook_contended_ms": hook_busy * 1e3, "ratio": hook_busy / hook_free,
+                         "step_ms": step_free * 1e3, "step_contended_ms": step_busy * 1e3,
+                         "step_ratio": step_busy / step_free, "repeats": repeats})
+            say(f"  threads={th} ({free[0]['threads']} torch): hook {hook_free * 1e3:.2f} ms/step alone, "
+                f"{hook_busy * 1e3:.2f} contended (x{hook_busy / hook_free:.2f}); SUMO + hook x{step_busy / step_free:.2f}")
+    return rows
+
+
+# --- scale: a long highway, SUMO's plain model --------------------------------------------
+SCALE_LANES = 4  # per carriageway
+SCALE_SPACING = 30.0  # [m] between vehicles on a lane at the start
+
+
+def _scale_network(work: Path, n: int) -> tuple[Path, Path]:
+    """A straight 2 x SCALE_LANES-lane highway long enough for ``n`` vehicles SCALE_SPACING
+    apart, and routes placing them all at t=0 (cars and 15% trucks on the outer lane)."""
+    per_lane = int(np.ceil(n / (2 * SCALE_LANES)))
+    length = per_lane * SCALE_SPACING + 500.0
+    nod = write_text(work / "scale.nod.xml", f'<nodes><node id="a" x="0" y="0"/><node id="b" x="{length:.0f}" y="0"/></nodes>')
+    lanes = "".join(f'<lane index="{k}" width="3.75"/>' for k in range(SCALE_LANES))
+    edg = write_text(work / "scale.edg.xml",
+                     f'<edges><edge id="up" from="a" to="b" numLanes="{SCALE_LANES}" speed="36.11">{lanes}</edge>'
+                     f'<edge id="down" from="b" to="a" numLanes="{SCALE_LANES}" speed="36.11">{lanes}</edge></edges>')
+    net = work / "scale.net.xml"
+    subprocess.run([sumo_binary("netconvert"), "--node-files", str(nod), "--edge-files", str(edg), "-o", str(net),
+                    "--no-turnarounds", "true", "--no-warnings", "true"], check=True, capture_output=True)
+    rng = np.random.default_rng(n)
+    lines = ["<routes>", '  <vType id="car" speedFactor="normc(1.05,0.12,0.75,1.4)" carFollowModel="IDM"/>',
+             '  <vType id="truck" vClass="truck" length="14" maxSpeed="24.5" carFollowModel="IDM"/>',
+             '  <route id="r1" edges="up"/><route id="r2" edges="down"/>']
+    k = 0
+    for route in ("r1", "r2"):
+        for lane in range(SCALE_LANES):
+            for i in reversed(range(per_lane)):
+                if k >= n:
+                    break
+                vt = "truck" if (lane == 0 and rng.random() < 0.15) else "car"
+                pos = 20.0 + i * SCALE_SPACING + rng.uniform(0, 0.2 * SCALE_SPACING)
+                lines.append(f'  <vehicle id="v{k}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
+                             f'departPos="{pos:.1f}" departSpeed="max"/>')
+                k += 1
+    lines.append("</routes>")
+    return net, write_text(work / f"scale-{n}.rou.xml", "\n".join(lines))
+
+
+def bench_scale(n: int = 10_000, steps: int = 50) -> dict:
+    """SUMO alone and with the hook on ``n`` vehicles, each in its own process (peak
+    memory each): ms per step, steps per second, real-time factor (simulated / wall)."""
+    with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:
+        work = Path(tmp)
+        net, routes = _scale_network(work, n)
+        res = {}
+        for name, hooked in (("alone", False), ("hook", True)):
+            res[name] = _child(f"from pathlib import Path\nfrom sumo_dncimm.commands.bench import _sumo_run\n"
+                               f"RESULT=_sumo_run({n}, False, {steps}, {hooked}, Path({str(work)!r}), "
+                               f"net={str(net)!r}, routes=Path({str(routes)!r}))")
+    out = {"vehicles": round(res["hook"]["vehicles"]), "steps": steps}
+    for name, r in res.items():
+        out[name] = {"ms_per_step": r["step_s"] * 1e3, "steps_per_s": 1.0 / r["step_s"],
+                     "real_time_factor": settings.DT / r["step_s"], "peak_rss_mb": r["peak_rss_mb"],
+                     "hook_ms": r["hook_step_s"] * 1e3}
+    out["ratio"] = res["hook"]["step_s"] / res["alone"]["step_s"]
+    a, h = out["alone"], out["hook"]
+    say(f"  {out['vehicles']} vehicles, plain: SUMO alone {a['ms_per_step']:.1f} ms/step ({a['real_time_factor']:.2f}x "
+        f"real time, {a['peak_rss_mb']:.0f} MB), with the hook {h['ms_per_step']:.1f} ms/step "
+        f"({h['real_time_factor']:.2f}x real time, {h['peak_rss_mb']:.0f} MB): x{out['ratio']:.2f}")
+    return out
 
 
 # --- the bank, the pipeline, FilterPy --------------------------------------------------
@@ -292,7 +477,15 @@ def bench_training(cache: Path, samples: int = 100_000, epochs: int = settings.E
 
 
 # --- everything ----------------------------------------------------------------------
-def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: tuple = ()) -> dict:
+PARTS = ("sumo", "io", "contended", "scale", "bank", "highd", "train")
+
+
+def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: tuple = (),
+              only: tuple = (), vehicles: int | None = None) -> dict:
+    """Every part of PARTS not in ``skip`` (or only those in ``only``); ``vehicles``: the
+    scale part's vehicle count (default 10,000; 300 with ``quick``)."""
+    if only:
+        skip = tuple(p for p in PARTS if p not in only)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(cache) if cache else out / "cache"
@@ -303,7 +496,17 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
     if "sumo" not in skip:
         say("SUMO alone vs with the hook:")
         result["sumo"] = bench_sumo((20,) if quick else (50, 150, 300), 40 if quick else 250,
-                                    1 if quick else 3)
+                                    1 if quick else 3, 20 if quick else 300)
+    if "io" not in skip:
+        say("reading SUMO, getters vs subscriptions:")
+        result["io"] = bench_io(20 if quick else 300, 20 if quick else 200)
+    if "contended" not in skip:
+        say("contended: a CPU-bound process on the other core:")
+        result["contended"] = bench_contended(20 if quick else 300, 20 if quick else 150, 1 if quick else 3)
+    if "scale" not in skip:
+        n = vehicles or (300 if quick else 10_000)
+        say(f"scale: {n} vehicles on a long 2x{SCALE_LANES}-lane highway, SUMO's plain model:")
+        result["scale"] = bench_scale(n, 10 if quick else 50)
     if "bank" not in skip:
         say("the bank:")
         result["bank"] = bench_bank((50,) if quick else (100, 1000))
@@ -335,7 +538,10 @@ def format_bench(r: dict) -> str:
                   "| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | range | hook [us/vehicle-step] |",
                   "|---|---|---|---|---|---|---|"]
         for row in r["sumo"]:
-            lines.append(f"| {'sublane 0.25 m' if row['sublane'] else 'plain'} | {row['vehicles']} | "
+            model = 'sublane 0.25 m' if row['sublane'] else 'plain'
+            if row.get("parameters", "all") != "all":
+                model += f", parameters={row['parameters']}"
+            lines.append(f"| {model} | {row['vehicles']} | "
                          f"{row['sumo_ms']:.2f} | {row['sumo_hook_ms']:.2f} | {row['ratio']:.2f} | "
                          f"{row.get('ratio_min', row['ratio']):.2f}-{row.get('ratio_max', row['ratio']):.2f} | "
                          f"{row['hook_us_per_vehicle']:.1f} |")
@@ -349,6 +555,31 @@ def format_bench(r: dict) -> str:
                          f"{row['features_us']:.2f} | {row['pipeline_us']:.2f} | {fp:.0f} | "
                          f"{fp / row['bank_us']:.0f}x |")
         lines.append("")
+    if "io" in r:
+        io = r["io"]
+        lines += [f"Reading SUMO ({io['vehicles']} vehicles, lane, position, lateral position, speed): single getters "
+                  f"{io['getters_us']:.2f} us/vehicle, subscriptions {io['subscriptions_us']:.2f} us/vehicle "
+                  f"(x{io['subscriptions_us'] / io['getters_us']:.2f}), and subscriptions add "
+                  f"{io['subscription_step_us']:.2f} us/vehicle to SUMO's step.", ""]
+    if "contended" in r:
+        lines += ["Contended: a CPU-bound process on the other core (plain model; medians of alternating runs).", "",
+                  "| threads | torch threads | vehicles | hook [ms/step] | hook, contended | ratio | SUMO + hook [ms/step] | contended | ratio |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for row in r["contended"]:
+            lines.append(f"| {row['threads']} | {row['torch_threads']} | {row['vehicles']} | {row['hook_ms']:.2f} | "
+                         f"{row['hook_contended_ms']:.2f} | **{row['ratio']:.2f}** | {row['step_ms']:.2f} | "
+                         f"{row['step_contended_ms']:.2f} | {row['step_ratio']:.2f} |")
+        lines.append("")
+    if "scale" in r:
+        sc = r["scale"]
+        lines += [f"Scale: {sc['vehicles']} vehicles, a long 2x{SCALE_LANES}-lane highway, SUMO's plain model "
+                  f"({sc['steps']} steps; each in its own process).", "",
+                  "| | ms/step | steps/s | real-time factor | peak RSS [MB] |", "|---|---|---|---|---|"]
+        for name, title in (("alone", "SUMO alone"), ("hook", "SUMO + hook")):
+            x = sc[name]
+            lines.append(f"| {title} | {x['ms_per_step']:.1f} | {x['steps_per_s']:.1f} | {x['real_time_factor']:.2f}x | "
+                         f"{x['peak_rss_mb']:.0f} |")
+        lines += [f"| ratio | {sc['ratio']:.2f} | | | |", ""]
     for key, title in (("highd_size", "highD-size recording (17 min)"), ("highd_rows", "1M-row recording (26 min)")):
         if key not in r:
             continue

@@ -1,0 +1,48 @@
+"""``sumo-dncimm bench`` without timing anything: which parts run, what the tables say,
+and the CPU-bound process of ``--contended`` ends with its block."""
+from __future__ import annotations
+
+import os
+import time
+
+from sumo_dncimm.commands import bench
+
+
+def test_contended_and_vehicles_select_their_parts_only(monkeypatch, tmp_path):
+    ran = []
+    for name, fn in (("io", "bench_io"), ("contended", "bench_contended"), ("scale", "bench_scale"),
+                     ("sumo", "bench_sumo"), ("bank", "bench_bank")):
+        monkeypatch.setattr(bench, fn, lambda *a, _n=name, **k: ran.append((_n, a)) or {})
+    monkeypatch.setattr(bench, "format_bench", lambda r: "")
+    bench.run_bench(tmp_path, quick=True, only=("contended",))
+    assert [n for n, _ in ran] == ["contended"]
+    ran.clear()
+    bench.run_bench(tmp_path, quick=True, only=("scale",), vehicles=1234)
+    assert ran == [("scale", (1234, 10))]
+
+
+def test_the_tables_show_the_ratios_measured():
+    r = {"machine": "m",
+         "io": {"vehicles": 300, "getters_us": 1.0, "subscriptions_us": 1.5, "subscription_step_us": 0.9},
+         "contended": [{"threads": "auto", "torch_threads": 1, "vehicles": 300, "hook_ms": 4.0,
+                        "hook_contended_ms": 5.0, "ratio": 1.25, "step_ms": 4.5, "step_contended_ms": 5.6,
+                        "step_ratio": 1.24, "repeats": 3}],
+         "scale": {"vehicles": 10000, "steps": 50, "ratio": 7.5,
+                   "alone": {"ms_per_step": 20.0, "steps_per_s": 50.0, "real_time_factor": 2.0, "peak_rss_mb": 300,
+                             "hook_ms": 0.0},
+                   "hook": {"ms_per_step": 150.0, "steps_per_s": 6.7, "real_time_factor": 0.27, "peak_rss_mb": 900,
+                            "hook_ms": 130.0}}}
+    md = bench.format_bench(r)
+    assert "(x1.50)" in md and "| **1.25** |" in md
+    assert "| SUMO + hook | 150.0 | 6.7 | 0.27x | 900 |" in md and "| ratio | 7.50 |" in md
+
+
+def test_the_spinner_burns_one_core_and_ends_with_its_block():
+    with bench.Spinner() as spin:
+        pid = spin.proc.pid
+        assert os.sched_getaffinity(pid) == {spin.core}
+        time.sleep(0.3)
+        with open(f"/proc/{pid}/stat") as f:
+            utime = int(f.read().split()[13])  # clock ticks in user mode: it computes
+        assert utime > 0
+    assert spin.proc.poll() is not None  # ended
