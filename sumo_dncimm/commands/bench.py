@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
+from traci.constants import VAR_LANE_ID, VAR_LANEPOSITION, VAR_LANEPOSITION_LAT, VAR_SPEED
 
 from .. import settings
 from ..common.files import write_json, write_text
@@ -179,7 +180,6 @@ def bench_io(n: int = 300, steps: int = 200) -> dict:
     position, speed) by single getters and through subscriptions, read alternately in
     the same SUMO; and SUMO's step with and without those subscriptions."""
     import libsumo
-    from traci.constants import VAR_LANE_ID, VAR_LANEPOSITION, VAR_LANEPOSITION_LAT, VAR_SPEED
 
     variables = (VAR_LANE_ID, VAR_LANEPOSITION, VAR_LANEPOSITION_LAT, VAR_SPEED)
     with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:

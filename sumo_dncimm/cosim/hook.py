@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 from traci import StepListener
 from traci.constants import LCA_LEFT, LCA_RIGHT
 
@@ -71,8 +72,6 @@ def hook_threads(threads: int | str | None) -> int:
     """Torch threads the hook runs with: ``"auto"`` -> AUTO_THREADS; a number, or None
     (torch's own count), capped at :func:`cores_allowed`, so the hook never runs more
     threads than it has cores (threads that wait for each other at every operation)."""
-    import torch
-
     if threads == "auto":
         want = AUTO_THREADS
     elif threads is None:
