@@ -12,10 +12,19 @@ rows never mix, so the others do not notice.
 Cost: the first encoder layer is computed once per vehicle for all horizons (only the
 one-hot horizon columns differ), and every IMM of every horizon runs in one batched
 :func:`~sumo_dncimm.imm.imm_step`.
+
+Two backends compute the same step. ``"compiled"`` (the default): the network's three
+matrix products in numpy and everything else, calibration and IMM cycle of every row
+included, in numba kernels (:mod:`.compiled`), with the IMM state in float64; a handful
+of calls per step instead of some hundred small torch operations. ``"torch"``: the
+differentiable torch path that training uses (:func:`~sumo_dncimm.imm.imm_step`). Choose
+with ``backend=`` or the environment variable ``SUMO_DNCIMM_BANK=torch|compiled``; the
+tests hold the two equal (float64, posteriors within 1e-6 over long runs).
 """
 from __future__ import annotations
 
 import copy
+import os
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -25,6 +34,8 @@ import torch
 from .. import settings
 from ..features import N_BASE, RowFeatures, horizon_onehot
 from ..imm import IMMState, imm_init, imm_step
+from . import compiled as _kernels
+from .calibration import HEAD_SCALE
 from .dncimm import DNCIMM
 
 
@@ -51,13 +62,27 @@ class BankOutput:
 
 
 DROPPED_KEY = np.iinfo(np.int64).min  # the key of a state row dropped for being non-finite
+BACKENDS = ("compiled", "torch")
+BACKEND_ENV = "SUMO_DNCIMM_BANK"  # environment variable choosing the default backend
+
+
+def default_backend() -> str:
+    """``$SUMO_DNCIMM_BANK`` where set (one of BACKENDS), else ``"compiled"``."""
+    b = os.environ.get(BACKEND_ENV, "").strip().lower() or "compiled"
+    if b not in BACKENDS:
+        raise ValueError(f"{BACKEND_ENV}={b!r}: expected one of {', '.join(BACKENDS)}")
+    return b
 
 
 class IntentionBank:
     """Stateful DNC-IMM for a changing set of vehicles, ``H`` horizons each."""
 
-    def __init__(self, model: DNCIMM, horizons=settings.HORIZONS_S, dtype=torch.float32):
+    def __init__(self, model: DNCIMM, horizons=settings.HORIZONS_S, dtype=torch.float32,
+                 backend: str | None = None):
         self.model = model.eval()
+        self.backend = default_backend() if backend is None else backend
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, not {self.backend!r}")
         self.horizons = tuple(horizons)
         self.H = len(self.horizons)
         self.dtype = dtype
@@ -88,6 +113,32 @@ class IntentionBank:
             self._mean = mean[:N_BASE].to(dtype)
             self._inv_std = (1.0 / std[:N_BASE]).to(dtype)
             self._log_pi_base = self.models.log_pi_base()
+        if self.backend == "compiled":
+            self._init_compiled(model, full)
+
+    def _init_compiled(self, model: DNCIMM, full) -> None:
+        """numpy copies of the network (in the bank's dtype) and of the models (float64)."""
+        np_dtype = np.float32 if self.dtype == torch.float32 else np.float64
+        m64 = model.models_as(torch.float64)
+        m64 = m64.lateral() if self.reduced else m64
+        a = lambda t, dt=np.float64: np.ascontiguousarray(t.detach().cpu().numpy().astype(dt))  # noqa: E731
+        net = model.net
+        with torch.inference_mode():
+            self._c = dict(
+                mean=a(self._mean, np_dtype), inv_std=a(self._inv_std, np_dtype),
+                w_base=a(self._w_base, np_dtype), pre_h=a(self._pre_h, np_dtype),
+                w2t=a(net.encoder.fc2.weight.T, np_dtype), b2=a(net.encoder.fc2.bias, np_dtype),
+                wht=a(torch.cat([net.fc_tr.weight, net.fc_like.weight]).T, np_dtype),
+                bh=a(torch.cat([net.fc_tr.bias, net.fc_like.bias])),
+                F=a(m64.F), Q=a(m64.Q), g=a(m64.g), R=a(m64.R), log_pi_base=a(m64.log_pi_base()),
+                log_mu0=a(m64.log_mu_initial()), P0=a(m64.P0_diag),
+            )
+        self._tw = {k: torch.from_numpy(self._c[k]) for k in ("w_base", "w2t", "wht")}
+        self._obs_idx = np.asarray(self._obs, np.int64)
+        self._np_dtype = np_dtype
+        M, n = self._c["F"].shape[:2]
+        self._cx, self._cP, self._clm = np.empty((0, M, n)), np.empty((0, M, n, n)), np.empty((0, M))
+        self._src_same = np.empty(0, np.int64)
 
     def __len__(self) -> int:
         return len(self.keys)
@@ -95,6 +146,8 @@ class IntentionBank:
     def reset(self) -> None:
         self.keys = np.empty(0, np.int64)
         self.state = None
+        if self.backend == "compiled":
+            self._cx, self._cP, self._clm = self._cx[:0], self._cP[:0], self._clm[:0]
 
     def _calibrate(self, base: torch.Tensor):
         """Raw base features [n, 183] -> Calibration for n*H rows (vehicle-major)."""
@@ -122,6 +175,8 @@ class IntentionBank:
             self.reset()
             e = np.empty
             return BankOutput(keys, e((0, H, 3)), e((0, H, 3, 3)), e((0, H, 3)))
+        if self.backend == "compiled":
+            return self._step_compiled(keys, feats)
         np_dtype = np.float32 if self.dtype == torch.float32 else np.float64
         z = torch.from_numpy(np.repeat(feats.z[:, self._obs], H, axis=0).astype(np_dtype))  # vehicle-major rows
         targets = torch.from_numpy(np.repeat(feats.targets, H, axis=0).astype(np_dtype))
@@ -170,6 +225,48 @@ class IntentionBank:
         delta = torch.cat(parts_delta).reshape(N, H, 3, 3).numpy()[inverse]
         r_c = torch.cat(parts_r).reshape(N, H, 3).numpy()[inverse]
         return BankOutput(keys, log_mu, delta, r_c)
+
+    def _step_compiled(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
+        """:meth:`step` through the compiled kernels (:mod:`.compiled`)."""
+        N, H, c = len(keys), self.H, self._c
+        if len(self._clm) and np.array_equal(keys, self.keys):
+            if len(self._src_same) != N * H:
+                self._src_same = np.arange(N * H, dtype=np.int64)
+            src = self._src_same
+        else:  # which vehicles continue, and their rows in the current state
+            order = np.argsort(self.keys)
+            sorted_keys = self.keys[order]
+            src_v = np.full(N, -1, np.int64)
+            if len(sorted_keys):
+                pos = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
+                cont = sorted_keys[pos] == keys
+                src_v[cont] = order[pos[cont]]
+            src = np.where(src_v[:, None] >= 0, src_v[:, None] * H + np.arange(H), -1).ravel()
+        m = self.model
+        if m.neural:
+            # the products in torch: its threads are the ones the predictor sets (numpy's
+            # BLAS starts its own, which spin against other processes on a shared machine)
+            mm, t = torch.mm, torch.from_numpy
+            g = _kernels.normalise(np.ascontiguousarray(feats.base, self._np_dtype), c["mean"], c["inv_std"],
+                                   self._np_dtype(m.feature_clip))
+            h1 = _kernels.expand_relu(mm(t(g), self._tw["w_base"]).numpy(), c["pre_h"])
+            h2 = _kernels.bias_relu(mm(t(h1), self._tw["w2t"]).numpy(), c["b2"])
+            heads = mm(t(h2), self._tw["wht"]).numpy()
+        else:
+            heads = np.zeros((N * H, 12), self._np_dtype)
+        x, P, lm, delta, r_c, finite = _kernels.bank_step(
+            src, self._cx, self._cP, self._clm, heads, c["bh"], m.neural, m.use_delta, m.use_r, HEAD_SCALE,
+            float(m.beta), float(m.alpha), float(m.clip), c["log_pi_base"],
+            np.ascontiguousarray(feats.z, np.float64), self._obs_idx, np.ascontiguousarray(feats.targets, np.float64),
+            H, c["F"], c["Q"], c["g"], c["R"], c["log_mu0"], c["P0"])
+        self._cx, self._cP, self._clm = x, P, lm
+        self.keys = keys
+        dt = self._np_dtype
+        log_mu = lm.reshape(N, H, 3).astype(dt, copy=False)
+        if not finite:
+            self._drop_non_finite(log_mu)
+        return BankOutput(keys, log_mu, delta.reshape(N, H, 3, 3).astype(dt, copy=False),
+                          r_c.reshape(N, H, 3).astype(dt, copy=False))
 
     def _drop_non_finite(self, log_mu: np.ndarray) -> None:
         """Vehicles with a non-finite posterior ``log_mu [N, H, 3]`` in any horizon get the
