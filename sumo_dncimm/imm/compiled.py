@@ -30,7 +30,7 @@ from numba import njit
 LOG_2PI = math.log(2.0 * math.pi)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def imm_row(x, P, log_mu, Pi, corr, z, target, F, Q, g, R,
             out_x, out_P, out_lm, w, x0, P0, xp, Pp, FP, Y, lmbar, s, xr, dx):
     """One IMM cycle of one track, written into ``out_x [M,n]``, ``out_P [M,n,n]``,
@@ -168,7 +168,7 @@ def imm_row(x, P, log_mu, Pi, corr, z, target, F, Q, g, R,
         out_lm[j] = s[j] - lse
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def scratch(M, n, m):
     """Scratch arrays of :func:`imm_row` for M modes, n states, m measured components."""
     return (np.empty((M, M)), np.empty((M, n)), np.empty((M, n, n)), np.empty(n), np.empty((n, n)),
@@ -176,7 +176,7 @@ def scratch(M, n, m):
             np.empty((M, n)), np.empty((M, n)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def imm_step_compiled(x, P, log_mu, log_Pi, corr, z, targets, F, Q, g, R):
     """One IMM cycle of every track (shapes in the module docstring); returns the new
     ``(x [B,M,n], P [B,M,n,n], log_mu [B,M])``, float64. Equals ``imm_step(...).state``

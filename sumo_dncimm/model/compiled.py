@@ -26,7 +26,15 @@ from numba import njit
 from ..imm.compiled import imm_row, scratch
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _tanh(v):
+    """tanh through one expm1 (libm's tanh costs about four exps here); exact to rounding."""
+    e = math.expm1(-2.0 * abs(v))
+    t = -e / (2.0 + e)
+    return t if v >= 0 else -t if v < 0 else v  # NaN stays NaN
+
+
+@njit(cache=True, error_model="numpy")
 def normalise(base, mean, inv_std, clip):
     """``clip((base - mean) * inv_std, -clip, clip)`` [n, F] (NaN stays NaN, as torch.clamp)."""
     n, f = base.shape
@@ -42,7 +50,7 @@ def normalise(base, mean, inv_std, clip):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def expand_relu(pre, pre_h):
     """``relu(pre[:, None, :] + pre_h[None])`` reshaped to ``[n H, hidden]``."""
     n, k = pre.shape
@@ -56,7 +64,7 @@ def expand_relu(pre, pre_h):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bias_relu(a, b):
     """``relu(a + b)`` in place (``a [B,k]``, ``b [k]``); NaN stays NaN."""
     B, k = a.shape
@@ -67,7 +75,7 @@ def bias_relu(a, b):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bank_step(src, x, P, log_mu, heads, head_bias, neural, use_delta, use_r, head_scale,
               beta, alpha, clip, log_pi_base, zv, obs, tv, H, F, Q, g, R, log_mu0, P0_diag):
     """Calibration and IMM cycle of every row, new rows started.
@@ -119,7 +127,7 @@ def bank_step(src, x, P, log_mu, heads, head_bias, neural, use_delta, use_r, hea
             for i in range(M):
                 amax = -np.inf
                 for j in range(M):
-                    d = head_scale * math.tanh(heads[b, i * M + j] + head_bias[i * M + j]) \
+                    d = head_scale * _tanh(heads[b, i * M + j] + head_bias[i * M + j]) \
                         if neural and use_delta else 0.0
                     delta[b, i, j] = d
                     a = log_pi_base[i, j] + beta * d
@@ -136,7 +144,7 @@ def bank_step(src, x, P, log_mu, heads, head_bias, neural, use_delta, use_r, hea
             if neural and use_r:
                 mean_r = 0.0
                 for j in range(M):
-                    r_c[b, j] = head_scale * math.tanh(heads[b, M * M + j] + head_bias[M * M + j])
+                    r_c[b, j] = head_scale * _tanh(heads[b, M * M + j] + head_bias[M * M + j])
                     mean_r += r_c[b, j]
                 mean_r /= M
                 for j in range(M):
