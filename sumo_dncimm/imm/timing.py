@@ -1,9 +1,5 @@
 """Timings of :func:`sumo_dncimm.imm.imm_step` (and of FilterPy's IMMEstimator, for scale).
 
-``python -m sumo_dncimm.imm.timing --bank [N ...]`` prints the whole bank's step (the
-shipped model: network and the IMMs of three horizons) per vehicle-step for both of its
-backends (compiled, torch) and FilterPy's loop, measured in the same run.
-
 ``python -m sumo_dncimm.imm.timing [B ...] [--threads N] [--dtype float32|float64]``
 prints, per batch size, the median time of one ``imm_step`` of a running filter with a
 per-track calibrated transition and likelihood correction and 1 % missing measurements:
@@ -120,62 +116,15 @@ def time_filterpy_step(repeats: int = 200) -> float | None:
     return _median(times) * 1e6
 
 
-def time_bank(n: int, backend: str, neural: bool = True, repeats: int | None = None) -> float:
-    """Median wall time [us] per vehicle-step of the bank's step (shipped model, three
-    horizons; ``neural=False``: the base IMM alone) for n vehicles present every step."""
-    from ..features import N_FEATURES, RowFeatures
-    from ..model.bank import IntentionBank
-    from ..model.dncimm import DNCIMM
-    from ..model.modelfile import load_model
-    from ..pretrained import pretrained_path
-
-    model = load_model(pretrained_path())[0] if neural else DNCIMM(variant="no-neural")
-    rng = np.random.default_rng(0)
-    d = rng.normal(1.875, 0.2, n)
-    keys = np.arange(n)
-    frames = []
-    for t in range(8):
-        z = np.stack([np.full(n, 1.2 * t), d + 0.01 * t, np.full(n, 30.0), np.full(n, 0.25)], 1)
-        frames.append(RowFeatures(rng.normal(size=(n, N_FEATURES - 3)).astype(np.float32), z,
-                                  np.tile(np.array([1.875, 5.625, -1.875], np.float32), (n, 1)), np.ones((n, 3), bool)))
-    bank = IntentionBank(model, backend=backend)
-    repeats = repeats or max(30, 20000 // max(n, 1))
-    times = []
-    for i in range(repeats + 10):
-        f = frames[i % len(frames)]
-        t0 = time.perf_counter()
-        bank.step(keys, f)
-        if i >= 10:
-            times.append(time.perf_counter() - t0)
-    return _median(times) * 1e6 / max(n, 1)
-
-
-def bank_main(counts: list[int]) -> None:
-    from ..model.bank import BACKENDS
-
-    fp = time_filterpy_step() * TRACKS_PER_VEHICLE
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s); FilterPy loop: {fp:.0f} us per "
-          f"vehicle-step ({TRACKS_PER_VEHICLE} IMMEstimators)")
-    print(f"{'vehicles':>8} {'backend':>9} {'bank us/veh':>11} {'IMM only':>9} {'FilterPy/bank':>13}")
-    for n in counts:
-        for be in BACKENDS:
-            t, t_imm = time_bank(n, be), time_bank(n, be, neural=False)
-            print(f"{n:>8} {be:>9} {t:>11.2f} {t_imm:>9.2f} {fp / t:>12.0f}x")
-
-
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description="Timings of imm_step (us per step / track / vehicle).")
     ap.add_argument("B", nargs="*", type=int, default=[1, 120, 600, 3000])
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
-    ap.add_argument("--bank", action="store_true", help="time the whole bank (both backends) at B vehicles")
     a = ap.parse_args(argv)
     if a.threads:
         torch.set_num_threads(a.threads)
-    if a.bank:
-        bank_main(a.B if a.B != [1, 120, 600, 3000] else [1, 100, 1000])
-        return
     dtype = getattr(torch, a.dtype)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {a.dtype}, median of {a.repeats}")
     print(f"{'B':>6} {'mode':>22} {'us/step':>9} {'us/track':>9} {'us/vehicle':>10} {'cpu us/step':>11}")

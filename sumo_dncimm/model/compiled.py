@@ -2,16 +2,18 @@
 
 Per step, for ``n`` vehicles and ``H`` horizons (rows vehicle-major, ``B = n H``), the
 same computation as :meth:`IntentionBank._calibrate` and :func:`~sumo_dncimm.imm.imm_step`
-in torch, in six calls::
+in torch, in seven calls (four numba kernels, three matrix products)::
 
     g   = clip((base - mean) / std, -c, c)                       [n,183]  (numba)
-    pre = g @ W_base                                             [n,128]  (BLAS)
+    pre = g @ W_base                                             [n,128]  (torch.mm)
     h1  = relu(pre[:, None] + pre_h)                             [B,128]  (numba)
-    h2  = relu(h1 @ W2^T + b2)                                   [B,64]   (BLAS + numba)
-    o   = h2 @ [W_tr; W_like]^T                                  [B,12]   (BLAS)
+    h2  = relu(h1 @ W2^T + b2)                                   [B,64]   (torch.mm + numba)
+    o   = h2 @ [W_tr; W_like]^T                                  [B,12]   (torch.mm)
     heads, calibration, entry of new rows, IMM cycle             [B]      (numba, one call)
 
-The three matrix products are numpy's (its BLAS, in the bank's dtype); everything
+The three matrix products are torch's, in the bank's dtype (its threads are the ones
+the predictor sets; numpy's BLAS starts threads of its own, which spin against other
+processes on a shared machine: 8 ms instead of 0.3 for one product here); everything
 element-wise is fused into numba kernels, so the per-step cost no longer grows with the
 ~300 small torch operations of the torch path. The IMM state is float64 (see
 :mod:`sumo_dncimm.imm.compiled`). ``cache=True`` keeps the compiled code across processes.
