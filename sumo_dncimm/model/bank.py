@@ -94,7 +94,7 @@ class IntentionBank:
         self.models = full.lateral() if self.reduced else full
         self._obs = list(full.LATERAL_OBS) if self.reduced else [0, 1, 2, 3]
         self.keys = np.empty(0, np.int64)  # internal order of the state rows (vehicle-major)
-        self.state: IMMState | None = None
+        self._state: IMMState | None = None  # the torch backend's
         hidx = [settings.HORIZONS_S.index(h) for h in self.horizons]
         onehot = torch.from_numpy(horizon_onehot(np.array(hidx)))
         # The network in the bank's dtype (the model's own when they agree).
@@ -143,9 +143,20 @@ class IntentionBank:
     def __len__(self) -> int:
         return len(self.keys)
 
+    @property
+    def state(self) -> IMMState | None:
+        """The IMM state of every row (vehicle-major), None before the first vehicle. The
+        compiled backend's is float64 (the lateral half where the bank runs that), as
+        tensors sharing the arrays' memory."""
+        if self.backend == "torch":
+            return self._state
+        if not len(self._clm):
+            return None
+        return IMMState(torch.from_numpy(self._cx), torch.from_numpy(self._cP), torch.from_numpy(self._clm))
+
     def reset(self) -> None:
         self.keys = np.empty(0, np.int64)
-        self.state = None
+        self._state = None
         if self.backend == "compiled":
             self._cx, self._cP, self._clm = self._cx[:0], self._cP[:0], self._clm[:0]
 
@@ -180,12 +191,12 @@ class IntentionBank:
         np_dtype = np.float32 if self.dtype == torch.float32 else np.float64
         z = torch.from_numpy(np.repeat(feats.z[:, self._obs], H, axis=0).astype(np_dtype))  # vehicle-major rows
         targets = torch.from_numpy(np.repeat(feats.targets, H, axis=0).astype(np_dtype))
-        if self.state is not None and np.array_equal(keys, self.keys):
+        if self._state is not None and np.array_equal(keys, self.keys):
             # The same vehicles in the same order as last step: no bookkeeping.
             cal = self._calibrate(torch.from_numpy(feats.base).to(self.dtype))
-            res = imm_step(self.state, z, None, targets, self.models, cal.log_Pi, cal.correction,
+            res = imm_step(self._state, z, None, targets, self.models, cal.log_Pi, cal.correction,
                            combine=False)
-            self.state = res.state
+            self._state = res.state
             log_mu = res.log_mu.reshape(N, H, 3).numpy()
             self._drop_non_finite(log_mu)
             return BankOutput(keys, log_mu, cal.delta.reshape(N, H, 3, 3).numpy(),
@@ -199,7 +210,7 @@ class IntentionBank:
         hrows = lambda v: (v[:, None] * H + np.arange(H)[None, :]).ravel()  # noqa: E731
         parts_state, parts_delta, parts_r = [], [], []
         if len(ci):
-            prev = self.state.index(torch.from_numpy(hrows(order[pos_c[ci]])))
+            prev = self._state.index(torch.from_numpy(hrows(order[pos_c[ci]])))
             cal = self._calibrate(torch.from_numpy(feats.base[ci]).to(self.dtype))
             crows = torch.from_numpy(hrows(ci))
             res = imm_step(prev, z[crows], None, targets[crows], self.models, cal.log_Pi,
@@ -218,9 +229,9 @@ class IntentionBank:
         internal = np.r_[ci, ei]
         inverse = np.empty(N, np.int64)
         inverse[internal] = np.arange(N)
-        self.state = state.index(torch.from_numpy(hrows(inverse)))
+        self._state = state.index(torch.from_numpy(hrows(inverse)))
         self.keys = keys
-        log_mu = self.state.log_mu.reshape(N, H, 3).numpy()
+        log_mu = self._state.log_mu.reshape(N, H, 3).numpy()
         self._drop_non_finite(log_mu)
         delta = torch.cat(parts_delta).reshape(N, H, 3, 3).numpy()[inverse]
         r_c = torch.cat(parts_r).reshape(N, H, 3).numpy()[inverse]
