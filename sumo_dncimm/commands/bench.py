@@ -129,17 +129,18 @@ def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path, th
                 libsumo.simulationStep()
         vehicles = 0
         hook_s0, hook_k0 = (hook.seconds, hook.steps) if hook else (0.0, 0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             libsumo.simulationStep()
             vehicles += libsumo.vehicle.getIDCount()
         seconds = (time.perf_counter() - t0) / steps
+        cpu = (time.process_time() - c0) / steps  # all threads of this process: spinning shows here
         hook_s = (hook.seconds - hook_s0) / max(hook.steps - hook_k0, 1) if hook else 0.0  # the timed steps
     finally:
         if hook is not None:
             hook.close()  # also unregisters it
         libsumo.close()
-    return {"step_s": seconds, "vehicles": vehicles / steps, "hook_step_s": hook_s,
+    return {"step_s": seconds, "cpu_s": cpu, "vehicles": vehicles / steps, "hook_step_s": hook_s,
             "threads": hook.threads if hook else None}
 
 
@@ -270,12 +271,17 @@ def bench_contended(n: int = 300, steps: int = 150, repeats: int = 3, threads=("
             hook_busy = float(np.median([r["hook_step_s"] for r in busy]))
             step_free = float(np.median([r["step_s"] for r in free]))
             step_busy = float(np.median([r["step_s"] for r in busy]))
+            cpu_free = float(np.median([r["cpu_s"] for r in free]))
+            cpu_busy = float(np.median([r["cpu_s"] for r in busy]))
             rows.append({"threads": str(th), "torch_threads": free[0]["threads"], "vehicles": round(free[0]["vehicles"]),
                          "hook_ms": hook_free * 1e3, "hook_contended_ms": hook_busy * 1e3, "ratio": hook_busy / hook_free,
                          "step_ms": step_free * 1e3, "step_contended_ms": step_busy * 1e3,
-                         "step_ratio": step_busy / step_free, "repeats": repeats})
+                         "step_ratio": step_busy / step_free, "cpu_ms": cpu_free * 1e3,
+                         "cpu_contended_ms": cpu_busy * 1e3, "cpu_ratio": cpu_busy / cpu_free,
+                         "load_before": os.getloadavg()[0], "repeats": repeats})
             say(f"  threads={th} ({free[0]['threads']} torch): hook {hook_free * 1e3:.2f} ms/step alone, "
-                f"{hook_busy * 1e3:.2f} contended (x{hook_busy / hook_free:.2f}); SUMO + hook x{step_busy / step_free:.2f}")
+                f"{hook_busy * 1e3:.2f} contended (x{hook_busy / hook_free:.2f}); SUMO + hook x{step_busy / step_free:.2f}; "
+                f"CPU time per step {cpu_free * 1e3:.2f} / {cpu_busy * 1e3:.2f} ms (x{cpu_busy / cpu_free:.2f})")
     return rows
 
 
@@ -562,13 +568,17 @@ def format_bench(r: dict) -> str:
                   f"(x{io['subscriptions_us'] / io['getters_us']:.2f}), and subscriptions add "
                   f"{io['subscription_step_us']:.2f} us/vehicle to SUMO's step.", ""]
     if "contended" in r:
-        lines += ["Contended: a CPU-bound process on the other core (plain model; medians of alternating runs).", "",
-                  "| threads | torch threads | vehicles | hook [ms/step] | hook, contended | ratio | SUMO + hook [ms/step] | contended | ratio |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += ["Contended: a CPU-bound process on the other core (plain model; medians of alternating runs). "
+                  "CPU time: this process's, all its threads (threads that spin would add to it; waiting for a "
+                  "core does not).", "",
+                  "| threads | torch threads | vehicles | hook [ms/step] | hook, contended | ratio | SUMO + hook [ms/step] "
+                  "| contended | ratio | CPU [ms/step] | CPU, contended | ratio |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for row in r["contended"]:
             lines.append(f"| {row['threads']} | {row['torch_threads']} | {row['vehicles']} | {row['hook_ms']:.2f} | "
                          f"{row['hook_contended_ms']:.2f} | **{row['ratio']:.2f}** | {row['step_ms']:.2f} | "
-                         f"{row['step_contended_ms']:.2f} | {row['step_ratio']:.2f} |")
+                         f"{row['step_contended_ms']:.2f} | {row['step_ratio']:.2f} | {row.get('cpu_ms', float('nan')):.2f} | "
+                         f"{row.get('cpu_contended_ms', float('nan')):.2f} | {row.get('cpu_ratio', float('nan')):.2f} |")
         lines.append("")
     if "scale" in r:
         sc = r["scale"]

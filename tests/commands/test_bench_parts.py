@@ -26,14 +26,14 @@ def test_the_tables_show_the_ratios_measured():
          "io": {"vehicles": 300, "getters_us": 1.0, "subscriptions_us": 1.5, "subscription_step_us": 0.9},
          "contended": [{"threads": "auto", "torch_threads": 1, "vehicles": 300, "hook_ms": 4.0,
                         "hook_contended_ms": 5.0, "ratio": 1.25, "step_ms": 4.5, "step_contended_ms": 5.6,
-                        "step_ratio": 1.24, "repeats": 3}],
+                        "step_ratio": 1.24, "cpu_ms": 4.4, "cpu_contended_ms": 4.5, "cpu_ratio": 1.02, "repeats": 3}],
          "scale": {"vehicles": 10000, "steps": 50, "ratio": 7.5,
                    "alone": {"ms_per_step": 20.0, "steps_per_s": 50.0, "real_time_factor": 2.0, "peak_rss_mb": 300,
                              "hook_ms": 0.0},
                    "hook": {"ms_per_step": 150.0, "steps_per_s": 6.7, "real_time_factor": 0.27, "peak_rss_mb": 900,
                             "hook_ms": 130.0}}}
     md = bench.format_bench(r)
-    assert "(x1.50)" in md and "| **1.25** |" in md
+    assert "(x1.50)" in md and "| **1.25** |" in md and "| 4.40 | 4.50 | 1.02 |" in md
     assert "| SUMO + hook | 150.0 | 6.7 | 0.27x | 900 |" in md and "| ratio | 7.50 |" in md
 
 
