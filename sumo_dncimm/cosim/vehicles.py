@@ -5,8 +5,8 @@ With ``parameters="all"`` (the default) each vehicle gets ``dncimm.h<H>.pLK`` ..
 ``dncimm.pLCR``, ``dncimm.intention`` for the headline one, as texts with three decimals;
 ``"headline"`` writes only the headline's four, ``"none"`` nothing (the log and
 ``hook.latest`` still have every horizon). A value is only sent when its text changes.
-Each ``setParameter`` costs about 1 us in libsumo: the 16 parameters were a sixth of the
-hook's time at 300 vehicles.
+Each ``setParameter`` costs about 1 us in libsumo: writing the headline's four instead of
+all sixteen cut the hook's time at 300 plain vehicles by 30% (``bench``, README Performance).
 
 A vehicle left out of a step (its state is not sane, see :mod:`sumo_dncimm.predictor`)
 gets ``"nan"`` as every probability and ``"unknown"`` as every intention (``float()``
