@@ -191,12 +191,11 @@ def test_generated_location6_network_and_replay_in_the_carriageways_frame(locati
     assert upper[1].getFromNode().getCoord()[0] == pytest.approx(float(road.x_of_s(1, road.lane_end_s(1, 0))))
     metrics = cosim_replay(work / "01", out=tmp_path / "run", compare_offline=True)
     diff = metrics.consistency["posterior_abs_diff_at_samples"]
-    # Known gap (open): on this 4+3 chain a few vehicles near the merge junction differ
-    # between SUMO's reading and the recording's by up to ~1e-2 for a few dozen frames
-    # (0.1 % of rows, seen with the schema-2 model whose neighbour widths step where the
-    # merging lane ends); everywhere else the two sources agree to rounding.
-    assert diff["samples"] > 0 and diff["median"] < 1e-5 and diff["max"] < 2e-2
-    assert all(v["abs_diff"] < 0.02 for v in metrics.consistency["macro_f1"].values())
+    # With the float32 torch bank this case once differed by 4.6e-3 at the samples (9e-3 on
+    # 78 of 74,877 rows, 3 vehicles, none near the lane's end: not diagnosed); the default
+    # float64 compiled bank gives 2e-5 at the samples, 1.3e-3 at most on any row.
+    assert diff["samples"] > 0 and diff["max"] < 1e-3
+    assert all(v["abs_diff"] == 0.0 for v in metrics.consistency["macro_f1"].values())
     assert metrics.run["faults"] == {}
 
 
