@@ -9,7 +9,7 @@ from sumo_dncimm.imm import calibrate_transition, imm_init, imm_step, likelihood
 from sumo_dncimm.imm.compiled import imm_step_compiled
 from sumo_dncimm.imm.motion import MotionModels
 
-from test_imm import LANE, lane_change, lane_targets
+from test_imm import LANE, filterpy_imm, lane_change, lane_targets
 
 
 def _np(models):
@@ -60,15 +60,7 @@ def test_compiled_step_matches_filterpy_imm_estimator_over_500_steps():
     T = 501
     z, d_true = lane_change(T, direction=1.0, t_cross=10.0, seed=1)
     targets = lane_targets(np.where(d_true > LANE / 2, LANE, 0.0))
-    x0 = np.concatenate([z[0], [0.0, 0.0]]).reshape(6, 1)
-    filters = []
-    for j in range(3):
-        f = filterpy.KalmanFilter(dim_x=6, dim_z=4, dim_u=1)
-        f.F, f.Q = m64.F[j].numpy().copy(), m64.Q[j].numpy().copy()
-        f.H, f.R = m64.H.numpy().copy(), m64.R.numpy().copy()
-        f.x, f.P = x0.copy(), np.diag(m64.P0_diag.numpy())
-        filters.append(f)
-    imm = filterpy.IMMEstimator(filters, m64.mu0.numpy().copy(), m64.pi_base.numpy().copy())
+    imm, filters = filterpy_imm(filterpy, m64, z[0])
     x, P, lm = _state_np(imm_init(torch.from_numpy(z[:1]), m64.log_mu_initial(), m64.P0_diag))
     F, Q, g, R = _np(m64)
     log_Pi = np.ascontiguousarray(np.broadcast_to(m64.log_pi_base().numpy(), (1, 3, 3)))

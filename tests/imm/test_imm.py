@@ -47,6 +47,20 @@ def lane_targets(lane_centre: np.ndarray) -> np.ndarray:
     return np.stack([lane_centre, lane_centre + LANE, lane_centre - LANE], axis=-1)
 
 
+def filterpy_imm(filterpy, models: MotionModels, z0: np.ndarray):
+    """FilterPy's IMMEstimator with our three mode models (float64), started at ``z0``
+    [4] with zero accelerations; returns (imm, its three KalmanFilters)."""
+    x0 = np.concatenate([z0, [0.0, 0.0]]).reshape(6, 1)
+    filters = []
+    for j in range(3):
+        f = filterpy.KalmanFilter(dim_x=6, dim_z=4, dim_u=1)
+        f.F, f.Q = models.F[j].numpy().copy(), models.Q[j].numpy().copy()
+        f.H, f.R = models.H.numpy().copy(), models.R.numpy().copy()
+        f.x, f.P = x0.copy(), np.diag(models.P0_diag.numpy())
+        filters.append(f)
+    return filterpy.IMMEstimator(filters, models.mu0.numpy().copy(), models.pi_base.numpy().copy()), filters
+
+
 def run(z, targets, models, mask=None, log_Pi=None, corr=None, dtype=torch.float64):
     """Run imm_step over ``z [T,B,4]``; returns the list of results."""
     z = torch.as_tensor(z, dtype=dtype)
@@ -95,16 +109,7 @@ def test_matches_filterpy_imm_estimator_over_500_steps(m64):
     own = np.where(d_true > LANE / 2, LANE, 0.0)
     targets = lane_targets(own)  # [T,3]
 
-    P0 = np.diag(m64.P0_diag.numpy())
-    x0 = np.concatenate([z[0], [0.0, 0.0]]).reshape(6, 1)
-    filters = []
-    for j in range(3):
-        f = filterpy.KalmanFilter(dim_x=6, dim_z=4, dim_u=1)
-        f.F, f.Q = m64.F[j].numpy().copy(), m64.Q[j].numpy().copy()
-        f.H, f.R = m64.H.numpy().copy(), m64.R.numpy().copy()
-        f.x, f.P = x0.copy(), P0.copy()
-        filters.append(f)
-    imm = filterpy.IMMEstimator(filters, m64.mu0.numpy().copy(), m64.pi_base.numpy().copy())
+    imm, filters = filterpy_imm(filterpy, m64, z[0])
 
     results = run(z[:, None], targets[:, None], m64)
     dev_mu = dev_x = dev_P = 0.0
