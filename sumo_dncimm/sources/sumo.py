@@ -173,29 +173,21 @@ class SumoWorld:
 
     def _carriageway_bounds(self, carriageway: str) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """Lane boundaries of a carriageway from all its edges (the widest lane set), and
-        the s range where each of its lanes exists (begin, end; ``-inf`` / ``inf`` where
-        the lane runs to the start / end of the chain, as the importer's extents do)."""
+        the s range where each of its lanes exists (begin, end: :meth:`lane_extents`'s row)."""
         c = self.conn
         widths: dict[int, float] = {}
-        spans: dict[int, list[float]] = {}
-        first, last = np.inf, -np.inf
         for e in c.edge.getIDList():
             if e.startswith(":") or c.edge.getParameter(e, "dncimm.carriageway") != carriageway \
                     or c.edge.getParameter(e, "dncimm.ramp"):
                 continue
             off = int(c.edge.getParameter(e, "dncimm.laneOffset") or 0)
-            s0 = float(c.edge.getParameter(e, "dncimm.s0") or 0.0)
-            s1 = s0 + c.lane.getLength(f"{e}_0")
-            first, last = min(first, s0), max(last, s1)
             for k in range(c.edge.getLaneNumber(e)):
                 widths.setdefault(k + off, c.lane.getWidth(f"{e}_{k}"))
-                span = spans.setdefault(k + off, [np.inf, -np.inf])
-                span[0], span[1] = min(span[0], s0), max(span[1], s1)
         lanes = sorted(widths)
         w = np.array([widths[k] for k in lanes])
-        begin = np.array([-np.inf if spans[k][0] <= first else spans[k][0] for k in lanes])
-        end = np.array([np.inf if spans[k][1] >= last else spans[k][1] for k in lanes])
-        return np.r_[0.0, np.cumsum(w)], (begin, end)
+        ext = self.lane_extents()
+        row = int(carriageway) - 1
+        return np.r_[0.0, np.cumsum(w)], (ext.begin[row, lanes], ext.end[row, lanes])
 
     def lane_extents(self):
         """Where each lane of the network's chained carriageways exists
