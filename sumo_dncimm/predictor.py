@@ -24,6 +24,7 @@ import torch
 from . import settings
 from .features import FeatureHistory, RowFeatures
 from .model.bank import BankOutput, IntentionBank
+from .model.decision import DecisionState, decision_step
 from .model.dncimm import DNCIMM
 from .snapshot import FAULT_OK, Neighbours, Snapshot, vehicle_faults
 
@@ -108,6 +109,7 @@ class OnlinePredictor:
         self.history = FeatureHistory()
         self.bank = IntentionBank(model, self.horizons)
         self.slots = Slots()
+        self.decision = DecisionState.empty(0)  # rows slot * H + h: the rule behind dncimm.intention
         self._threads_big = None  # "auto": threads for big batches
         if threads == "auto":
             self._threads_big = min(2, threads_allowed())
@@ -143,7 +145,27 @@ class OnlinePredictor:
         if len(snap) == 0:  # nobody sane: the bank forgets everyone
             return slots, entering, self.advance(snap.key, None)
         feats = self.history.step(snap, slots, neighbours)
-        return slots, entering, self.advance(snap.key, feats)
+        out = self.advance(snap.key, feats)
+        out.declared = self._decide(slots, entering, out.probs)
+        return slots, entering, out
+
+    def _decide(self, slots: np.ndarray, entering: np.ndarray, probs: np.ndarray) -> np.ndarray:
+        """One frame of the decision rule for the vehicles in ``slots`` [N] (``entering``:
+        their first frame); probs [N, H, 3]. Returns the declared classes [N, H]."""
+        H = probs.shape[1]
+        need = (int(slots.max()) + 1) * H
+        if need > len(self.decision.declared):
+            grown = DecisionState.empty(max(need, 2 * len(self.decision.declared)))
+            for a, b in zip((grown.declared, grown.pending, grown.count),
+                            (self.decision.declared, self.decision.pending, self.decision.count)):
+                a[:len(b)] = b
+            self.decision = grown
+        rows = (slots[:, None] * H + np.arange(H)).ravel()
+        d = self.decision
+        new = decision_step(DecisionState(d.declared[rows], d.pending[rows], d.count[rows]),
+                            probs.reshape(-1, 3), np.repeat(entering, H))
+        d.declared[rows], d.pending[rows], d.count[rows] = new.declared, new.pending, new.count
+        return new.declared.reshape(len(slots), H)
 
     def advance(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
         """The bank's step for vehicles whose features are already known (offline runs
@@ -176,4 +198,9 @@ def _expand(out: BankOutput, keys: np.ndarray, keep: np.ndarray) -> BankOutput:
         b[keep] = a
         return b
 
-    return BankOutput(keys, full(out.log_mu, (H, 3)), full(out.delta, (H, 3, 3)), full(out.r_centred, (H, 3)))
+    declared = None
+    if out.declared is not None:
+        declared = np.zeros((len(keys), H), out.declared.dtype)
+        declared[keep] = out.declared
+    return BankOutput(keys, full(out.log_mu, (H, 3)), full(out.delta, (H, 3, 3)), full(out.r_centred, (H, 3)),
+                      declared)

@@ -198,7 +198,7 @@ class DNCIMMListener(StepListener):
             extra = {"sumo_intention": self._sumo_wish(log_ids)} if self.sumo_intention else None
             self.log.append(now, int(round(now / settings.DT)), log_ids, out.probs[rows], snap.lane[rows],
                             snap.d[rows], out.delta[rows], out.r_centred[rows], self.horizons, extra,
-                            keys=snap.key[rows])
+                            keys=snap.key[rows], intention=out.intention[rows])
         self.latest = (ids, out)
         self.record.count(len(ids) - excluded, time.perf_counter() - t0, now, excluded)
         return out

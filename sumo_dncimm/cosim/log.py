@@ -6,7 +6,7 @@ that crashes loses at most the chunk in memory and ``pandas.read_parquet(RUN/pre
 reads the rest. CSV appends to ``predictions.csv`` and flushes per chunk.
 
 Columns: ``time`` [s], ``frame``, ``vehicle`` (SUMO id), ``horizon`` [s], ``pLK``, ``pLCL``,
-``pLCR``, ``intention``, ``lane`` (index from the right), ``d`` [m], the calibration
+``pLCR``, ``intention`` (the class written onto the vehicle: the decision rule's), ``lane`` (index from the right), ``d`` [m], the calibration
 signals ``delta_<from>_<to>`` (9) and ``r_<mode>`` (3, centred), and, in free mode,
 ``sumo_intention`` (SUMO's own lane-change wish: LK/LCL/LCR).
 """
@@ -56,8 +56,9 @@ class PredictionLog:
     def append(self, time: float, frame: int, ids: list[str], probs: np.ndarray, lane: np.ndarray,
                d: np.ndarray, delta: np.ndarray, r_centred: np.ndarray,
                horizons=settings.HORIZONS_S, extra: dict | None = None,
-               keys: np.ndarray | None = None) -> None:
-        """One step: probs [N,H,3], delta [N,H,3,3], r_centred [N,H,3]; extra [N] columns.
+               keys: np.ndarray | None = None, intention: np.ndarray | None = None) -> None:
+        """One step: probs [N,H,3], delta [N,H,3,3], r_centred [N,H,3]; extra [N] columns;
+        intention [N,H] the class written onto the vehicles (default: the argmax of probs).
 
         ``keys`` (int, one per vehicle for its whole life) let the log store each id once
         per chunk; without them the ids are looked up every step."""
@@ -70,7 +71,9 @@ class PredictionLog:
             for k, v in zip(keys.tolist(), ids):
                 if k not in self._names:
                     self._names[k] = v
-        self._parts.append((time, frame, keys, probs, lane, d, delta, r_centred, extra, H, horizons))
+        if intention is None:
+            intention = probs.argmax(axis=-1)
+        self._parts.append((time, frame, keys, probs, lane, d, delta, r_centred, extra, H, horizons, intention))
         self._rows += n * H
         if self._rows >= self.chunk_rows:
             self.flush()
@@ -94,7 +97,8 @@ class PredictionLog:
                                                       pa.array([names[k] for k in uniq.tolist()])),
             "horizon": np.tile(np.asarray(horizons, np.int8), int(counts.sum())),
             "pLK": probs[:, 0], "pLCL": probs[:, 1], "pLCR": probs[:, 2],
-            "intention": pa.DictionaryArray.from_arrays(probs.argmax(axis=1).astype(np.int8), pa.array(MODES)),
+            "intention": pa.DictionaryArray.from_arrays(
+                np.concatenate([p[11].reshape(-1) for p in parts]).astype(np.int8), pa.array(MODES)),
             "lane": np.repeat(np.concatenate([p[4] for p in parts]).astype(np.int8), H),
             "d": np.repeat(np.concatenate([p[5] for p in parts]).astype(np.float32), H),
         }

@@ -32,6 +32,7 @@ class RecordingRun:
     log_mu: np.ndarray
     delta: np.ndarray | None = None
     r_centred: np.ndarray | None = None
+    declared: np.ndarray | None = None  # [N, H] the online decision rule's class (run_frames)
 
     @property
     def pred(self) -> np.ndarray:
@@ -92,12 +93,13 @@ def run_tracks(model: DNCIMM, rec: RecordingData, ctx: RecordingContext, run: Re
 def run_frames(model: DNCIMM, rec: RecordingData, horizons=settings.HORIZONS_S) -> RecordingRun:
     """The recording frame by frame through the online predictor, as co-simulation steps it
     (one snapshot per frame, neighbours by geometry, features from the running history),
-    without SUMO; ``delta`` and ``r_centred`` are kept. Slower than :func:`run_recording`
+    without SUMO; ``delta``, ``r_centred`` and the decision rule's ``declared`` are kept. Slower than :func:`run_recording`
     (a Python step per frame), and equal to it up to float rounding."""
     snap, _, _ = rec.snapshot()
     n = len(snap)
     run = RecordingRun(rec, np.zeros((n, len(horizons), 3), np.float32),
                        np.zeros((n, len(horizons), 3, 3), np.float32), np.zeros((n, len(horizons), 3), np.float32))
+    run.declared = np.zeros((n, len(horizons)), np.int8)
     predictor = OnlinePredictor(model, horizons)
     frames = rec.table["frame"].to_numpy()
     order = np.argsort(frames, kind="stable")
@@ -107,6 +109,7 @@ def run_frames(model: DNCIMM, rec: RecordingData, horizons=settings.HORIZONS_S) 
             rows = order[a:b]
             out = predictor.step(snap.take(rows)).output
             run.log_mu[rows], run.delta[rows], run.r_centred[rows] = out.log_mu, out.delta, out.r_centred
+            run.declared[rows] = out.intention
     return run
 
 

@@ -48,6 +48,7 @@ class BankOutput:
     log_mu: np.ndarray
     delta: np.ndarray
     r_centred: np.ndarray
+    declared: np.ndarray | None = None  # [N, H] the decision rule's class, where one runs
 
     @cached_property
     def probs(self) -> np.ndarray:
@@ -57,8 +58,10 @@ class BankOutput:
 
     @property
     def intention(self) -> np.ndarray:
-        """[N, H] argmax class per horizon (0 LK, 1 LCL, 2 LCR)."""
-        return self.log_mu.argmax(axis=-1)
+        """[N, H] class per horizon (0 LK, 1 LCL, 2 LCR): the decision rule's
+        (:mod:`~sumo_dncimm.model.decision`) where the online predictor ran it, else the
+        argmax of the posterior."""
+        return self.declared if self.declared is not None else self.log_mu.argmax(axis=-1)
 
 
 DROPPED_KEY = np.iinfo(np.int64).min  # the key of a state row dropped for being non-finite

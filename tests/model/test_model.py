@@ -308,6 +308,12 @@ def test_the_online_predictor_frame_by_frame_equals_the_offline_run(tmp_path):
     np.testing.assert_allclose(online.log_mu, offline.log_mu, atol=2e-4)
     np.testing.assert_allclose(online.delta, offline.delta, atol=2e-4)
     assert (offline.pred != 0).any()  # the random model does predict lane changes here
+    # dncimm.intention online is the decision rule, the same as offline scoring applies
+    from sumo_dncimm.model.decision import decide_rows
+
+    declared = decide_rows(np.exp(online.log_mu), rec.track_start())
+    np.testing.assert_array_equal(online.declared, declared)
+    assert (declared != 0).any() and (declared != online.pred).any()  # not vacuous: the rule differs from argmax
 
 
 def test_metrics_are_typed_and_their_json_keeps_its_layout(tmp_path):
