@@ -15,7 +15,6 @@ when it is sane again; its row of the output is NaN.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,20 +26,9 @@ from .model.bank import BankOutput, IntentionBank
 from .model.decision import DecisionState, decision_step
 from .model.dncimm import DNCIMM
 from .snapshot import FAULT_OK, Neighbours, Snapshot, vehicle_faults
+from .torch_threads import cores_allowed
 
 THREADS_MIN_VEHICLES = 200  # [vehicles] from here on a second torch thread pays (2-core Xeon)
-
-
-def threads_allowed() -> int:
-    """Threads this process may use: OMP_NUM_THREADS where set (batch runs set it), else
-    the CPUs it may run on."""
-    env = os.environ.get("OMP_NUM_THREADS", "")
-    if env.isdigit() and int(env) > 0:
-        return int(env)
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 class Slots:
@@ -112,7 +100,7 @@ class OnlinePredictor:
         self.decision = DecisionState.empty(0)  # rows slot * H + h: the rule behind dncimm.intention
         self._threads_big = None  # "auto": threads for big batches
         if threads == "auto":
-            self._threads_big = min(2, threads_allowed())
+            self._threads_big = min(2, cores_allowed())
             torch.set_num_threads(1)
         elif threads is not None:
             torch.set_num_threads(int(threads))

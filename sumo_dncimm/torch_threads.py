@@ -1,6 +1,7 @@
 """Torch's thread count for a stretch of code."""
 from __future__ import annotations
 
+import os
 from contextlib import contextmanager
 
 import torch
@@ -24,3 +25,16 @@ def torch_threads(n: int):
 
 def one_thread():
     return torch_threads(1)
+
+
+def cores_allowed() -> int:
+    """The CPUs this process may run on (``os.sched_getaffinity``; fewer where
+    OMP_NUM_THREADS says so, as batch and reproduce jobs set it)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    env = os.environ.get("OMP_NUM_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        n = min(n, int(env))
+    return max(1, n)

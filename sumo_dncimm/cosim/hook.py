@@ -26,7 +26,6 @@ written there too (:meth:`DNCIMMListener._check_faults`).
 from __future__ import annotations
 
 import atexit
-import os
 import sys
 import time
 from pathlib import Path
@@ -45,6 +44,7 @@ from ..predictor import OnlinePredictor
 from ..pretrained import pretrained_path
 from ..snapshot import FAULT_NAMES, FAULT_NO_LANE, FAULT_UNKNOWN_EDGE, fault_detail
 from ..sources.sumo import SumoWorld
+from ..torch_threads import cores_allowed
 from . import signals
 from .log import PredictionLog
 from .record import FaultLog, RunRecord
@@ -53,19 +53,6 @@ from .vehicles import VehicleWriter, parameter_choice
 
 ARRIVAL_SLACK = 1.0  # [m] a vehicle last seen within its step's travel + this of its route's end arrived there
 AUTO_THREADS = 1  # torch threads of threads="auto" (measured: README, Performance, threads under contention)
-
-
-def cores_allowed() -> int:
-    """The CPUs this process may run on (``os.sched_getaffinity``; fewer where
-    OMP_NUM_THREADS says so)."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        n = os.cpu_count() or 1
-    env = os.environ.get("OMP_NUM_THREADS", "")
-    if env.isdigit() and int(env) > 0:
-        n = min(n, int(env))
-    return max(1, n)
 
 
 def hook_threads(threads: int | str | None) -> int:

@@ -34,7 +34,7 @@ from ..evaluation.metrics import f1_scores
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
 from ..progress import Progress, say
-from ..torch_threads import torch_threads
+from ..torch_threads import cores_allowed, torch_threads
 from .dataset import WindowSet
 
 
@@ -134,7 +134,8 @@ def _validate(model, val: WindowSet, cfg: TrainConfig, val_g=None) -> dict:
 
 def train_threads() -> int:
     """Torch threads for training: ``settings.TRAIN_THREADS``, else the environment's
-    ``SUMO_DNCIMM_TRAIN_THREADS``, else every core this process may run on.
+    ``SUMO_DNCIMM_TRAIN_THREADS``, else :func:`~sumo_dncimm.torch_threads.cores_allowed`
+    (the cores this process may run on).
 
     Set it to 1 on a machine whose other cores are busy: torch's threads wait for each
     other at every operation, and with a core taken by another process two threads run
@@ -151,10 +152,7 @@ def train_threads() -> int:
         if n < 1:
             raise InputError(f"SUMO_DNCIMM_TRAIN_THREADS={env!r}", expected="a whole number of threads >= 1")
         return n
-    try:
-        return max(len(os.sched_getaffinity(0)), 1)
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    return cores_allowed()
 
 
 def train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainResult:

@@ -2,6 +2,8 @@
 vehicles that left, and never more torch threads than the process has cores."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -105,13 +107,13 @@ def test_a_vehicle_that_leaves_is_forgotten_and_the_caches_stay_small():
 
 
 def test_the_hook_never_runs_more_threads_than_its_cores(monkeypatch):
-    monkeypatch.setattr(hook_module.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     for asked in (4, None, "auto", 1):
         torch.set_num_threads(2)
         hook = DNCIMMListener(None, conn=FakeSumo(), threads=asked)
         assert hook.threads == 1 and torch.get_num_threads() == 1, asked
-    monkeypatch.setattr(hook_module.os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
     assert hook_threads(8) == 3 and hook_threads(2) == 2 and hook_threads("auto") == hook_module.AUTO_THREADS
     monkeypatch.setenv("OMP_NUM_THREADS", "2")
     assert hook_threads(8) == 2
