@@ -138,6 +138,12 @@ class IntentionBank:
             )
         self._tw = {k: torch.from_numpy(self._c[k]) for k in ("w_base", "w2t", "wht")}
         self._obs_idx = np.asarray(self._obs, np.int64)
+        c, m = self._c, model
+        # the kernels' constant arguments, once (per step they are only passed on)
+        self._cal_args = (c["bh"], bool(m.neural), bool(m.use_delta), bool(m.use_r), float(HEAD_SCALE),
+                          float(m.beta), float(m.alpha), float(m.clip), c["log_pi_base"])
+        self._model_args = (self.H, c["F"], c["Q"], c["g"], c["R"], c["log_mu0"], c["P0"])
+        self._norm_args = (c["mean"], c["inv_std"], np_dtype(m.feature_clip))
         self._np_dtype = np_dtype
         M, n = self._c["F"].shape[:2]
         self._cx, self._cP, self._clm = np.empty((0, M, n)), np.empty((0, M, n, n)), np.empty((0, M))
@@ -256,23 +262,20 @@ class IntentionBank:
                 cont = sorted_keys[pos] == keys
                 src_v[cont] = order[pos[cont]]
             src = np.where(src_v[:, None] >= 0, src_v[:, None] * H + np.arange(H), -1).ravel()
-        m = self.model
-        if m.neural:
+        if self.model.neural:
             # the products in torch: its threads are the ones the predictor sets (numpy's
             # BLAS starts its own, which spin against other processes on a shared machine)
-            mm, t = torch.mm, torch.from_numpy
-            g = _kernels.normalise(np.ascontiguousarray(feats.base, self._np_dtype), c["mean"], c["inv_std"],
-                                   self._np_dtype(m.feature_clip))
-            h1 = _kernels.expand_relu(mm(t(g), self._tw["w_base"]).numpy(), c["pre_h"])
-            h2 = _kernels.bias_relu(mm(t(h1), self._tw["w2t"]).numpy(), c["b2"])
-            heads = mm(t(h2), self._tw["wht"]).numpy()
+            mm, t, tw = torch.mm, torch.from_numpy, self._tw
+            g = _kernels.normalise(np.ascontiguousarray(feats.base, self._np_dtype), *self._norm_args)
+            h1 = _kernels.expand_relu(mm(t(g), tw["w_base"]).numpy(), c["pre_h"])
+            h2 = _kernels.bias_relu(mm(t(h1), tw["w2t"]).numpy(), c["b2"])
+            heads = mm(t(h2), tw["wht"]).numpy()
         else:
             heads = np.zeros((N * H, 12), self._np_dtype)
         x, P, lm, delta, r_c, finite = _kernels.bank_step(
-            src, self._cx, self._cP, self._clm, heads, c["bh"], m.neural, m.use_delta, m.use_r, HEAD_SCALE,
-            float(m.beta), float(m.alpha), float(m.clip), c["log_pi_base"],
+            src, self._cx, self._cP, self._clm, heads, *self._cal_args,
             np.ascontiguousarray(feats.z, np.float64), self._obs_idx, np.ascontiguousarray(feats.targets, np.float64),
-            H, c["F"], c["Q"], c["g"], c["R"], c["log_mu0"], c["P0"])
+            *self._model_args)
         self._cx, self._cP, self._clm = x, P, lm
         self.keys = keys
         dt = self._np_dtype

@@ -9,7 +9,9 @@ in torch, in seven calls (four numba kernels, three matrix products)::
     h1  = relu(pre[:, None] + pre_h)                             [B,128]  (numba)
     h2  = relu(h1 @ W2^T + b2)                                   [B,64]   (torch.mm + numba)
     o   = h2 @ [W_tr; W_like]^T                                  [B,12]   (torch.mm)
-    heads, calibration, entry of new rows, IMM cycle             [B]      (numba, one call)
+    heads, calibration, entry of new rows, IMM cycle             [B]      (numba, one call:
+                                                                           calibrate, the lateral
+                                                                           kernel, its posterior)
 
 The three matrix products are torch's, in the bank's dtype (its threads are the ones
 the predictor sets; numpy's BLAS starts threads of its own, which spin against other
@@ -25,15 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..imm.compiled import imm_row, scratch
-
-
-@njit(cache=True, error_model="numpy")
-def _tanh(v):
-    """tanh through one expm1 (libm's tanh costs about four exps here); exact to rounding."""
-    e = math.expm1(-2.0 * abs(v))
-    t = -e / (2.0 + e)
-    return t if v >= 0 else -t if v < 0 else v  # NaN stays NaN
+from ..imm.compiled import exp_rows, fast_exp, fast_tanh, imm_row, imm_row_lateral, lateral_posterior, scratch
 
 
 @njit(cache=True, error_model="numpy")
@@ -77,6 +71,77 @@ def bias_relu(a, b):
     return a
 
 
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def calibrate(heads, head_bias, src, neural, use_delta, use_r, head_scale, beta, alpha, clip, log_pi_base):
+    """The calibration of every row (DNCIMM.calibration_from_signals), in flat loops that
+    the compiler vectorises (:func:`~sumo_dncimm.imm.compiled.fast_exp`, no libm call)::
+
+        Delta, r = head_scale tanh(heads + bias)            ([B,M,M], [B,M]; 0 where not used)
+        Pi = softmax_row(log Pi_base + beta Delta)          [B,M,M]
+        c = clip(alpha (r - mean r), -clip, clip)           [B,M]
+
+    Rows with ``src < 0`` (entering vehicles: no calibration on their first frame) get
+    Delta = r = 0. Returns ``(Pi, c, Delta, r - mean r)``, float64.
+    """
+    B = src.shape[0]
+    M = log_pi_base.shape[0]
+    K = M * M
+    delta = np.zeros((B, K))
+    r_c = np.zeros((B, M))
+    corr = np.zeros((B, M))
+    Pi = np.empty((B, K))
+    if neural and use_delta:
+        for b in range(B):
+            for k in range(K):
+                delta[b, k] = head_scale * fast_tanh(heads[b, k] + head_bias[k])
+    if neural and use_r:
+        for b in range(B):
+            for k in range(M):
+                r_c[b, k] = head_scale * fast_tanh(heads[b, K + k] + head_bias[K + k])
+    for b in range(B):
+        if src[b] < 0:
+            for k in range(K):
+                delta[b, k] = 0.0
+            for k in range(M):
+                r_c[b, k] = 0.0
+    # a = log Pi_base + beta Delta; no shift by the row's maximum is needed while
+    # |beta| head_scale is far below exp's range (pi_base > 0, |Delta| <= head_scale)
+    lpb = log_pi_base.ravel()
+    if abs(beta) * head_scale < 300.0:
+        for b in range(B):
+            for k in range(K):
+                Pi[b, k] = fast_exp(lpb[k] + beta * delta[b, k])
+    else:
+        for b in range(B):
+            for i in range(M):
+                amax = -np.inf
+                for j in range(M):
+                    a = lpb[i * M + j] + beta * delta[b, i * M + j]
+                    Pi[b, i * M + j] = a
+                    amax = a if a > amax else amax
+                for j in range(M):
+                    Pi[b, i * M + j] = math.exp(Pi[b, i * M + j] - amax)
+    for b in range(B):
+        for i in range(M):
+            tot = 0.0
+            for j in range(M):
+                tot += Pi[b, i * M + j]
+            inv = 1.0 / tot
+            for j in range(M):
+                Pi[b, i * M + j] *= inv
+    if neural and use_r:
+        for b in range(B):
+            mean_r = 0.0
+            for j in range(M):
+                mean_r += r_c[b, j]
+            mean_r /= M
+            for j in range(M):
+                r_c[b, j] -= mean_r
+                c = alpha * r_c[b, j]
+                corr[b, j] = clip if c > clip else -clip if c < -clip else c
+    return Pi.reshape(B, M, M), corr, delta.reshape(B, M, M), r_c
+
+
 @njit(cache=True, error_model="numpy")
 def bank_step(src, x, P, log_mu, heads, head_bias, neural, use_delta, use_r, head_scale,
               beta, alpha, clip, log_pi_base, zv, obs, tv, H, F, Q, g, R, log_mu0, P0_diag):
@@ -95,28 +160,32 @@ def bank_step(src, x, P, log_mu, heads, head_bias, neural, use_delta, use_r, hea
             F, Q, g, R the motion models; log_mu0 ``[M]``, P0_diag ``[n]``.
     Returns:
         ``(x, P, log_mu, delta [B,M,M], r_centred [B,M], all_finite)``.
+
+    The lateral IMM (3 modes, 3 states, 2 measured: what the bank runs) goes through the
+    register-resident :func:`~sumo_dncimm.imm.compiled.imm_row_lateral`, any other
+    through :func:`~sumo_dncimm.imm.compiled.imm_row`.
     """
     B = src.shape[0]
     M = log_pi_base.shape[0]
     n = F.shape[1]
     m = obs.shape[0]
+    lateral = M == 3 and n == 3 and m == 2
+    Pi, corr, delta, r_c = calibrate(heads, head_bias, src, neural, use_delta, use_r, head_scale, beta, alpha,
+                                     clip, log_pi_base)
     z = np.empty(m)
-    target = np.empty(M)
     ox = np.empty((B, M, n))
     oP = np.empty((B, M, n, n))
     olm = np.empty((B, M))
-    delta = np.zeros((B, M, M))
-    r_c = np.zeros((B, M))
-    Pi = np.empty((M, M))
-    corr = np.zeros(M)
+    q = np.ones((B, M))  # the lateral posterior's terms (entering rows: log_mu0 through them)
+    e = np.zeros((B, M))
+    mu = exp_rows(log_mu) if lateral else log_mu
     w, x0, P0, xp, Pp, FP, Y, v1, v2, xr, dx = scratch(M, n, m)
     finite = True
     for b in range(B):
         s = src[b]
+        v = b // H
         for k in range(m):
-            z[k] = zv[b // H, obs[k]]
-        for j in range(M):
-            target[j] = tv[b // H, j]
+            z[k] = zv[v, obs[k]]
         if s < 0:  # an entering vehicle: the first measurement, the entry probabilities
             for j in range(M):
                 for k in range(n):
@@ -124,41 +193,16 @@ def bank_step(src, x, P, log_mu, heads, head_bias, neural, use_delta, use_r, hea
                     for l in range(n):
                         oP[b, j, k, l] = P0_diag[k] if k == l else 0.0
                 olm[b, j] = log_mu0[j]
+                e[b, j] = log_mu0[j]
+        elif lateral:
+            imm_row_lateral(x, P, mu, s, Pi, corr, z[0], z[1], tv[v, 0], tv[v, 1], tv[v, 2],
+                            F, Q, g, R, ox, oP, q, e, b)
         else:
-            # --- calibration (DNCIMM.calibration_from_signals): Pi = softmax_row(log Pi_base + beta Delta)
-            for i in range(M):
-                amax = -np.inf
-                for j in range(M):
-                    d = head_scale * _tanh(heads[b, i * M + j] + head_bias[i * M + j]) \
-                        if neural and use_delta else 0.0
-                    delta[b, i, j] = d
-                    a = log_pi_base[i, j] + beta * d
-                    Pi[i, j] = a
-                    if a > amax:
-                        amax = a
-                tot = 0.0
-                for j in range(M):
-                    e = math.exp(Pi[i, j] - amax)
-                    Pi[i, j] = e
-                    tot += e
-                for j in range(M):
-                    Pi[i, j] /= tot
-            if neural and use_r:
-                mean_r = 0.0
-                for j in range(M):
-                    r_c[b, j] = head_scale * _tanh(heads[b, M * M + j] + head_bias[M * M + j])
-                    mean_r += r_c[b, j]
-                mean_r /= M
-                for j in range(M):
-                    r_c[b, j] -= mean_r
-                    c = alpha * r_c[b, j]
-                    if c > clip:
-                        c = clip
-                    elif c < -clip:
-                        c = -clip
-                    corr[j] = c
-            imm_row(x[s], P[s], log_mu[s], Pi, corr, z, target, F, Q, g, R,
+            imm_row(x[s], P[s], log_mu[s], Pi[b], corr[b], z, tv[v], F, Q, g, R,
                     ox[b], oP[b], olm[b], w, x0, P0, xp, Pp, FP, Y, v1, v2, xr, dx)
+    if lateral:
+        lateral_posterior(q, e, olm)
+    for b in range(B):
         for j in range(M):
             if not math.isfinite(olm[b, j]):
                 finite = False

@@ -60,6 +60,28 @@ def test_compiled_bank_equals_torch_bank_in_float64_over_1500_steps(variant):
     assert moved > 0.5  # the posteriors did move toward a lane change somewhere
 
 
+def test_compiled_bank_equals_torch_bank_with_six_state_models():
+    """Models whose modes move differently along the road are not reduced to the lateral
+    half: the bank then runs the general kernel (imm_row) for every row, still equal."""
+    from sumo_dncimm.imm import MotionModels
+
+    full = MotionModels.from_settings(dtype=torch.float32)
+    F = full.F.clone()
+    F[1, 0, 2] *= 1.01
+    six = MotionModels(F=F, Q=full.Q, g=full.g, H=full.H, R=full.R, pi_base=full.pi_base,
+                       mu0=full.mu0, P0_diag=full.P0_diag, dt=full.dt)
+    m = _random_model()
+    m6 = type(m)(models=six)
+    m6.load_state_dict(m.state_dict(), strict=False)
+    m6.eval()
+    banks = [IntentionBank(m6, dtype=torch.float64, backend="torch"),
+             IntentionBank(m6, dtype=torch.float64, backend="compiled")]
+    assert not banks[1].reduced
+    worst, moved = _drive(banks, steps=400)
+    assert worst.max() < 1e-6, worst
+    assert moved > 0.5
+
+
 def test_compiled_bank_equals_torch_bank_with_the_shipped_model():
     model, _ = load_model(pretrained_path())
     worst, _ = _drive([IntentionBank(model, dtype=torch.float64, backend="torch"),
