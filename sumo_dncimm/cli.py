@@ -61,13 +61,19 @@ def cmd_generate(args: argparse.Namespace) -> int:
     lateral = LateralOptions(_option_value(check_model, args.lateral, "--lateral"),
                              _option_value(check_wander, args.wander, "--wander"),
                              _option_value(check_abandon_rate, args.abandon_rate, "--abandon-rate"))
+    from .generator.core import MAX_RECORDINGS
+    if args.first_id - 1 + args.recordings > MAX_RECORDINGS:
+        raise InputError(f"--first-id {args.first_id} with --recordings {args.recordings} ends at recording "
+                         f"{args.first_id - 1 + args.recordings}", column="--first-id",
+                         expected=f"two-digit recording ids: the last at most {MAX_RECORDINGS}")
     if args.locations is not None:
         if args.lanes is not None or args.demand_2lane is not None:
             raise InputError("--locations chooses the roads: leave out --lanes and --demand-2lane",
                              column="--locations", expected="either --locations or --lanes")
         demand = args.demand  # None: each location's own demand range
-        if args.locations == "highd" and args.recordings > 60:
-            raise InputError(f"--recordings {args.recordings} with --locations highd", column="--recordings",
+        if args.locations == "highd" and args.first_id - 1 + args.recordings > 60:
+            raise InputError(f"--recordings {args.recordings} from --first-id {args.first_id} with --locations highd",
+                             column="--recordings",
                              expected="at most highD's 60 (recording k gets highD recording k's location)")
     else:
         base = args.demand if args.demand is not None else 3000.0
@@ -76,7 +82,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
         stats = generate(Path(args.out), recordings=args.recordings, minutes=args.minutes,
                          lanes=args.lanes or "mixed", demand=demand, seed=args.seed, position_noise=noise,
                          locations=args.locations, traffic=args.traffic, lateral=lateral,
-                         progress=lambda line: bar.update())
+                         first_id=args.first_id, progress=lambda line: bar.update())
     print(format_stats(stats))
     print(f"wrote {len(stats)} highD-format recording(s) to {Path(args.out).resolve()}")
     return 0
@@ -308,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demand-2lane", type=_positive_float, metavar="VEH_PER_H",
                    help="vehicles per hour per carriageway of a 2+2 road (default 2/3 of --demand)")
     p.add_argument("--seed", type=int, default=settings.SEED, help="seed: the same seed gives the same files")
+    p.add_argument("--first-id", type=_positive_int, default=1, metavar="K",
+                   help="number the recordings K, K+1, ... (default 1): a second run adds recordings "
+                   "of other settings to the same folder")
     p.add_argument("--position-noise", default=str(POSITION_NOISE_SD), metavar="SD",
                    help=f"sd [m] of the sensor's independent Gaussian error on the written x and y of every "
                    f"frame (default {POSITION_NOISE_SD}: highD's error, typically below 10 cm; 0: exact "

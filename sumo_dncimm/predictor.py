@@ -144,15 +144,12 @@ class OnlinePredictor:
         need = (int(slots.max()) + 1) * H
         if need > len(self.decision.declared):
             grown = DecisionState.empty(max(need, 2 * len(self.decision.declared)))
-            for a, b in zip((grown.declared, grown.pending, grown.count),
-                            (self.decision.declared, self.decision.pending, self.decision.count)):
-                a[:len(b)] = b
+            grown.put(np.arange(len(self.decision.declared)), self.decision)
             self.decision = grown
         rows = (slots[:, None] * H + np.arange(H)).ravel()
         d = self.decision
-        new = decision_step(DecisionState(d.declared[rows], d.pending[rows], d.count[rows]),
-                            probs.reshape(-1, 3), np.repeat(entering, H))
-        d.declared[rows], d.pending[rows], d.count[rows] = new.declared, new.pending, new.count
+        new = decision_step(d.take(rows), probs.reshape(-1, 3), np.repeat(entering, H))
+        d.put(rows, new)
         return new.declared.reshape(len(slots), H)
 
     def advance(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:

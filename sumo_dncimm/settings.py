@@ -49,6 +49,8 @@ MU_INITIAL = _I.mu_initial  # [-]
 # --- decision rule of dncimm.intention ------------------------------------------
 DECISION_CONFIRM_FRAMES = _D.confirm_frames  # [frames]
 DECISION_P_ON = _D.p_on  # [-]
+DECISION_P_OFF = _D.p_off  # [-]
+DECISION_WARMUP_S = _D.warmup_s  # [s]
 
 # --- neural calibration (the paper's values) --------------------------------------
 HIDDEN = _C.hidden

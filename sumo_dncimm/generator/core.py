@@ -269,11 +269,13 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
              progress: Callable[[str], None] | None = None,
              workers: int | None = None, position_noise: float = POSITION_NOISE_SD,
              locations: str | list[int] | None = None, traffic: str = "free",
-             lateral: LateralOptions | str | None = None) -> list[RecordingStats]:
+             lateral: LateralOptions | str | None = None, first_id: int = 1) -> list[RecordingStats]:
     """Generate ``recordings`` highD-format recordings into ``out_dir``.
 
     Writes ``XX_recordingMeta.csv``, ``XX_tracksMeta.csv``, ``XX_tracks.csv`` for
-    XX = 01..N and SUMO's own lane changes to ``sumo_truth/XX_laneChanges.csv``
+    XX = first_id .. first_id + N - 1 (default 01..N; recording k of a seed is the same
+    file whichever run wrote it, so a second run with another ``first_id`` adds
+    recordings, of other settings too, to the same folder) and SUMO's own lane changes to ``sumo_truth/XX_laneChanges.csv``
     (id, frame of the first row in the new lane, SUMO fromLane/toLane index,
     direction left/right).
 
@@ -305,6 +307,9 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
     """
     if not isinstance(recordings, (int, np.integer)) or not 1 <= recordings <= MAX_RECORDINGS:
         raise ValueError(f"recordings must be a whole number in 1..{MAX_RECORDINGS}, got {recordings!r}")
+    if not isinstance(first_id, (int, np.integer)) or not 1 <= first_id <= MAX_RECORDINGS - recordings + 1:
+        raise ValueError(f"first_id must be a whole number in 1..{MAX_RECORDINGS - recordings + 1} "
+                         f"(ids up to {MAX_RECORDINGS}), got {first_id!r}")
     if minutes != "highd" and (isinstance(minutes, str) or not minutes > 0):
         raise ValueError(f"minutes must be positive or 'highd', got {minutes!r}")
     if lanes not in ("2", "3", "mixed"):
@@ -315,25 +320,28 @@ def generate(out_dir: str | Path, recordings: int = 1, minutes: float | str = 5.
         raise ValueError(f"seed must be a non-negative whole number, got {seed!r}")
     if minutes != "highd" and minutes * 60.0 / STEP_LENGTH < 1:
         raise ValueError(f"minutes={minutes!r} is shorter than one frame")
+    # Recordings first_id.. are planned as the tail of a run of first_id - 1 + N: recording k
+    # of a seed is the same file whichever run wrote it.
+    n_plan = int(first_id) - 1 + int(recordings)
     if locations is not None:
         ids = parse_locations(locations) if isinstance(locations, str) else list(locations)
         if demand is not None:
             demand = _demand_per_layout(demand)[LANES_TO_LAYOUT["3"]]  # one number for every location
             if demand != demand:
                 raise ValueError("with locations, demand is one number or None (each location's own)")
-        plans = plan_recordings(int(recordings), int(seed), traffic, minutes, locations=ids,
-                                demand_of=lambda _: demand)
+        plans = plan_recordings(n_plan, int(seed), traffic, minutes, locations=ids,
+                                demand_of=lambda _: demand)[first_id - 1:]
     else:
         per_layout = _demand_per_layout(3000.0 if demand is None else demand)
-        names = layouts_for(int(recordings), lanes, int(seed))
+        names = layouts_for(n_plan, lanes, int(seed))
         missing = sorted({n for n in names if per_layout[n] != per_layout[n]})
         if missing:
             raise ValueError(f"no demand given for {missing}")
-        plans = plan_recordings(int(recordings), int(seed), traffic, minutes, layouts=names,
-                                demand_of=per_layout.__getitem__)
+        plans = plan_recordings(n_plan, int(seed), traffic, minutes, layouts=names,
+                                demand_of=per_layout.__getitem__)[first_id - 1:]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [{"out_dir": str(out), "index": i + 1, "layout_name": plans[i].get("layout") or
+    jobs = [{"out_dir": str(out), "index": i + first_id, "layout_name": plans[i].get("layout") or
              f"location{plans[i]['location']}", "minutes": float(plans[i]["minutes"]),
              "demand": float(plans[i]["demand"]), "seed": int(seed), "position_noise": noise,
              "recipe": plans[i], "lateral": options.as_dict()} for i in range(recordings)]

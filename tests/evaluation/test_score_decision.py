@@ -19,18 +19,19 @@ def _log_mu(n, H=3):
     return np.log(p)
 
 
-def test_a_flicker_is_a_false_alarm_of_the_argmax_only(rec):
-    """Two frames of LCL on a lane keeper: one false alarm of the argmax, none of the rule;
-    a lasting one counts for both."""
+def test_a_wavering_posterior_is_many_false_alarms_of_the_argmax_and_one_of_the_rule(rec):
+    """On a lane keeper (after the warm-up) LCL wavers around 0.5 for 10 frames: five
+    onsets of the argmax, one alarm of the rule (declared at 0.65, held above P_OFF);
+    a weak blip below P_ON raises an alarm of the argmax only."""
     lm = _log_mu(len(rec.table))
     lk = np.flatnonzero(lane_keeping_rows(rec) & (rec.table["id"].to_numpy() == 3))
-    flicker = lk[30:32]
-    lasting = lk[100:100 + 3 * settings.DECISION_CONFIRM_FRAMES]
-    lm[flicker] = np.log([0.2, 0.7, 0.1])
-    lm[lasting] = np.log([0.2, 0.7, 0.1])
+    waver = lk[60:70]
+    lm[waver[0::2]] = np.log([0.3, 0.65, 0.05])
+    lm[waver[1::2]] = np.log([0.55, 0.4, 0.05])
+    lm[lk[120]] = np.log([0.4, 0.55, 0.05])
     m = score([rec], [lm])
     for h in settings.HORIZONS_S:
-        assert m.horizons[h].false_alarms == 2
+        assert m.horizons[h].false_alarms == 6
         assert m.decision.horizons[h].false_alarms == 1
     d = m.to_dict()
     assert d["decision"]["horizons"]["2"]["false_alarms"] == 1

@@ -117,6 +117,20 @@ def test_determinism_and_seed(generated, tmp_path):
     assert (tmp_path / "other" / f).read_bytes() != (out / f).read_bytes()
 
 
+def test_first_id_writes_the_same_recording_into_another_folder(generated, tmp_path):
+    """Recording 02 of a seed is the same file whether a run of two wrote it or a run of
+    one from ``first_id=2`` (so a second run can add recordings to a folder)."""
+    out, _ = generated
+    added = generate(tmp_path / "added", **{**ARGS, "recordings": 1, "first_id": 2})
+    assert [s.recording for s in added] == ["02"]
+    assert not (tmp_path / "added" / TRACKS_FILE.format(rid="01")).exists()
+    for name in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE):
+        f = name.format(rid="02")
+        assert (tmp_path / "added" / f).read_bytes() == (out / f).read_bytes(), f
+    with pytest.raises(ValueError, match="first_id"):
+        generate(tmp_path / "bad", **{**ARGS, "recordings": 5, "first_id": 96})
+
+
 @pytest.mark.parametrize("rid", RIDS)
 def test_frames_geometry_and_directions(generated, rid):
     out, _ = generated

@@ -1,16 +1,19 @@
 """The decision rule behind dncimm.intention (model/decision.py), on hand-made posteriors."""
 import numpy as np
 
+from sumo_dncimm import settings
 from sumo_dncimm.model.decision import DecisionState, decide_rows, decision_step
 
 LK, LCL, LCR = (0.8, 0.1, 0.1), (0.2, 0.7, 0.1), (0.2, 0.1, 0.7)
 WEAK_LCL = (0.35, 0.45, 0.2)  # LCL is the argmax but below P_ON
+FADING_LCL = (0.55, 0.4, 0.05)  # LK is the argmax, LCL still above P_OFF
+GONE_LCL = (0.75, 0.2, 0.05)  # LCL below P_OFF
 
 
-def _run(seq, confirm=3, p_on=0.5):
+def _run(seq, confirm=3, p_on=0.5, p_off=0.5, warmup=0):
     state, out = DecisionState.empty(1), []
     for k, p in enumerate(seq):
-        state = decision_step(state, np.array([p]), np.array([k == 0]), confirm, p_on)
+        state = decision_step(state, np.array([p]), np.array([k == 0]), confirm, p_on, p_off, warmup)
         out.append(int(state.declared[0]))
     return out
 
@@ -19,7 +22,7 @@ def test_a_short_alarm_is_never_declared():
     assert _run([LK, LCL, LCL, LK, LCL, LK]) == [0] * 6
 
 
-def test_a_lasting_lane_change_is_declared_after_confirmation_and_ended_at_once():
+def test_a_lasting_lane_change_is_declared_after_confirmation_and_ended_when_it_fades():
     assert _run([LK, LCL, LCL, LCL, LCL, LK, LK]) == [0, 0, 0, 1, 1, 0, 0]
 
 
@@ -28,12 +31,39 @@ def test_below_p_on_nothing_is_declared():
 
 
 def test_a_change_of_direction_is_confirmed_too():
-    assert _run([LCL] * 4 + [LCR] * 4) == [0, 0, 1, 1, 1, 1, 2, 2]
+    # LCL ends when it fades below P_OFF; LCR waits for its own confirmation
+    assert _run([LCL] * 4 + [LCR] * 4) == [0, 0, 1, 1, 0, 0, 2, 2]
 
 
-def test_confirm_1_is_the_argmax_where_it_is_strong():
+def test_confirm_1_without_hysteresis_is_the_argmax_where_it_is_strong():
     seq = [LK, LCL, LK, LCR, LCR, LK]
     assert _run(seq, confirm=1) == [int(np.argmax(p)) for p in seq]
+
+
+def test_hysteresis_holds_a_declared_change_until_it_falls_below_p_off():
+    seq = [LK, LCL, FADING_LCL, LCL, FADING_LCL, FADING_LCL, GONE_LCL, FADING_LCL]
+    # the argmax wavers (three onsets); the rule declares once and holds down to P_OFF = 0.3
+    assert [int(np.argmax(p)) for p in seq] == [0, 1, 0, 1, 0, 0, 0, 0]
+    assert _run(seq, confirm=1, p_on=0.6, p_off=0.3) == [0, 1, 1, 1, 1, 1, 0, 0]
+
+
+def test_nothing_is_declared_before_the_warm_up():
+    assert _run([LCL] * 6, confirm=1, warmup=3) == [0, 0, 0, 1, 1, 1]
+    # a vehicle that enters again (first frame) starts its warm-up again
+    state = DecisionState.empty(1)
+    for k in range(5):
+        state = decision_step(state, np.array([LCL]), np.array([k == 0]), 1, 0.5, 0.5, 3)
+    state = decision_step(state, np.array([LCL]), np.array([True]), 1, 0.5, 0.5, 3)
+    assert int(state.declared[0]) == 0 and int(state.age[0]) == 0
+
+
+def test_defaults_are_the_documented_ones():
+    assert (settings.DECISION_CONFIRM_FRAMES, settings.DECISION_P_ON, settings.DECISION_P_OFF,
+            settings.DECISION_WARMUP_S) == (1, 0.6, 0.3, 1.0)
+    # with them: a one-frame LCL of 0.7 at 1 s of age is declared, at 0.96 s it is not
+    seq = [LK] * 24 + [LCL]
+    assert _run(seq, confirm=None, p_on=None, p_off=None, warmup=None)[-1] == 0
+    assert _run(seq + [LCL], confirm=None, p_on=None, p_off=None, warmup=None)[-1] == 1
 
 
 def test_offline_equals_online_per_vehicle():
@@ -42,9 +72,9 @@ def test_offline_equals_online_per_vehicle():
     H = 3
     probs = rng.dirichlet([1.0, 0.6, 0.6], size=(sum(lengths), H))
     start = np.repeat(np.r_[0, np.cumsum(lengths)[:-1]], lengths)
-    offline = decide_rows(probs, start, confirm=3, p_on=0.5)
+    offline = decide_rows(probs, start, confirm=2, p_on=0.5, p_off=0.3, warmup=3)
     row = 0
     for n in lengths:
         for h in range(H):
-            assert offline[row:row + n, h].tolist() == _run(list(probs[row:row + n, h]), 3, 0.5)
+            assert offline[row:row + n, h].tolist() == _run(list(probs[row:row + n, h]), 2, 0.5, 0.3, 3)
         row += n
