@@ -66,9 +66,9 @@ class DecisionConfig:
     """The rule behind dncimm.intention (model/decision.py) on top of the posterior."""
 
     confirm_frames: int = 1  # [frames] a lane change is declared after this many frames as argmax ...
-    p_on: float = 0.6  # [-] ... each with at least this posterior ...
+    p_on: float = 0.55  # [-] ... each with at least this posterior ...
     warmup_s: float = 1.0  # [s] ... once the vehicle has this much history (the features' window)
-    p_off: float = 0.3  # [-] a declared lane change holds while its posterior stays at least this
+    p_off: float = 0.2  # [-] a declared lane change holds while its posterior stays at least this
 
 
 @dataclass(frozen=True)

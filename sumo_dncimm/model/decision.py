@@ -15,7 +15,7 @@ not many)::
     LCx -> LK    when mu_t[LCx] < P_OFF
     LCx -> LCy   like LK -> LCy
 
-Defaults (``DecisionConfig``): CONFIRM 1 frame, P_ON 0.6, P_OFF 0.3, WARMUP 1 s, chosen on
+Defaults (``DecisionConfig``): CONFIRM 1 frame, P_ON 0.55, P_OFF 0.2, WARMUP 1 s, chosen on
 the validation recordings of the training mix. Every metric is reported for both the raw
 argmax and this rule. :func:`decision_step` is the one code path: online per step
 (:class:`~sumo_dncimm.predictor.OnlinePredictor`), offline for all rows of one age at a

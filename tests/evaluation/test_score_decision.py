@@ -28,7 +28,7 @@ def test_a_wavering_posterior_is_many_false_alarms_of_the_argmax_and_one_of_the_
     waver = lk[60:70]
     lm[waver[0::2]] = np.log([0.3, 0.65, 0.05])
     lm[waver[1::2]] = np.log([0.55, 0.4, 0.05])
-    lm[lk[120]] = np.log([0.4, 0.55, 0.05])
+    lm[lk[120]] = np.log([0.43, 0.52, 0.05])
     m = score([rec], [lm])
     for h in settings.HORIZONS_S:
         assert m.horizons[h].false_alarms == 6

@@ -59,7 +59,7 @@ def test_nothing_is_declared_before_the_warm_up():
 
 def test_defaults_are_the_documented_ones():
     assert (settings.DECISION_CONFIRM_FRAMES, settings.DECISION_P_ON, settings.DECISION_P_OFF,
-            settings.DECISION_WARMUP_S) == (1, 0.6, 0.3, 1.0)
+            settings.DECISION_WARMUP_S) == (1, 0.55, 0.2, 1.0)
     # with them: a one-frame LCL of 0.7 at 1 s of age is declared, at 0.96 s it is not
     seq = [LK] * 24 + [LCL]
     assert _run(seq, confirm=None, p_on=None, p_off=None, warmup=None)[-1] == 0
