@@ -42,7 +42,7 @@ def robustness_markdown(results: list[NoiseResult], label: str) -> str:
     lines = [f"# Robustness to position noise: {label}", "",
              "Gaussian noise of the given sd per axis and frame added to every vehicle's position "
              "before the features; labels from the recordings. Argmax of the posterior, and the "
-             "confirmed decision behind dncimm.intention.", "",
+             "decision rule behind dncimm.intention.", "",
              "| noise [m] | F1@1s | F1@2s | F1@3s | Mean | false alarms / h (1 / 2 / 3 s) | "
              "decision F1@1/2/3 s | decision false alarms / h (1 / 2 / 3 s) |",
              "|---|---|---|---|---|---|---|---|"]

@@ -133,7 +133,8 @@ class DNCIMMListener(StepListener):
         self.log = PredictionLog(self.out, log_format) if self.out else None
         self.record = RunRecord(
             self.out, {"file_sha256": info.get("file_sha256"), "variant": model.variant, "split": info.get("split"),
-                       "settings": Config.of_model(info).to_dict()},
+                       # the model's settings, with the decision rule this run applies (not a training setting)
+                       "settings": {**Config.of_model(info).to_dict(), "decision": DEFAULT.to_dict()["decision"]}},
             {"headline_horizon_s": headline, "horizons_s": list(self.horizons), "neighbours": neighbours,
              "step_length_s": settings.DT, "log_format": log_format if self.out else None,
              "position_noise_m": position_noise, "noise_seed": noise_seed, "parameters": parameters,

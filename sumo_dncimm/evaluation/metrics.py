@@ -127,7 +127,7 @@ class Metrics:
     run: dict | None = None
     consistency: dict | None = None
     sumo_own_wish: "Metrics | None" = None
-    decision: "Metrics | None" = None  # the same scores of the confirmed decision (dncimm.intention)
+    decision: "Metrics | None" = None  # the same scores of the decision rule (dncimm.intention)
 
     def to_dict(self) -> dict:
         out = {"horizons": {str(h): m.to_dict() for h, m in self.horizons.items()}, "recordings": self.recordings,

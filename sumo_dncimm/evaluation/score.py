@@ -61,7 +61,7 @@ def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataF
 
     ``samples`` (default: the labelling rules on each recording) lists the scored
     (recording, row, horizon, label). The decision is the posterior's argmax; with
-    ``decision`` the same metrics of the confirmed decision behind ``dncimm.intention``
+    ``decision`` the same metrics of the decision rule behind ``dncimm.intention``
     (:mod:`sumo_dncimm.model.decision`) come in ``Metrics.decision``.
     """
     if samples is None:

@@ -14,7 +14,7 @@ from .sweep import HORIZON_COLOURS, HORIZON_MARKERS
 
 def plot_robustness(results: list[NoiseResult], out: Path, label: str, name: str = "robustness-noise") -> FigureFile:
     """(a) macro F1 and (b) false alarms per hour of lane keeping per horizon IMM against
-    the noise sd; solid: the posterior's argmax, dashed: the confirmed decision."""
+    the noise sd; solid: the posterior's argmax, dashed: the decision rule."""
     x = [100.0 * r.noise_m for r in results]  # [cm]
     fig = new_figure(11.5, 4.4)
     ax_f1, ax_fa = fig.subplots(1, 2)
@@ -38,7 +38,7 @@ def plot_robustness(results: list[NoiseResult], out: Path, label: str, name: str
     handles = [Line2D([], [], color=HORIZON_COLOURS[h], marker=HORIZON_MARKERS[h], label=f"{h} s horizon IMM")
                for h in settings.HORIZONS_S]
     handles += [Line2D([], [], color="0.3", label="solid: argmax"),
-                Line2D([], [], color="0.3", ls="--", lw=1.0, label="dashed: confirmed decision")]
+                Line2D([], [], color="0.3", ls="--", lw=1.0, label="dashed: decision rule")]
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9, frameon=False)
     fig.suptitle(f"Robustness to position noise ({label})", fontsize=11)
     caption = (f"Macro F1 and false alarms per hour of lane keeping of each horizon's IMM against the "

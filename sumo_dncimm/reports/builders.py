@@ -35,10 +35,10 @@ def metric_row(name: str, metrics: Metrics) -> list:
 
 
 def metric_rows(name: str, metrics: Metrics) -> list[list]:
-    """The argmax row and, when scored, the confirmed decision's (dncimm.intention)."""
+    """The argmax row and, when scored, the decision rule's (dncimm.intention)."""
     rows = [metric_row(name, metrics)]
     if metrics.decision is not None:
-        rows.append(metric_row(f"{name}, confirmed decision", metrics.decision))
+        rows.append(metric_row(f"{name}, decision rule", metrics.decision))
     return rows
 
 

@@ -28,10 +28,10 @@ def table_row(name: str, metrics: Metrics) -> str:
 
 
 def table_rows(name: str, metrics: Metrics) -> list[str]:
-    """The run's row (argmax of the posterior) and, when scored, the confirmed decision's."""
+    """The run's row (argmax of the posterior) and, when scored, the decision rule's."""
     rows = [table_row(name, metrics)]
     if metrics.decision is not None:
-        rows.append(table_row(f"{name}, confirmed decision", metrics.decision))
+        rows.append(table_row(f"{name}, decision rule", metrics.decision))
     return rows
 
 

@@ -1,4 +1,4 @@
-"""Scores of the argmax and of the confirmed decision (no SUMO: the hand-written recording)."""
+"""Scores of the argmax and of the decision rule (no SUMO: the hand-written recording)."""
 import numpy as np
 import pytest
 
