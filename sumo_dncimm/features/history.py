@@ -15,11 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from numba import njit
+
+from .. import settings
 from ..snapshot import Neighbours, Snapshot, find_neighbours
 from .instant import instant_features
 from .kinematics import KIN_FRAMES, derive_kinematics_rows, kinematics_step, push_speed
 from .schema import CHANNEL_INDEX, HISTORY, HISTORY_FRAMES, INSTANT, N_BASE
-from .windows import stats_from_sums
+from .windows import stats_from_sums, window_row_stats
 
 
 # --- offline: every row of a recording at once --------------------------------------
@@ -193,30 +196,50 @@ class FeatureHistory:
         self.lat[slots], kin = kinematics_step(self.lat[slots], snap.d, speeds, age[:, 0] - 1)
         nb = neighbours if neighbours is not None else find_neighbours(snap)
         inst = instant_features(snap, kin, nb).astype(np.float32)
-        # Running sums of the history window: drop the oldest frame when full, add the newest.
-        x = inst[:, CHANNEL_INDEX].astype(np.float64)
-        self.x_ref[slots[entering]] = x[entering]
-        x -= self.x_ref[slots]  # relative to the first frame, as offline
-        n, head = self.n[slots], self.head[slots]
-        s1, s2, stx = self.s1[slots], self.s2[slots], self.stx[slots]
-        full = n == HISTORY_FRAMES
-        if full.any():
-            old = self.ring[slots[full], head[full]]
-            s1[full] -= old
-            s2[full] -= old * old
-            stx[full] -= s1[full]  # the remaining frames move one position back
-        n_new = np.minimum(n + 1, HISTORY_FRAMES)
-        stx += (n_new - 1)[:, None] * x
-        s1 += x
-        s2 += x * x
-        self.ring[slots, head] = x
-        self.head[slots] = (head + 1) % HISTORY_FRAMES
-        self.n[slots], self.s1[slots], self.s2[slots], self.stx[slots] = n_new, s1, s2, stx
         base = np.empty((len(snap), N_BASE), np.float32)
         base[:, :len(INSTANT)] = inst
-        stats = stats_from_sums(n_new, s1, s2, stx)
-        stats[:, :x.shape[1]] += self.x_ref[slots]  # the mean back in absolute terms
+        stats = np.empty((len(snap), len(HISTORY)))
+        _push_windows(np.ascontiguousarray(inst[:, CHANNEL_INDEX], np.float64), slots, entering, self.ring,
+                      self.head, self.n, self.s1, self.s2, self.stx, self.x_ref, float(settings.DT), stats)
         base[:, len(INSTANT):] = stats
         z = np.stack([snap.s - self.s_ref[slots], snap.d, snap.v_s, kin.v_d], axis=1)
         lanes_valid = np.stack([np.ones(len(snap), bool), snap.has_left, snap.has_right], axis=1)
         return RowFeatures(base, z, snap.lateral_targets(), lanes_valid)
+
+
+@njit(cache=True, error_model="numpy")
+def _push_windows(x, slots, entering, ring, head, n, s1, s2, stx, x_ref, dt, stats):
+    """The online window step of every vehicle i in its slot ``slots[i]``, in one call:
+    channel values ``x [N,C]`` relative to the vehicle's first frame (``x_ref``, set where
+    ``entering``), the oldest frame dropped from the running sums when the window is full
+    (``stx -= s1``: the remaining frames move one position back), the newest added
+    (``stx += (n - 1) x``), the ring and counts moved on; the statistics of each window
+    through :func:`~.windows.window_row_stats` (the offline path's) into ``stats [N, 3C]``,
+    the means back in absolute terms. The same operations in the same order as the
+    array form it replaces, so the numbers are the same."""
+    N, C = x.shape
+    HF = ring.shape[1]
+    for i in range(N):
+        sl = slots[i]
+        if entering[i]:
+            for c in range(C):
+                x_ref[sl, c] = x[i, c]
+        h = head[sl]
+        full = n[sl] == HF
+        n_new = min(n[sl] + 1, HF)
+        for c in range(C):
+            v = x[i, c] - x_ref[sl, c]
+            if full:
+                old = ring[sl, h, c]
+                s1[sl, c] -= old
+                s2[sl, c] -= old * old
+                stx[sl, c] -= s1[sl, c]
+            stx[sl, c] += (n_new - 1) * v
+            s1[sl, c] += v
+            s2[sl, c] += v * v
+            ring[sl, h, c] = v
+        head[sl] = (h + 1) % HF
+        n[sl] = n_new
+        window_row_stats(n_new, s1[sl], s2[sl], stx[sl], dt, stats, i)
+        for c in range(C):
+            stats[i, c] += x_ref[sl, c]

@@ -7,7 +7,10 @@ its sufficient sums (count, sum, sum of squares, time-weighted sum) through
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from .. import settings
 
@@ -47,20 +50,38 @@ def stats_from_sums(n: np.ndarray, s1: np.ndarray, s2: np.ndarray, stx: np.ndarr
 
     n [N] frames in each window (positions t = 0..n-1, oldest first), s1 = sum x,
     s2 = sum x^2, stx = sum t x, each [N, C]. Returns [N, 3C]: all means, all standard
-    deviations, all slopes (per second). A window of one frame has slope 0.
+    deviations, all slopes (per second). A window of one frame has slope 0. Each row
+    goes through :func:`window_row_stats`, as the online step's does.
     """
-    n = n.astype(np.float64)[:, None]
-    C = s1.shape[1]
-    out = np.empty((len(n), 3 * C))
-    mean = np.divide(s1, n, out=out[:, :C])
-    var = s2 / n - mean * mean
-    np.sqrt(np.maximum(var, 0.0, out=var), out=out[:, C:2 * C])
-    # per-window constants [N, 1]: sum t and sum (t - mean t)^2 of t = 0..n-1
-    st = n * (n - 1) / 2
-    den = (n - 1) * n * (2 * n - 1) / 6 - st * st / n
-    inv = np.where(den > 0, 1.0 / np.where(den > 0, den, 1.0), 0.0) / dt
-    np.multiply(stx - st * mean, inv, out=out[:, 2 * C:])
+    f = lambda a: np.ascontiguousarray(a, np.float64)  # noqa: E731
+    out = np.empty((len(n), 3 * np.shape(s1)[1]))
+    _stats_rows(np.ascontiguousarray(n, np.int64), f(s1), f(s2), f(stx), float(dt), out)
     return out
+
+
+@njit(inline="always", error_model="numpy")
+def window_row_stats(n, s1, s2, stx, dt, out, i):
+    """One row of :func:`stats_from_sums` (``s1, s2, stx`` [C] of a window of n frames)
+    into ``out[i]`` [3C]: mean = s1 / n, std = sqrt(max(s2 / n - mean^2, 0)),
+    slope = (stx - mean sum t) / (sum (t - mean t)^2 dt) with sum t = n (n - 1) / 2 and
+    sum (t - mean t)^2 = (n - 1) n (2n - 1) / 6 - (sum t)^2 / n (0 for one frame)."""
+    C = s1.shape[0]
+    nf = float(n)
+    st = nf * (nf - 1) / 2
+    den = (nf - 1) * nf * (2 * nf - 1) / 6 - st * st / nf
+    inv = (1.0 / den if den > 0 else 0.0) / dt
+    for c in range(C):
+        mean = s1[c] / nf
+        var = s2[c] / nf - mean * mean
+        out[i, c] = mean
+        out[i, C + c] = math.sqrt(0.0 if var < 0.0 else var)  # NaN stays NaN (as np.maximum)
+        out[i, 2 * C + c] = (stx[c] - st * mean) * inv
+
+
+@njit(cache=True, error_model="numpy")
+def _stats_rows(n, s1, s2, stx, dt, out):
+    for i in range(n.shape[0]):
+        window_row_stats(n[i], s1[i], s2[i], stx[i], dt, out, i)
 
 
 def window_stats(values: np.ndarray, valid: np.ndarray, dt: float = settings.DT) -> np.ndarray:

@@ -187,3 +187,23 @@ def test_the_readme_lists_every_feature():
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert F.feature_table_markdown() in readme
 
+
+
+def test_window_statistics_of_a_constant_window_are_exact_and_nan_propagates():
+    """A constant window whose variance rounds below zero has std exactly 0 (clamped,
+    not the root of |var|), slope ~0 and its mean; a NaN in the sums stays NaN (a faulty
+    value must not read as a steady one)."""
+    from sumo_dncimm.features import stats_from_sums
+
+    vals = np.linspace(0.01, 3.0, 300)
+    n = np.full(len(vals), 3)
+    s1, s2 = 3 * vals, 3 * vals * vals
+    stx = 3 * vals  # positions 0 + 1 + 2 times the value
+    rounded_negative = s2 / 3 - (s1 / 3) ** 2 < 0
+    assert rounded_negative.any()  # the case the clamp is for
+    out = stats_from_sums(n, s1[:, None], s2[:, None], stx[:, None])
+    np.testing.assert_array_equal(out[rounded_negative, 1], 0.0)
+    assert out[:, 1].max() < 1e-7  # elsewhere the root of a rounding error
+    assert np.abs(out[:, 2]).max() < 1e-12 and np.abs(out[:, 0] - vals).max() < 1e-15
+    nan = stats_from_sums(np.array([3]), np.array([[0.3]]), np.array([[np.nan]]), np.array([[0.3]]))
+    assert np.isnan(nan[0, 1]) and np.isfinite(nan[0, 0])
