@@ -95,7 +95,11 @@ class TrainingConfig:
     train_window_s: float = 1.0  # [s] the calibrated IMM is unrolled over this window ending at the sample
     lk_ratio: float = 0.5  # [-] scored LK samples per LC sample per recording and horizon: LK = (LCL + LCR) / 2
     lk_margin_s: float = 5.0  # [s] LK samples never lie within this time before a crossing
-    settle_after_s: float = 3.0  # [s] after a crossing the manoeuvre is still ending: not lane keeping
+    settle_after_s: float = 3.0  # [s] after a crossing the manoeuvre is still ending: not lane keeping (scoring)
+    # [s] training LK samples from this soon after a crossing: settling into the new lane is
+    # keeping it (else the IMM's LC mode that brakes the lateral motion wins there: a
+    # reversed alarm); one training window, so that no window reaches back over the crossing
+    train_settle_after_s: float = 1.0
     train_lk_ratio: float = 3.0  # [-] LK training samples per LC sample, drawn across all lane-keeping frames
     lk_loss_share: float = 1.0  # [-] total loss weight of the LK samples relative to that of the LC samples
     lambda_lk_path: float = 1.0  # [-] weight of -log mu[LK] on every step of the LK samples' windows

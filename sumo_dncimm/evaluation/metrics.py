@@ -73,6 +73,17 @@ def false_alarms_per_hour(pred: np.ndarray, is_lk: np.ndarray, track: np.ndarray
     return (onsets / hours if hours > 0 else float("nan")), onsets, hours
 
 
+def reversed_after_crossing(pred_after_crossing: np.ndarray, valid: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """[E] bool: the opposite lane change is predicted on some frame after each crossing.
+
+    pred_after_crossing [E, T]: predicted class at frames c, c+1, ... c+T-1 (the crossing's
+    row first); valid [E, T]: the frame exists in the track; label [E]: the true class
+    (1 LCL, 2 LCR). Settling into the new lane brakes the lateral motion, which an IMM's
+    mode toward the old lane explains well: an alarm in the direction just left.
+    """
+    return ((pred_after_crossing == (3 - label)[:, None]) & valid).any(axis=1)
+
+
 # --- typed results ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class LeadTime:
@@ -100,13 +111,16 @@ class HorizonMetrics:
     false_alarms_per_hour: float
     false_alarms: int
     lane_keeping_hours: float
+    #: share of the lane changes followed, within SETTLE_AFTER_S, by a prediction of the
+    #: opposite direction (NaN in files written before it was scored)
+    reversed_after_crossing: float = float("nan")
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "HorizonMetrics":
-        return cls(**{**{f.name: d[f.name] for f in fields(cls)},
+        return cls(**{**{f.name: d[f.name] for f in fields(cls) if f.name in d},
                       "robust_prediction_time_s": LeadTime(**d["robust_prediction_time_s"])})
 
 

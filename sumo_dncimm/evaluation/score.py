@@ -17,7 +17,8 @@ from .. import settings
 from ..model.decision import decide_rows
 from ..sources.recording import RecordingData
 from ..training.samples import lane_keeping_rows, recording_samples
-from .metrics import HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, robust_prediction_time
+from .metrics import (HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, reversed_after_crossing,
+                      robust_prediction_time)
 ECE_BINS = 10
 
 
@@ -35,6 +36,26 @@ def event_windows(rec: RecordingData, max_frames: int) -> tuple[np.ndarray, np.n
     ok &= (ids[rows_c] == ev["id"].to_numpy()[:, None]) & \
         (lane_id[rows_c] == ev["fromLane"].to_numpy()[:, None])
     # the run stops at the first row of another lane
+    ok = np.cumprod(ok, axis=1).astype(bool)
+    return rows_c, ok
+
+
+def settle_windows(rec: RecordingData) -> tuple[np.ndarray, np.ndarray]:
+    """Rows at c, c+1, ... of every event up to SETTLE_AFTER_S and their validity (same
+    track; another crossing of the track ends the window)."""
+    t = rec.table
+    ids = t["id"].to_numpy()
+    ev = rec.events
+    cross_row, _ = rec.tracks.row_of(ev["id"].to_numpy(), ev["crossFrame"].to_numpy())
+    k, _ = rec.tracks.track_of(ev["id"].to_numpy())
+    n = int(round(settings.SETTLE_AFTER_S * rec.frame_rate))
+    rows = cross_row[:, None] + np.arange(n)[None, :]
+    ok = rows <= rec.tracks.last[k][:, None]
+    rows_c = np.where(ok, rows, 0)
+    ok &= ids[rows_c] == ev["id"].to_numpy()[:, None]
+    # the next crossing of the same track starts its own window
+    lane = t["laneId"].to_numpy()
+    ok &= lane[rows_c] == lane[cross_row][:, None]
     ok = np.cumprod(ok, axis=1).astype(bool)
     return rows_c, ok
 
@@ -95,23 +116,28 @@ def score_decisions(recs: list[RecordingData], log_mu: list[np.ndarray], pred: l
         m = f1_scores(y_true.astype(np.int64), y_pred)
         m["ece"] = expected_calibration_error(probs, y_true)
         # robust prediction time and false alarms use every frame of this horizon's IMM
-        rpt, alarms, hours = [], 0, 0.0
+        rpt, reversed_, alarms, hours = [], [], 0, 0.0
         for k, rec in enumerate(recs):
             p = pred[k][:, hi]
             if len(rec.events):
                 rows, ok = event_windows(rec, max_frames)
                 labels = rec.events["cls"].map({"LCL": 1, "LCR": 2}).to_numpy()
                 rpt.append(robust_prediction_time(p[rows], ok, labels, 1.0 / rec.frame_rate))
+                rows, ok = settle_windows(rec)
+                reversed_.append(reversed_after_crossing(p[rows], ok, labels))
             _, a, hr = false_alarms_per_hour(p, lane_keeping_rows(rec), rec.table["id"].to_numpy(),
                                              1.0 / rec.frame_rate)
             alarms += a
             hours += hr
         rpt = np.concatenate(rpt) if rpt else np.empty(0)
+        reversed_ = np.concatenate(reversed_) if reversed_ else np.empty(0, bool)
         lead = LeadTime(float(rpt.mean()) if len(rpt) else float("nan"),
                         float(np.median(rpt)) if len(rpt) else float("nan"), int(len(rpt)))
         per_horizon[h] = HorizonMetrics(**m, robust_prediction_time_s=lead,
                                         false_alarms_per_hour=alarms / hours if hours > 0 else float("nan"),
-                                        false_alarms=int(alarms), lane_keeping_hours=hours)
+                                        false_alarms=int(alarms), lane_keeping_hours=hours,
+                                        reversed_after_crossing=float(reversed_.mean()) if len(reversed_)
+                                        else float("nan"))
     f1s = {h: per_horizon[h].macro_f1 for h in horizons}
     return Metrics(per_horizon, [r.rid for r in recs], float(np.mean(list(f1s.values()))), int(len(samples)),
                    float((f1s[2] + f1s[3]) / 2) if 2 in f1s and 3 in f1s else None)

@@ -48,12 +48,13 @@ def horizon_rows(metrics: Metrics) -> list[list]:
         sup, rpt = m.support, m.robust_prediction_time_s
         rows.append([f"{h} s", fmt(m.f1["LK"], 3), fmt(m.f1["LCL"], 3), fmt(m.f1["LCR"], 3),
                      f"{sup['LK']}/{sup['LCL']}/{sup['LCR']}", fmt(rpt.median, 2), fmt(rpt.mean, 2),
-                     rpt.events, fmt(m.false_alarms_per_hour, 1), fmt(m.ece, 3)])
+                     rpt.events, fmt(m.false_alarms_per_hour, 1), fmt(100 * m.reversed_after_crossing, 0),
+                     fmt(m.ece, 3)])
     return rows
 
 
 HORIZON_HEADER = ["horizon", "F1 LK", "F1 LCL", "F1 LCR", "samples LK/LCL/LCR", "robust pred. time median [s]",
-                  "mean [s]", "lane changes", "false alarms per h of LK", "ECE"]
+                  "mean [s]", "lane changes", "false alarms per h of LK", "reversed after crossing [%]", "ECE"]
 
 
 def _model_settings(path, info: dict, sha: str | None = None) -> dict:

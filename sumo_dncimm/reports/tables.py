@@ -54,14 +54,15 @@ def _nan(value: float | None) -> float:
 def format_report(name: str, metrics: Metrics) -> str:
     """The paper-like table plus per-horizon detail, for the terminal."""
     lines = [TABLE_HEADER, *table_rows(name, metrics), *paper_rows(), ""]
-    lines.append("| horizon | F1 LK | F1 LCL | F1 LCR | support LK/LCL/LCR | robust pred. time (median) | false alarms / h | ECE |")
-    lines.append("|---|---|---|---|---|---|---|---|")
+    lines.append("| horizon | F1 LK | F1 LCL | F1 LCR | support LK/LCL/LCR | robust pred. time (median) | false alarms / h | "
+                 "reversed after crossing | ECE |")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
     for h, m in metrics.horizons.items():
         sup = m.support
         lines.append(f"| {h} s | {m.f1['LK']:.3f} | {m.f1['LCL']:.3f} | {m.f1['LCR']:.3f} | "
                      f"{sup['LK']}/{sup['LCL']}/{sup['LCR']} | "
                      f"{m.robust_prediction_time_s.median:.2f} s | "
-                     f"{m.false_alarms_per_hour:.1f} | {m.ece:.3f} |")
+                     f"{m.false_alarms_per_hour:.1f} | {m.reversed_after_crossing:.0%} | {m.ece:.3f} |")
     return "\n".join(lines)
 
 

@@ -11,7 +11,8 @@
 * LK samples for training (:func:`training_samples`): lane keeping is a class of its own
   that a live simulation meets on almost every frame, so they are drawn across *all*
   lane-keeping frames (:func:`lane_keeping_rows`: not within 5 s before a crossing nor
-  3 s after one; wander and abandoned manoeuvres included), stratified so that every
+  1 s after one, so that settling into the new lane counts as keeping it; wander and
+  abandoned manoeuvres included), stratified so that every
   part of every track is covered in proportion to its length, ``TRAIN_LK_RATIO`` per LC
   sample.
 * Splits are by recording, never by sample.
@@ -62,15 +63,16 @@ def lc_samples(rec: RecordingData, horizons=settings.HORIZONS_S) -> pd.DataFrame
     return pd.concat(out, ignore_index=True)[list(SAMPLE_COLUMNS)]
 
 
-def lane_keeping_rows(rec: RecordingData) -> np.ndarray:
+def lane_keeping_rows(rec: RecordingData, settle_after_s: float | None = None) -> np.ndarray:
     """[N] rows that count as lane keeping (for false alarms and training): not within
-    LK_MARGIN_S before a crossing of the track, nor within SETTLE_AFTER_S after one."""
+    LK_MARGIN_S before a crossing of the track, nor within ``settle_after_s`` (default
+    SETTLE_AFTER_S, the scoring's) after one."""
     n = len(rec.table)
     lk = np.ones(n, bool)
     if len(rec.events) == 0:
         return lk
     before = int(round(settings.LK_MARGIN_S * rec.frame_rate))
-    after = int(round(settings.SETTLE_AFTER_S * rec.frame_rate))
+    after = int(round((settings.SETTLE_AFTER_S if settle_after_s is None else settle_after_s) * rec.frame_rate))
     tracks = rec.tracks
     k, _ = tracks.track_of(rec.events["id"].to_numpy())
     fr, ff, lr = tracks.first[k], tracks.first_frame[k], tracks.last[k]
@@ -103,7 +105,8 @@ def training_samples(rec: RecordingData, lk_ratio: float = settings.TRAIN_LK_RAT
     lc = lc_samples(rec)
     hist = int(round(settings.HISTORY_S * _frames_per_s(rec)))
     frames = rec.table["frame"].to_numpy()
-    cand = np.flatnonzero(lane_keeping_rows(rec) & (frames - hist >= frames[rec.track_start()]))
+    cand = np.flatnonzero(lane_keeping_rows(rec, settings.TRAIN_SETTLE_AFTER_S) &
+                          (frames - hist >= frames[rec.track_start()]))
     ids = rec.table["id"].to_numpy()
     out = [lc]
     for hi in range(len(settings.HORIZONS_S)):

@@ -35,3 +35,25 @@ def test_a_wavering_posterior_is_many_false_alarms_of_the_argmax_and_one_of_the_
         assert m.decision.horizons[h].false_alarms == 1
     d = m.to_dict()
     assert d["decision"]["horizons"]["2"]["false_alarms"] == 1
+
+
+def test_reversed_after_crossing_counts_the_opposite_direction_in_the_settle_window(rec):
+    """Both events are LCL; an LCR prediction 0.4 s after the first crossing is a reversal
+    (1 of 2), an LCR 3.2 s after (past SETTLE_AFTER_S) or an LCL after it is not."""
+    from sumo_dncimm.evaluation.metrics import reversed_after_crossing
+
+    # golden values, by hand: rows c, c+1, ...; label 1 (LCL) reversed by a 2 (LCR) only
+    pred = np.array([[1, 1, 2, 0], [1, 1, 1, 1], [0, 2, 2, 2], [1, 0, 0, 0]])
+    valid = np.array([[1, 1, 1, 1], [1, 1, 1, 1], [1, 0, 0, 0], [1, 1, 1, 1]], bool)
+    assert reversed_after_crossing(pred, valid, np.array([1, 1, 1, 2])).tolist() == [True, False, False, True]
+
+    lm = _log_mu(len(rec.table))
+    ev = rec.events
+    rows, _ = rec.tracks.row_of(ev["id"].to_numpy(), ev["crossFrame"].to_numpy())
+    lm[rows[0] + 10] = np.log([0.1, 0.1, 0.8])  # LCR 0.4 s after an LCL crossing
+    lm[rows[1] + 80] = np.log([0.1, 0.1, 0.8])  # 3.2 s after: settled, not counted
+    lm[rows[1] + 5] = np.log([0.1, 0.8, 0.1])  # the same direction again: not a reversal
+    m = score([rec], [lm])
+    for h in settings.HORIZONS_S:
+        assert m.horizons[h].reversed_after_crossing == 0.5
+    assert m.to_dict()["horizons"]["1"]["reversed_after_crossing"] == 0.5

@@ -29,7 +29,7 @@ def test_lane_keeping_samples_cover_every_track_from_start_to_end(rec):
     lk = s[s["label"] == LABELS["LK"]]
     frames = rec.table["frame"].to_numpy()
     hist = int(round(settings.HISTORY_S * rec.frame_rate))
-    ok = lane_keeping_rows(rec) & (frames - hist >= frames[rec.track_start()])
+    ok = lane_keeping_rows(rec, settings.TRAIN_SETTLE_AFTER_S) & (frames - hist >= frames[rec.track_start()])
     rows = lk["row"].to_numpy()
     assert ok[rows].all()  # never near a crossing, always with 1 s of history
     for hi in range(len(settings.HORIZONS_S)):
@@ -44,12 +44,21 @@ def test_lane_keeping_samples_cover_every_track_from_start_to_end(rec):
             mine = np.flatnonzero(rec.table["id"].to_numpy()[cand] == tid)  # positions in cand
             got = pos[np.isin(pos, mine)]
             assert len(got) >= int(len(mine) / width) - 1, tid  # in proportion to its length
-            assert got.min() - mine[0] <= width + 1 and mine[-1] - got.max() <= width + 1, tid
-    # lane keeping after a lane change (3 s on) is lane keeping too
+            # a stratum that straddles the track's first (last) candidate may pick the
+            # neighbouring track's row: the first pick lies within two strata of the start
+            assert got.min() - mine[0] <= 2 * width + 1 and mine[-1] - got.max() <= 2 * width + 1, tid
+    # settling into the new lane (from one training window after the crossing) is lane
+    # keeping too, and no LK window reaches back over a crossing
+    assert settings.TRAIN_SETTLE_AFTER_S >= settings.TRAIN_WINDOW_S
+    ids = rec.table["id"].to_numpy()
+    for _, ev in rec.events.iterrows():
+        since = frames[rows] - ev["crossFrame"]
+        mine = ids[rows] == ev["id"]
+        assert not (mine & (since >= 0) & (since < settings.TRAIN_WINDOW_S * rec.frame_rate)).any()
     ev = rec.events.iloc[0]
-    after = (rec.table["id"].to_numpy()[rows] == ev["id"]) & \
-        (frames[rows] >= ev["crossFrame"] + settings.SETTLE_AFTER_S * rec.frame_rate)
-    assert after.any()
+    since = frames[rows] - ev["crossFrame"]
+    settling = (ids[rows] == ev["id"]) & (since >= 0) & (since < settings.SETTLE_AFTER_S * rec.frame_rate)
+    assert settling.any()
 
 
 def test_scoring_keeps_the_published_protocol(rec):
