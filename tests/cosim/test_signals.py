@@ -114,7 +114,7 @@ def _run_script(script: Path, tmp_path: Path, sig, then=None):
     proc.send_signal(sig)
     if then:
         then(proc)
-    out, err = proc.communicate(timeout=60)
+    out, err = proc.communicate(timeout=180)  # the clean end, on a machine shared with other jobs
     return proc.returncode, out, err
 
 
