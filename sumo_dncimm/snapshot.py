@@ -10,14 +10,12 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 
 # Neighbour slots, in this order everywhere (features, logs, plots).
 NEIGHBOURS = ("preceding", "following", "leftPreceding", "leftFollowing",
               "rightPreceding", "rightFollowing")
 ALONGSIDE = ("leftAlongside", "rightAlongside")
-_OVERLAP_SEARCH = 64  # [-] bound of the walk past overlapping vehicles (never reached in traffic)
-WALK_WINDOW = 4  # [positions] looked at for all egos at once before walking on
-PAIRWISE_MAX = 80  # [vehicles] up to this many, neighbour lanes are searched with N x N arrays
 
 # What the per-step path takes of a vehicle (vehicle_faults): a state that breaks a rule
 # leaves the vehicle out of the step. The bounds are those the highD reader accepts
@@ -239,7 +237,9 @@ def find_neighbours(snap: Snapshot) -> Neighbours:
     Same lane: preceding/following = nearest vehicle ahead/behind by centre. In each
     adjacent lane a vehicle is *alongside* when its longitudinal extent overlaps the
     ego's, and preceding/following are the nearest non-overlapping ones ahead/behind.
-    One sort of all vehicles by (group, lane, s); no per-vehicle Python loop.
+    One sort of all vehicles by (group, lane, s), then one compiled pass
+    (:func:`_neighbour_pass`) for every vehicle; the offline (a whole recording) and the
+    online path (one step) both come here.
     """
     n = len(snap)
     index = np.full((n, 6), -1, np.int64)
@@ -250,169 +250,77 @@ def find_neighbours(snap: Snapshot) -> Neighbours:
     lane = snap.lane.astype(np.int64)
     # A key that orders by group, then lane; s orders within it.
     lane_key = snap.group.astype(np.int64) * 64 + lane + 1
-    order = np.lexsort((snap.s, lane_key))
-    skey, ss = lane_key[order], snap.s[order]
-    half = 0.5 * snap.length.astype(np.float64)
-    shalf = half[order]
-    front, rear = snap.s + half, snap.s - half
-
-    # Same lane: neighbours in the sorted order.
-    pos = np.empty(n, np.int64)
-    pos[order] = np.arange(n)
-    ahead = pos + 1
-    ok = ahead < n
-    ok[ok] = skey[ahead[ok]] == lane_key[ok]
-    index[ok, 0] = order[ahead[ok]]
-    behind = pos - 1
-    ok = behind >= 0
-    ok[ok] = skey[behind[ok]] == lane_key[ok]
-    index[ok, 1] = order[behind[ok]]
-
-    if n <= PAIRWISE_MAX:
-        _adjacent_pairwise(snap, lane, lane_key, pos, front, rear, half, index, alongside)
-    else:
-        _adjacent_walk(snap, lane, lane_key, order, skey, ss, shalf, front, rear, index, alongside)
-
-    # Net gaps along s: leaders' rear minus ego front, ego rear minus followers' front.
-    for k in range(6):
-        j = index[:, k]
-        has = j >= 0
-        if k in (0, 2, 4):
-            gap[has, k] = rear[j[has]] - front[has]
-        else:
-            gap[has, k] = rear[has] - front[j[has]]
+    s = np.ascontiguousarray(snap.s, np.float64)
+    order = np.lexsort((s, lane_key))
+    _neighbour_pass(order, lane_key, lane, snap.n_lanes.astype(np.int64), s,
+                    0.5 * snap.length.astype(np.float64), index, gap, alongside)
     return Neighbours(index, gap, alongside)
 
 
-def _adjacent_pairwise(snap, lane, lane_key, rank, front, rear, half, index, alongside) -> None:
-    """Neighbour lanes with N x N comparisons: for few vehicles far fewer numpy calls
-    than the walk, with the same result (the walk's order is the rank order)."""
-    n = len(lane)
-    s = snap.s
-    rank_j = np.broadcast_to(rank[None, :], (n, n))
-    big = n + 1
-    ahead_all = s[None, :] >= s[:, None]
-    dist = np.abs(s[None, :] - s[:, None])
-    for slot_pre, slot_fol, slot_along, dl in ((2, 3, 0, +1), (4, 5, 1, -1)):
-        valid_lane = (lane + dl >= 0) & (lane + dl < snap.n_lanes)
-        in_target = (lane_key[None, :] == (lane_key + dl)[:, None]) & valid_lane[:, None]
-        ahead = in_target & ahead_all
-        behind = in_target & ~ahead_all
-        ovl_ahead = ahead & ((s - half)[None, :] < front[:, None])
-        first_clear = np.where(ahead & ~ovl_ahead, rank_j, big).min(axis=1)
-        ovl_behind = behind & ((s + half)[None, :] > rear[:, None])
-        last_clear = np.where(behind & ~ovl_behind, rank_j, -1).max(axis=1)
-        pre = (rank_j == first_clear[:, None]) & in_target
-        fol = (rank_j == last_clear[:, None]) & in_target
-        index[:, slot_pre] = np.where(pre.any(axis=1), pre.argmax(axis=1), -1)
-        index[:, slot_fol] = np.where(fol.any(axis=1), fol.argmax(axis=1), -1)
-        cand = (ovl_ahead & (rank_j < first_clear[:, None])) | (ovl_behind & (rank_j > last_clear[:, None]))
-        d = np.where(cand, dist, np.inf)
-        # Nearest; of equals the walk's first: ahead before behind, then in walking order.
-        tie = cand & (d == d.min(axis=1)[:, None])
-        tie_ahead = tie & ahead_all
-        walk_order = np.where(tie_ahead.any(axis=1)[:, None], np.where(tie_ahead, rank_j, big),
-                              np.where(tie, 2 * big - rank_j, 3 * big))
-        best = walk_order.argmin(axis=1)
-        alongside[:, slot_along] = np.where(tie.any(axis=1), best, -1)
+@njit(cache=True, error_model="numpy")
+def _neighbour_pass(order, lane_key, lane, n_lanes, s, half, index, gap, alongside):
+    """Fills ``index``, ``gap``, ``alongside`` (shapes of :class:`Neighbours`) for the
+    vehicles sorted by ``order`` (by lane_key, then s; a stable sort).
 
-
-def _adjacent_walk(snap, lane, lane_key, order, skey, ss, shalf, front, rear, index, alongside) -> None:
-    """Neighbour lanes by walking the (group, lane, s) order outwards from each ego.
-
-    The first WALK_WINDOW positions on either side are looked at for all egos at once
-    (in traffic the walk ends there: a vehicle overlaps at most one or two others per
-    lane); the few egos whose walk goes on past them are walked one position at a time.
+    In a neighbour lane, the walk starts at the first vehicle with s >= the ego's (on
+    equal s the neighbour counts as ahead) and goes ahead, then behind: vehicles whose
+    extent overlaps the ego's are passed (the nearest by centre, of equals the first met,
+    is alongside); the first that does not is the preceding/following one.
     """
-    n = len(lane)
-    K = min(WALK_WINDOW, n)
-    steps = np.arange(K)
-    rows = np.arange(n)
-    for slot_pre, slot_fol, slot_along, dl in ((2, 3, 0, +1), (4, 5, 1, -1)):
-        target = lane_key + dl
-        valid_lane = (lane + dl >= 0) & (lane + dl < snap.n_lanes)
-        start = _insertion_points(skey, ss, target, snap.s)
-        # Ahead: positions start, start+1, ...; behind: start-1, start-2, ...
-        found, cands, dists, goes_on = [], [], [], np.zeros(n, bool)
-        for pos, clear_of in ((start[:, None] + steps, front), (start[:, None] - 1 - steps, rear)):
-            inside = (pos >= 0) & (pos < n)
-            pc = np.minimum(np.maximum(pos, 0), n - 1)
-            valid = valid_lane[:, None] & inside & (skey[pc] == target[:, None])
-            if clear_of is front:
-                overlap = (ss[pc] - shalf[pc]) < front[:, None]
-            else:
-                overlap = (ss[pc] + shalf[pc]) > rear[:, None]
-            clear = valid & ~overlap
-            has = clear.any(axis=1)
-            first = np.where(has, clear.argmax(axis=1), K)
-            found.append(np.where(has, order[pc[rows, np.minimum(first, K - 1)]], -1))
-            cand = valid & overlap & (steps[None, :] < first[:, None])
-            cands.append(order[pc])
-            dists.append(np.where(cand, np.abs(ss[pc] - snap.s[:, None]), np.inf))
-            goes_on |= ~has & valid[:, -1]  # all K overlapping: the walk would go on
-        dist = np.concatenate(dists, axis=1)
-        best = dist.argmin(axis=1)  # first of equals: ahead before behind, near before far
-        along = np.where(np.isfinite(dist[rows, best]), np.concatenate(cands, axis=1)[rows, best], -1)
-        pre, fol = found
-        if goes_on.any():
-            pre[goes_on], fol[goes_on], along[goes_on] = _walk_lane(
-                snap, order, skey, ss, shalf, front, rear, target, valid_lane & goes_on, start)
-        index[:, slot_pre], index[:, slot_fol], alongside[:, slot_along] = pre, fol, along
-
-
-def _walk_lane(snap, order, skey, ss, shalf, front, rear, target, searching, start):
-    """The walk, one position at a time, for the egos ``searching``: (preceding,
-    following, alongside) of those egos."""
-    n = len(skey)
-    pre = np.full(n, -1, np.int64)
-    fol = np.full(n, -1, np.int64)
-    along = np.full(n, -1, np.int64)
-    along_dist = np.full(n, np.inf)
-    # Ahead: the first vehicle at or after `start` not overlapping the ego is the
-    # preceding one; overlapping ones on the way are alongside.
-    for step in range(_OVERLAP_SEARCH):
-        ego, j = _live(start + step, searching & (pre < 0), skey, target)
-        if len(ego) == 0:
-            break
-        overlap = (ss[j] - shalf[j]) < front[ego]
-        pre[ego[~overlap]] = order[j[~overlap]]
-        _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
-                      np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
-    for step in range(1, _OVERLAP_SEARCH + 1):
-        ego, j = _live(start - step, searching & (fol < 0), skey, target)
-        if len(ego) == 0:
-            break
-        overlap = (ss[j] + shalf[j]) > rear[ego]
-        fol[ego[~overlap]] = order[j[~overlap]]
-        _keep_nearest(along, along_dist, ego[overlap], order[j[overlap]],
-                      np.abs(ss[j[overlap]] - snap.s[ego[overlap]]))
-    return pre[searching], fol[searching], along[searching]
-
-
-def _insertion_points(keys: np.ndarray, s: np.ndarray, q_keys: np.ndarray, q_s: np.ndarray) -> np.ndarray:
-    """For each query (q_key, q_s), the position in the (key, s)-sorted vehicles of the
-    first vehicle with key == q_key and s >= q_s (or of the next key's block).
-
-    (key, s) pairs become one increasing number, key * span + s - s_min with span wider
-    than all s, so one binary search does it; on equal s the query comes first.
-    """
-    if len(keys) == 0:
-        return np.zeros(len(q_keys), np.int64)
-    lo = min(s.min(), q_s.min())
-    span = max(s.max(), q_s.max()) - lo + 1.0
-    return np.searchsorted(keys * span + (s - lo), q_keys * span + (q_s - lo), side="left")
-
-
-def _live(j: np.ndarray, want: np.ndarray, skey: np.ndarray, target: np.ndarray):
-    """Egos still searching whose candidate position j is inside the target lane's block."""
-    ok = want & (j >= 0) & (j < len(skey))
-    ok[ok] = skey[j[ok]] == target[ok]
-    ego = np.flatnonzero(ok)
-    return ego, j[ego]
-
-
-def _keep_nearest(best, best_dist, ego, cand, dist) -> None:
-    """Keep, per ego, the candidate at the smallest distance (egos are unique per call)."""
-    better = dist < best_dist[ego]
-    best[ego[better]] = cand[better]
-    best_dist[ego[better]] = dist[better]
+    n = len(order)
+    skey = lane_key[order]
+    ss = s[order]
+    shalf = half[order]
+    pos = np.empty(n, np.int64)
+    for p in range(n):
+        pos[order[p]] = p
+    for i in range(n):
+        p, key, si = pos[i], lane_key[i], s[i]
+        front, rear = si + half[i], si - half[i]
+        if p + 1 < n and skey[p + 1] == key:
+            index[i, 0] = order[p + 1]
+        if p >= 1 and skey[p - 1] == key:
+            index[i, 1] = order[p - 1]
+        for side in range(2):
+            dl = 1 if side == 0 else -1
+            if lane[i] + dl < 0 or lane[i] + dl >= n_lanes[i]:
+                continue
+            target = key + dl
+            lo, hi = 0, n  # first position with (skey, ss) >= (target, si)
+            while lo < hi:
+                m = (lo + hi) >> 1
+                if skey[m] < target or (skey[m] == target and ss[m] < si):
+                    lo = m + 1
+                else:
+                    hi = m
+            best, best_dist = -1, np.inf
+            j = lo
+            while j < n and skey[j] == target:
+                if ss[j] - shalf[j] < front:
+                    dist = abs(ss[j] - si)
+                    if dist < best_dist:
+                        best, best_dist = order[j], dist
+                    j += 1
+                else:
+                    index[i, 2 + 2 * side] = order[j]
+                    break
+            j = lo - 1
+            while j >= 0 and skey[j] == target:
+                if ss[j] + shalf[j] > rear:
+                    dist = abs(ss[j] - si)
+                    if dist < best_dist:
+                        best, best_dist = order[j], dist
+                    j -= 1
+                else:
+                    index[i, 3 + 2 * side] = order[j]
+                    break
+            alongside[i, side] = best
+    # Net gaps along s: leaders' rear minus ego front, ego rear minus followers' front.
+    for i in range(n):
+        for k in range(6):
+            j = index[i, k]
+            if j >= 0:
+                if k % 2 == 0:
+                    gap[i, k] = (s[j] - half[j]) - (s[i] + half[i])
+                else:
+                    gap[i, k] = (s[i] - half[i]) - (s[j] + half[j])

@@ -78,32 +78,74 @@ def test_neighbours_by_geometry():
     assert (nb.index[6, 4:] == -1).all() and (nb.index[3, 2:4] == -1).all()
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_the_neighbour_walk_equals_the_pairwise_search(seed, monkeypatch):
-    """Dense traffic of two carriageways (cars and 30 m trucks, ties in s across lanes,
-    and a truck overlapped by a row of cars so that the walk goes past its window):
-    the walk used for many vehicles finds exactly what the N x N search finds."""
-    from sumo_dncimm import snapshot as S
+def _neighbours_by_brute_force(snap):
+    """The rule of find_neighbours written out per vehicle in plain Python, over all
+    vehicles (no sort, no search): the reference for the compiled pass."""
+    n = len(snap)
+    s, half, lane, group = snap.s.tolist(), (0.5 * snap.length).tolist(), snap.lane.tolist(), snap.group.tolist()
+    index, alongside = np.full((n, 6), -1), np.full((n, 2), -1)
+    for i in range(n):
+        front, rear = s[i] + half[i], s[i] - half[i]
+        for slot, dl in ((0, 0), (2, 1), (4, -1)):
+            if not 0 <= lane[i] + dl < snap.n_lanes[i]:
+                continue
+            lane_j = [j for j in range(n) if j != i and group[j] == group[i] and lane[j] == lane[i] + dl]
+            # ahead: s_j >= s_i (of equal s, the lower index first: a stable sort's order)
+            ahead = sorted([j for j in lane_j if (s[j], j) > (s[i], i)] if dl == 0 else
+                           [j for j in lane_j if s[j] >= s[i]], key=lambda j: (s[j], j))
+            behind = sorted([j for j in lane_j if j not in ahead], key=lambda j: (s[j], j), reverse=True)
+            if dl == 0:
+                index[i, 0] = ahead[0] if ahead else -1
+                index[i, 1] = behind[0] if behind else -1
+                continue
+            passed = []  # overlapping the ego, in the order met: ahead first, near to far
+            for walk, clear, k in ((ahead, lambda j: s[j] - half[j] >= front, slot),
+                                   (behind, lambda j: s[j] + half[j] <= rear, slot + 1)):
+                for j in walk:
+                    if clear(j):
+                        index[i, k] = j
+                        break
+                    passed.append(j)
+            if passed:
+                alongside[i, slot // 2 - 1] = min(passed, key=lambda j: abs(s[j] - s[i]))  # first of equals
+    gap = np.full((n, 6), np.nan)
+    for i in range(n):
+        for k in range(6):
+            j = index[i, k]
+            if j >= 0:
+                gap[i, k] = (s[j] - half[j]) - (s[i] + half[i]) if k % 2 == 0 else (s[i] - half[i]) - (s[j] + half[j])
+    return index, gap, alongside
 
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_neighbour_search_equals_a_brute_force_one(seed):
+    """Dense traffic of two carriageways (cars and 30 m trucks, ties in s across and
+    within lanes, and a truck overlapped by a row of twelve cars, past which the walk
+    goes), and a few vehicles (once two at the ego's s): the compiled pass finds exactly
+    what the plain rule does."""
     rng = np.random.default_rng(seed)
-    n = 240
-    lane = rng.integers(0, 3, n)
-    s = np.round(rng.uniform(0, 600, n), 1)  # 0.1 m grid: equal s across lanes happen
-    s[:12] = 300.0 + 4.0 * np.arange(12)
-    lane[:12] = 2  # a row of cars in the left lane ...
-    s[12], lane[12] = 322.0, 1  # ... alongside a long truck
-    lengths = np.where(rng.random(n) < 0.2, 18.0, 4.5)
-    lengths[12] = 30.0
-    lengths[:12] = 3.5
-    snap = _one_lane_snapshot(s, lane, lengths, rng.integers(0, 2, n))
-    monkeypatch.setattr(S, "PAIRWISE_MAX", 10 ** 6)
-    pairwise = find_neighbours(snap)
-    monkeypatch.setattr(S, "PAIRWISE_MAX", 0)
-    walk = find_neighbours(snap)
-    np.testing.assert_array_equal(walk.index, pairwise.index)
-    np.testing.assert_array_equal(walk.alongside, pairwise.alongside)
-    np.testing.assert_array_equal(walk.gap, pairwise.gap)
-    assert (walk.index >= 0).mean() > 0.5
+    for n in (240, 3):
+        lane = rng.integers(0, 3, n)
+        s = np.round(rng.uniform(0, 600 * n / 240, n), 1)  # 0.1 m grid: equal s happen
+        lengths = np.where(rng.random(n) < 0.2, 18.0, 4.5)
+        if n > 12:
+            s[:12] = 300.0 + 4.0 * np.arange(12)
+            lane[:12] = 2  # a row of cars in the left lane ...
+            s[12], lane[12] = 322.0, 1  # ... alongside a long truck
+            lengths[12] = 30.0
+            lengths[:12] = 3.5
+        if n == 3 and seed == 0:  # two at the ego's s in the left lane: ahead, in index order
+            lane, s = np.array([1, 2, 2]), np.full(3, 50.0)
+        group = rng.integers(0, 2, n)
+        group[:13] = 0
+        snap = _one_lane_snapshot(s, lane, lengths, group)
+        got = find_neighbours(snap)
+        index, gap, alongside = _neighbours_by_brute_force(snap)
+        np.testing.assert_array_equal(got.index, index)
+        np.testing.assert_array_equal(got.alongside, alongside)
+        np.testing.assert_array_equal(got.gap, gap)
+        if n > 12:
+            assert got.alongside[12, 0] >= 0 and (index >= 0).mean() > 0.5  # the truck has one
 
 
 def test_the_lane_table_gives_lane_geometry_of_every_carriageway():
