@@ -430,10 +430,21 @@ def bench_filterpy(n: int = 50, steps: int = 20) -> dict:
 
 # --- a highD-size recording: import, evaluate, replay; memory -----------------------------
 def _child(code: str) -> dict:
-    """Run ``code`` in a fresh Python; it prints one JSON line; peak RSS is added."""
+    """Run ``code`` in a fresh Python; it prints one JSON line; peak RSS is added.
+
+    The peak is the child's own (VmHWM of its address space): Linux carries ru_maxrss
+    over from the parent through fork and exec, so that would report the bench's own
+    size when it is larger (as after generating a recording in-process)."""
     wrapper = (code + "\nimport json, resource\n"
-               "print('BENCH ' + json.dumps({**RESULT, 'peak_rss_mb': "
-               "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))\n")
+               "def _peak_mb():\n"
+               "    try:\n"
+               "        for line in open('/proc/self/status'):\n"
+               "            if line.startswith('VmHWM:'):\n"
+               "                return int(line.split()[1]) / 1024\n"
+               "    except OSError:\n"
+               "        pass\n"
+               "    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+               "print('BENCH ' + json.dumps({**RESULT, 'peak_rss_mb': _peak_mb()}))\n")
     proc = subprocess.run([sys.executable, "-c", wrapper], capture_output=True, text=True)
     for line in proc.stdout.splitlines():
         if line.startswith("BENCH "):
@@ -461,8 +472,14 @@ def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE, name: str = "highd-si
     rp = _child(f"from sumo_dncimm.cosim.replay import replay\nimport tempfile\n"
                 f"d=tempfile.mkdtemp()\ns=replay({str(work / '01')!r}, None, d, progress=False)\n"
                 f"RESULT={{'seconds': s['wall_seconds'], 'real_time_factor': s['real_time_factor'], "
-                f"'hook_us_per_vehicle_step': s['hook_us_per_vehicle_step'], 'faults': s['faults']}}")
+                f"'hook_us_per_vehicle_step': s['hook_us_per_vehicle_step'], 'hook_seconds': s['hook_seconds'], "
+                f"'faults': s['faults']}}")
+    # The replay less the hook's own time (timed inside the run): SUMO and the replay's
+    # moveToXY loop, i.e. the same replay without the hook.
+    rp["without_hook_s"] = rp["seconds"] - rp["hook_seconds"]
+    rp["hook_ratio"] = rp["seconds"] / rp["without_hook_s"]
     say(f"  replay with the hook: {rp['seconds']:.1f} s = {rp['real_time_factor']:.1f}x real time, "
+        f"of which the hook {rp['hook_seconds']:.1f} s (x{rp['hook_ratio']:.2f} the replay without it), "
         f"peak {rp['peak_rss_mb']:.0f} MB")
     return {"import": imp, "evaluate": ev, "replay": rp}
 
@@ -599,7 +616,8 @@ def format_bench(r: dict) -> str:
                   f"{h['import']['rows']} rows, {h['import']['tracks']} tracks, {h['import']['duration_s'] / 60:.0f} min |",
                   f"| evaluate (offline) | {h['evaluate']['seconds']:.1f} | {h['evaluate']['peak_rss_mb']:.0f} | shipped model, 3 horizons, every frame |",
                   f"| replay with the hook | {h['replay']['seconds']:.1f} | {h['replay']['peak_rss_mb']:.0f} | "
-                  f"{h['replay']['real_time_factor']:.1f}x real time, hook {h['replay']['hook_us_per_vehicle_step']:.0f} us/vehicle-step |",
+                  f"{h['replay']['real_time_factor']:.1f}x real time, hook {h['replay']['hook_us_per_vehicle_step']:.0f} us/vehicle-step, "
+                  f"{h['replay']['hook_seconds']:.1f} s: x{h['replay']['hook_ratio']:.2f} the replay without it |",
                   ""]
     if "training" in r:
         t = r["training"]
