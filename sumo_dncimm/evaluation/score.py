@@ -22,42 +22,33 @@ from .metrics import (HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms
 ECE_BINS = 10
 
 
-def event_windows(rec: RecordingData, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows at c-1, c-2, ... c-max_frames of every event (nearest first) and their validity
-    (same track and still in the lane being left)."""
-    t = rec.table
-    ids, lane_id = t["id"].to_numpy(), t["laneId"].to_numpy()
+def _crossing_windows(rec: RecordingData, offsets: np.ndarray, lane_column: str) -> tuple[np.ndarray, np.ndarray]:
+    """Rows at c + offsets of every event's crossing row c and their validity: inside the
+    event's track and in its ``lane_column`` lane, the run stopping at the first row that
+    is not (so another crossing of the track ends it)."""
+    ids, lane_id = rec.table["id"].to_numpy(), rec.table["laneId"].to_numpy()
     ev = rec.events
     cross_row, _ = rec.tracks.row_of(ev["id"].to_numpy(), ev["crossFrame"].to_numpy())
     k, _ = rec.tracks.track_of(ev["id"].to_numpy())
-    rows = cross_row[:, None] - np.arange(1, max_frames + 1)[None, :]
-    ok = rows >= rec.tracks.first[k][:, None]
+    rows = cross_row[:, None] + offsets[None, :]
+    ok = (rows >= rec.tracks.first[k][:, None]) & (rows <= rec.tracks.last[k][:, None])
     rows_c = np.where(ok, rows, 0)
     ok &= (ids[rows_c] == ev["id"].to_numpy()[:, None]) & \
-        (lane_id[rows_c] == ev["fromLane"].to_numpy()[:, None])
-    # the run stops at the first row of another lane
+        (lane_id[rows_c] == ev[lane_column].to_numpy()[:, None])
     ok = np.cumprod(ok, axis=1).astype(bool)
     return rows_c, ok
+
+
+def event_windows(rec: RecordingData, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows at c-1, c-2, ... c-max_frames of every event (nearest first) and their validity
+    (same track and still in the lane being left)."""
+    return _crossing_windows(rec, -np.arange(1, max_frames + 1), "fromLane")
 
 
 def settle_windows(rec: RecordingData) -> tuple[np.ndarray, np.ndarray]:
     """Rows at c, c+1, ... of every event up to SETTLE_AFTER_S and their validity (same
-    track; another crossing of the track ends the window)."""
-    t = rec.table
-    ids = t["id"].to_numpy()
-    ev = rec.events
-    cross_row, _ = rec.tracks.row_of(ev["id"].to_numpy(), ev["crossFrame"].to_numpy())
-    k, _ = rec.tracks.track_of(ev["id"].to_numpy())
-    n = int(round(settings.SETTLE_AFTER_S * rec.frame_rate))
-    rows = cross_row[:, None] + np.arange(n)[None, :]
-    ok = rows <= rec.tracks.last[k][:, None]
-    rows_c = np.where(ok, rows, 0)
-    ok &= ids[rows_c] == ev["id"].to_numpy()[:, None]
-    # the next crossing of the same track starts its own window
-    lane = t["laneId"].to_numpy()
-    ok &= lane[rows_c] == lane[cross_row][:, None]
-    ok = np.cumprod(ok, axis=1).astype(bool)
-    return rows_c, ok
+    track and still in the new lane: another crossing of the track ends the window)."""
+    return _crossing_windows(rec, np.arange(int(round(settings.SETTLE_AFTER_S * rec.frame_rate))), "toLane")
 
 
 def expected_calibration_error(probs: np.ndarray, labels: np.ndarray, bins: int = ECE_BINS) -> float:
