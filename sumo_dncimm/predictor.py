@@ -23,7 +23,7 @@ import torch
 from . import settings
 from .features import FeatureHistory, RowFeatures
 from .model.bank import BankOutput, IntentionBank
-from .model.decision import DecisionState, decision_step
+from .model.decision import DecisionState, decide_slots
 from .model.dncimm import DNCIMM
 from .snapshot import FAULT_OK, Neighbours, Snapshot, vehicle_faults
 from .torch_threads import cores_allowed
@@ -32,31 +32,60 @@ THREADS_MIN_VEHICLES = 200  # [vehicles] from here on a second torch thread pays
 
 
 class Slots:
-    """Small integers for vehicle keys (rows of the feature history), reused after leaving."""
+    """Small integers for vehicle keys (rows of the feature history and of the decision
+    rule's state), reused after leaving, by array operations: a step with the same keys in
+    the same order as the last one costs one comparison; otherwise the continuing keys find
+    their slots by a binary search in the sorted keys of the last step and new keys take
+    the lowest free slots."""
 
     def __init__(self):
-        self._slot: dict[int, int] = {}
-        self._free: list[int] = []
-        self._next = 0
+        self._keys = np.empty(0, np.int64)  # the last step's keys, in its order
+        self._slots = np.empty(0, np.int64)  # and their slots
+        self._sorted_keys = np.empty(0, np.int64)
+        self._sorted_slots = np.empty(0, np.int64)
+        self._used = np.zeros(0, bool)  # per slot: held by a present vehicle
+        self._none = np.zeros(0, bool)
 
-    def assign(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[int]]:
-        """(slots [N], entering [N] bool, released slots) for this step's keys."""
-        present = set(keys.tolist())
-        released = [k for k in self._slot if k not in present]
-        freed = [self._slot.pop(k) for k in released]
-        self._free.extend(freed)
-        slots = np.empty(len(keys), np.int64)
-        entering = np.zeros(len(keys), bool)
-        for i, k in enumerate(keys.tolist()):
-            s = self._slot.get(k)
-            if s is None:
-                s = self._free.pop() if self._free else self._next
-                if s == self._next:
-                    self._next += 1
-                self._slot[k] = s
-                entering[i] = True
-            slots[i] = s
-        return slots, entering, freed
+    def __len__(self) -> int:
+        """Vehicles holding a slot."""
+        return len(self._keys)
+
+    def assign(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(slots [N], entering [N] bool, released slots) for this step's keys (unique)."""
+        keys = np.asarray(keys, np.int64)
+        n = len(keys)
+        if n == len(self._keys) and np.array_equal(keys, self._keys):
+            if len(self._none) != n:
+                self._none = np.zeros(n, bool)
+            return self._slots, self._none, self._slots[:0]
+        sk, ss = self._sorted_keys, self._sorted_slots
+        slots = np.full(n, -1, np.int64)
+        if len(sk):
+            pos = np.minimum(np.searchsorted(sk, keys), len(sk) - 1)
+            hit = sk[pos] == keys
+            slots[hit] = ss[pos[hit]]
+            kept = np.zeros(len(sk), bool)
+            kept[pos[hit]] = True
+            released = ss[~kept]
+        else:
+            hit = np.zeros(n, bool)
+            released = ss
+        self._used[released] = False
+        entering = ~hit
+        m = int(np.count_nonzero(entering))
+        if m:
+            free = np.flatnonzero(~self._used)[:m]
+            if len(free) < m:  # more slots
+                grown = np.zeros(max(len(self._used) + m - len(free), 2 * len(self._used)), bool)
+                grown[:len(self._used)] = self._used
+                self._used = grown
+                free = np.flatnonzero(~self._used)[:m]
+            slots[entering] = free
+            self._used[free] = True
+        order = np.argsort(keys, kind="stable")
+        self._keys, self._slots = keys.copy(), slots
+        self._sorted_keys, self._sorted_slots = keys[order], slots[order]
+        return slots, entering, released
 
 
 @dataclass
@@ -125,14 +154,12 @@ class OnlinePredictor:
         return PredictorStep(slots, entering, _expand(out_k, snap.key, keep), fault)
 
     def _advance_sane(self, snap: Snapshot, neighbours: Neighbours | None):
-        slots, entering, released = self.slots.assign(snap.key)
-        if released:
-            self.history.reset(np.asarray(released))
-        if entering.any():
-            self.history.reset(slots[entering])
+        slots, entering, _ = self.slots.assign(snap.key)
         if len(snap) == 0:  # nobody sane: the bank forgets everyone
             return slots, entering, self.advance(snap.key, None)
-        feats = self.history.step(snap, slots, neighbours)
+        # a slot taken over is forgotten inside the step (fresh): no value of the vehicle
+        # that held it survives
+        feats = self.history.step(snap, slots, neighbours, fresh=entering)
         out = self.advance(snap.key, feats)
         out.declared = self._decide(slots, entering, out.probs)
         return slots, entering, out
@@ -146,11 +173,7 @@ class OnlinePredictor:
             grown = DecisionState.empty(max(need, 2 * len(self.decision.declared)))
             grown.put(np.arange(len(self.decision.declared)), self.decision)
             self.decision = grown
-        rows = (slots[:, None] * H + np.arange(H)).ravel()
-        d = self.decision
-        new = decision_step(d.take(rows), probs.reshape(-1, 3), np.repeat(entering, H))
-        d.put(rows, new)
-        return new.declared.reshape(len(slots), H)
+        return decide_slots(self.decision, slots, entering, probs)
 
     def advance(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
         """The bank's step for vehicles whose features are already known (offline runs

@@ -94,7 +94,8 @@ class Snapshot:
 
 
 def vehicle_faults(snap: Snapshot, source: np.ndarray | None = None) -> np.ndarray:
-    """[N] int8 fault code of every vehicle (0 = sane; names in FAULT_NAMES).
+    """[N] int8 fault code of every vehicle (0 = sane; names in FAULT_NAMES), in one
+    compiled pass (:func:`_faults`).
 
     In the order checked, the first that applies is reported: the source's own code
     (``source`` [N], 0 where it has none); a non-finite s, d, v_s, length or width;
@@ -104,27 +105,37 @@ def vehicle_faults(snap: Snapshot, source: np.ndarray | None = None) -> np.ndarr
     carriageway); v_s outside [SPEED_MIN, SPEED_MAX]. Comparisons with NaN are False,
     so every rule is written so that NaN fails it.
     """
-    s, d, v = snap.s, snap.d, snap.v_s
-    right = snap.lane_right
-    # The range rules alone refuse a NaN or infinite s, d or v_s (every comparison with
-    # NaN is False): one pass for the common case, the reasons only when one fails.
-    position = np.abs(s) <= POSITION_MAX
-    lateral = np.maximum(right - d, d - (right + snap.lane_width)) <= LATERAL_MARGIN
-    speed = (v >= SPEED_MIN) & (v <= SPEED_MAX)
-    sane = position & lateral & speed & np.isfinite(snap.length + snap.width)
-    if source is not None:
-        sane &= source == FAULT_OK
-    codes = np.zeros(len(snap), np.int8)
-    if sane.all():
-        return codes
-    finite = np.isfinite(s) & np.isfinite(d) & np.isfinite(v) & np.isfinite(snap.length) & np.isfinite(snap.width)
-    codes[~speed] = FAULT_SPEED  # the lowest first: the first rule that applies wins
-    codes[~lateral] = FAULT_OFF_CARRIAGEWAY
-    codes[~position] = FAULT_POSITION
-    codes[~finite] = FAULT_NON_FINITE
-    if source is not None:
-        codes = np.where(source != FAULT_OK, source, codes).astype(np.int8)
+    f = lambda a: np.ascontiguousarray(a, np.float64)  # noqa: E731
+    codes = np.empty(len(snap), np.int8)
+    src = _NO_SOURCE if source is None else np.ascontiguousarray(source, np.int8)
+    _faults(f(snap.s), f(snap.d), f(snap.v_s), f(snap.lane_right), f(snap.lane_width), f(snap.length),
+            f(snap.width), src, source is not None, codes)
     return codes
+
+
+_NO_SOURCE = np.zeros(0, np.int8)
+
+
+@njit(cache=True, error_model="numpy")
+def _faults(s, d, v, right, lane_width, length, width, source, has_source, codes):
+    for i in range(s.shape[0]):
+        beyond = right[i] - d[i]
+        other = d[i] - (right[i] + lane_width[i])
+        if other > beyond or other != other:  # np.maximum: NaN if either is
+            beyond = other
+        code = FAULT_OK
+        if not (v[i] >= SPEED_MIN and v[i] <= SPEED_MAX):
+            code = FAULT_SPEED
+        if not beyond <= LATERAL_MARGIN:
+            code = FAULT_OFF_CARRIAGEWAY
+        if not abs(s[i]) <= POSITION_MAX:
+            code = FAULT_POSITION
+        if not (np.isfinite(s[i]) and np.isfinite(d[i]) and np.isfinite(v[i]) and np.isfinite(length[i])
+                and np.isfinite(width[i])):
+            code = FAULT_NON_FINITE
+        if has_source and source[i] != FAULT_OK:
+            code = source[i]
+        codes[i] = code
 
 
 def fault_detail(snap: Snapshot, i: int, code: int) -> str:

@@ -19,10 +19,11 @@ from numba import njit
 
 from .. import settings
 from ..snapshot import Neighbours, Snapshot, find_neighbours
-from .instant import instant_features
-from .kinematics import KIN_FRAMES, derive_kinematics_rows, kinematics_step, push_speed
+from .instant import CONSTANTS as INSTANT_CONSTANTS
+from .instant import instant_features, instant_row, neighbour_arrays, snapshot_arrays
+from .kinematics import KIN_FRAMES, derive_kinematics_rows, lateral_gains, lateral_row, speed_slope
 from .schema import CHANNEL_INDEX, HISTORY, HISTORY_FRAMES, INSTANT, N_BASE
-from .windows import stats_from_sums, window_row_stats
+from .windows import slope_weights, stats_from_sums, window_row_stats
 
 
 # --- offline: every row of a recording at once --------------------------------------
@@ -56,11 +57,8 @@ class RecordingContext:
         self.snap, self.track_start, self.s_ref = snap, track_start, s_ref
         self.kin = derive_kinematics_rows(snap.d, snap.v_s, track_start)
         nb = find_neighbours(snap)
-        # In slices of rows: the temporaries of all rows at once would double the memory.
-        self.instants = np.empty((len(snap), len(INSTANT)), np.float32)
-        for a in range(0, len(snap), INSTANT_CHUNK):
-            rows = slice(a, min(a + INSTANT_CHUNK, len(snap)))
-            self.instants[rows] = instant_features(snap, self.kin, nb, rows)
+        # one compiled pass, straight into float32 (no temporaries of all rows)
+        self.instants = instant_features(snap, self.kin, nb, out=np.empty((len(snap), len(INSTANT)), np.float32))
         self._block_start = _blocks(track_start)
         self._starts = np.unique(self._block_start)
 
@@ -118,7 +116,6 @@ class RecordingContext:
 
 
 CUMSUM_BLOCK = 1 << 14  # [rows] a block of whole tracks starts at the first track after this
-INSTANT_CHUNK = 1 << 16  # [rows] instant features are computed this many rows at a time
 
 
 def _blocks(track_start: np.ndarray) -> np.ndarray:
@@ -184,62 +181,142 @@ class FeatureHistory:
         for name in ("s1", "s2", "stx", "lat", "speeds", "ring"):  # no value of the last vehicle
             getattr(self, name)[slots] = 0.0  # survives, not even a NaN under a zero weight
 
-    def step(self, snap: Snapshot, slots: np.ndarray, neighbours: Neighbours | None = None) -> RowFeatures:
-        slots = np.asarray(slots, np.int64)
-        self._grow(int(slots.max()) + 1 if len(slots) else 0)
-        entering = self.age[slots] == 0
-        self.s_ref[slots[entering]] = snap.s[entering]
-        self.age[slots] += 1
-        age = self.age[slots][:, None]
-        speeds = push_speed(self.speeds[slots], snap.v_s)
-        self.speeds[slots] = speeds
-        self.lat[slots], kin = kinematics_step(self.lat[slots], snap.d, speeds, age[:, 0] - 1)
+    def step(self, snap: Snapshot, slots: np.ndarray, neighbours: Neighbours | None = None,
+             fresh: np.ndarray | None = None) -> RowFeatures:
+        """The features of the snapshot's vehicles in their ``slots`` [N] after moving each
+        one's history on by this frame, in one compiled call (:func:`_feature_step`).
+        ``fresh`` [N] bool: slots a new vehicle takes over now (their history is forgotten
+        first, as :meth:`reset` does); a slot of age 0 starts afresh either way."""
+        slots = np.ascontiguousarray(slots, np.int64)
+        n = len(slots)
+        self._grow(int(slots.max()) + 1 if n else 0)
+        if fresh is None:
+            fresh = np.zeros(n, bool)
         nb = neighbours if neighbours is not None else find_neighbours(snap)
-        inst = instant_features(snap, kin, nb).astype(np.float32)
-        base = np.empty((len(snap), N_BASE), np.float32)
-        base[:, :len(INSTANT)] = inst
-        stats = np.empty((len(snap), len(HISTORY)))
-        _push_windows(np.ascontiguousarray(inst[:, CHANNEL_INDEX], np.float64), slots, entering, self.ring,
-                      self.head, self.n, self.s1, self.s2, self.stx, self.x_ref, float(settings.DT), stats)
-        base[:, len(INSTANT):] = stats
-        z = np.stack([snap.s - self.s_ref[slots], snap.d, snap.v_s, kin.v_d], axis=1)
-        lanes_valid = np.stack([np.ones(len(snap), bool), snap.has_left, snap.has_right], axis=1)
-        return RowFeatures(base, z, snap.lateral_targets(), lanes_valid)
+        base = np.empty((n, N_BASE), np.float32)
+        z, targets, lanes_valid = np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3), bool)
+        _feature_step(np.ascontiguousarray(snap.s, np.float64), *snapshot_arrays(snap), *neighbour_arrays(nb),
+                      slots, np.ascontiguousarray(fresh, np.bool_), self.ring, self.head, self.n, self.s1, self.s2,
+                      self.stx, self.x_ref, self.lat, self.speeds, self.age, self.s_ref, self._gains, self._slope_w,
+                      _CHANNELS, INSTANT_CONSTANTS, float(settings.DT), base, z, targets, lanes_valid)
+        return RowFeatures(base, z, targets, lanes_valid)
+
+    @property
+    def _gains(self) -> np.ndarray:
+        return lateral_gains(settings.DT)
+
+    @property
+    def _slope_w(self) -> np.ndarray:
+        return slope_weights(KIN_FRAMES, settings.DT)
+
+
+_CHANNELS = np.asarray(CHANNEL_INDEX, np.int64)
+N_INST = len(INSTANT)
 
 
 @njit(cache=True, error_model="numpy")
-def _push_windows(x, slots, entering, ring, head, n, s1, s2, stx, x_ref, dt, stats):
-    """The online window step of every vehicle i in its slot ``slots[i]``, in one call:
-    channel values ``x [N,C]`` relative to the vehicle's first frame (``x_ref``, set where
-    ``entering``), the oldest frame dropped from the running sums when the window is full
-    (``stx -= s1``: the remaining frames move one position back), the newest added
-    (``stx += (n - 1) x``), the ring and counts moved on; the statistics of each window
-    through :func:`~.windows.window_row_stats` (the offline path's) into ``stats [N, 3C]``,
-    the means back in absolute terms. The same operations in the same order as the
-    array form it replaces, so the numbers are the same."""
-    N, C = x.shape
-    HF = ring.shape[1]
+def _feature_step(s, d, v_s, width, length, lane_right, lane_width, left_width, right_width, lane_end, lane,
+                  n_lanes, truck, nb_index, nb_gap, nb_alongside, slots, fresh, ring, head, n, s1, s2, stx, x_ref,
+                  lat, speeds, age, s_ref, K, W, channels, consts, dt, base, z, targets, lanes_valid):
+    """The online step of every vehicle i in its slot ``slots[i]``, fused into one call:
+
+    1. slots taken over (``fresh``) forgotten; the kinematics: age, speeds window, the
+       lateral filter (:func:`~.kinematics.lateral_row`, :func:`~.kinematics.speed_slope`);
+    2. the 72 instant features (:func:`~.instant.instant_row`, which needs every vehicle's
+       kinematics: a second loop), rounded to float32 into ``base[i, :72]``;
+    3. the window step (:func:`_push_window`) of its channels (the float32 values, as
+       offline) into ``base[i, 72:]``;
+    4. the IMM observation ``z`` [s - s_ref, d, v_s, v_d], the lane targets and validity
+       (:meth:`Snapshot.lateral_targets`'s formula).
+    """
+    N = slots.shape[0]
+    C = channels.shape[0]
+    v_d, a_s, a_d = np.empty(N), np.empty(N), np.empty(N)
+    T = speeds.shape[1]
     for i in range(N):
         sl = slots[i]
-        if entering[i]:
-            for c in range(C):
-                x_ref[sl, c] = x[i, c]
-        h = head[sl]
-        full = n[sl] == HF
-        n_new = min(n[sl] + 1, HF)
+        if fresh[i]:
+            head[sl] = 0
+            n[sl] = 0
+            age[sl] = 0
+            s1[sl] = 0.0
+            s2[sl] = 0.0
+            stx[sl] = 0.0
+            lat[sl] = 0.0
+            speeds[sl] = 0.0
+            ring[sl] = 0.0
+        if age[sl] == 0:
+            s_ref[sl] = s[i]
+        a = age[sl]
+        age[sl] = a + 1
+        for t in range(T - 1):
+            speeds[sl, t] = speeds[sl, t + 1]
+        speeds[sl, T - 1] = v_s[i]
+        lat[sl, 0], lat[sl, 1], lat[sl, 2] = lateral_row(lat[sl, 0], lat[sl, 1], lat[sl, 2], d[i], a, K, dt)
+        v_d[i], a_s[i], a_d[i] = lat[sl, 1], speed_slope(W, a, speeds[sl]), lat[sl, 2]
+    inst = np.empty((1, N_INST), np.float32)
+    x = np.empty(C)
+    stats = np.empty((1, 3 * C))
+    for i in range(N):
+        sl = slots[i]
+        instant_row(i, d, v_s, width, length, lane_right, lane_width, left_width, right_width, lane_end, lane,
+                    n_lanes, truck, nb_index, nb_gap, nb_alongside, v_d, a_s, a_d, consts, inst, 0)
+        F = N_INST
+        for k in range(F):
+            base[i, k] = inst[0, k]
         for c in range(C):
-            v = x[i, c] - x_ref[sl, c]
-            if full:
-                old = ring[sl, h, c]
-                s1[sl, c] -= old
-                s2[sl, c] -= old * old
-                stx[sl, c] -= s1[sl, c]
-            stx[sl, c] += (n_new - 1) * v
-            s1[sl, c] += v
-            s2[sl, c] += v * v
-            ring[sl, h, c] = v
-        head[sl] = (h + 1) % HF
-        n[sl] = n_new
-        window_row_stats(n_new, s1[sl], s2[sl], stx[sl], dt, stats, i)
+            x[c] = inst[0, channels[c]]
+        _push_window(x, sl, age[sl] == 1, ring, head, n, s1, s2, stx, x_ref, dt, stats)
+        for k in range(3 * C):
+            base[i, F + k] = stats[0, k]
+        z[i, 0] = s[i] - s_ref[sl]
+        z[i, 1] = d[i]
+        z[i, 2] = v_s[i]
+        z[i, 3] = v_d[i]
+        lw = lane_width[i]
+        c = lane_right[i] + 0.5 * lw
+        has_l, has_r = left_width[i] > 0, right_width[i] > 0
+        w_left = left_width[i] if has_l else lw
+        w_right = right_width[i] if has_r else lw
+        targets[i, 0] = c
+        targets[i, 1] = c + 0.5 * (lw + w_left)
+        targets[i, 2] = c - 0.5 * (lw + w_right)
+        lanes_valid[i, 0] = True
+        lanes_valid[i, 1] = has_l
+        lanes_valid[i, 2] = has_r
+
+
+
+@njit(inline="always", error_model="numpy")
+def _push_window(x, sl, entering, ring, head, n, s1, s2, stx, x_ref, dt, stats):
+    """The window step of one vehicle in slot ``sl``: channel values ``x [C]`` relative to
+    the vehicle's first frame (``x_ref``, set where ``entering``), the oldest frame dropped
+    from the running sums when the window is full (``stx -= s1``: the remaining frames move
+    one position back), the newest added (``stx += (n - 1) x``), the ring and counts moved
+    on; the window's statistics through :func:`~.windows.window_row_stats` (the offline
+    path's) into ``stats[0]`` [3C], the means back in absolute terms. The same operations
+    in the same order as the array form this replaced, so the numbers are the same."""
+    C = x.shape[0]
+    HF = ring.shape[1]
+    if entering:
         for c in range(C):
-            stats[i, c] += x_ref[sl, c]
+            x_ref[sl, c] = x[c]
+    h = head[sl]
+    full = n[sl] == HF
+    n_new = min(n[sl] + 1, HF)
+    for c in range(C):
+        v = x[c] - x_ref[sl, c]
+        if full:
+            old = ring[sl, h, c]
+            s1[sl, c] -= old
+            s2[sl, c] -= old * old
+            stx[sl, c] -= s1[sl, c]
+        stx[sl, c] += (n_new - 1) * v
+        s1[sl, c] += v
+        s2[sl, c] += v * v
+        ring[sl, h, c] = v
+    head[sl] = (h + 1) % HF
+    n[sl] = n_new
+    window_row_stats(n_new, s1[sl], s2[sl], stx[sl], dt, stats, 0)
+    for c in range(C):
+        stats[0, c] += x_ref[sl, c]

@@ -1,91 +1,170 @@
-"""The 72 instant features of every vehicle of a snapshot, batched.
+"""The 72 instant features of every vehicle of a snapshot, compiled.
 
 Per vehicle: its kinematics and lane geometry (22), the six neighbours (7 each: exists,
 gap, dv, dd, dv_d, thw, ttc) and the two alongside vehicles (4 each). See
 :mod:`.schema` for the names, units and bounds.
+
+:func:`instant_row` is the one definition of them, a numba function inlined into each
+caller: offline over a recording's rows (:func:`instant_features`, one call for all
+rows) and online inside the step of :class:`~.history.FeatureHistory` (the same
+function in the same fused kernel that moves the history on). Every minimum and maximum
+propagates NaN as numpy's do (``_minimum`` / ``_maximum``), so the numbers are those of
+the array code this replaced (tested against it, and against values worked out by hand).
 """
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .. import settings
 from ..snapshot import NEIGHBOURS, Neighbours, Snapshot
 from .kinematics import Kinematics
 from .schema import GAP_MIN, INSTANT, LATERAL_SPEED_MIN, SPEED_MIN, THW_MAX, TLC_MAX
 
+N_INSTANT = len(INSTANT)
+NEIGHBOUR_RANGE = float(settings.NEIGHBOUR_RANGE)  # [m]
+TTC_MAX = float(settings.TTC_MAX)  # [s]
+# instant_row takes the even slots for those ahead (the ego closes in) and the odd ones for those behind
+assert [slot.endswith("receding") for slot in NEIGHBOURS] == [True, False] * 3
+# the kernels' constants, one tuple (numba freezes globals at compile time; passing them keeps
+# a changed setting effective and the cache valid)
+CONSTANTS = (NEIGHBOUR_RANGE, TTC_MAX, float(TLC_MAX), float(THW_MAX), float(GAP_MIN), float(SPEED_MIN),
+             float(LATERAL_SPEED_MIN))
 
-def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows=None) -> np.ndarray:
-    """The 72 instant features [N, 72] (float64) of the snapshot's vehicles ``rows``
-    (default all; neighbours may be any vehicle of the snapshot)."""
-    if rows is not None:
-        return _instant_rows(snap, kin, nb, rows)
-    n = len(snap)
-    out = np.empty((n, len(INSTANT)), np.float64)
-    v_s, v_d = snap.v_s, kin.v_d
-    half_w = 0.5 * snap.width.astype(np.float64)
-    dist_left = snap.lane_right + snap.lane_width - (snap.d + half_w)
-    dist_right = (snap.d - half_w) - snap.lane_right
-    toward_left = v_d > LATERAL_SPEED_MIN
-    toward_right = v_d < -LATERAL_SPEED_MIN
-    tlc_left = np.where(toward_left, np.maximum(dist_left, 0.0) / np.where(toward_left, v_d, 1.0), TLC_MAX)
-    tlc_right = np.where(toward_right, np.maximum(dist_right, 0.0) / np.where(toward_right, -v_d, 1.0), TLC_MAX)
-    rng = settings.NEIGHBOUR_RANGE
-    lane_end_gap = np.clip(snap.lane_end, 0.0, rng)
-    cols = [v_s, v_d, kin.a_s, kin.a_d, snap.d, snap.d - snap.lane_centre, dist_left, dist_right,
-            snap.lane_width, snap.left_width, snap.right_width, lane_end_gap,
-            np.minimum(tlc_left, TLC_MAX), np.minimum(tlc_right, TLC_MAX),
-            snap.lane, lane_end_gap < rng, snap.n_lanes,
-            snap.has_left, snap.has_right, snap.length, snap.width, snap.truck]
-    for k, c in enumerate(cols):
-        out[:, k] = c
-    col = len(cols)
-    # The six neighbour slots at once: [N, 6] arrays.
-    j = nb.index
-    has = j >= 0
-    jj = np.where(has, j, 0)
-    rng = settings.NEIGHBOUR_RANGE
-    gap = np.where(has, np.minimum(np.maximum(nb.gap, GAP_MIN), rng), rng)
-    v_nb = v_s[jj]
-    lead = _LEAD_SLOT  # preceding slots: the ego closes in; following slots: they close in
-    dv = v_nb - v_s[:, None]
-    closing = np.where(lead, -dv, dv)
-    denom_speed = np.maximum(np.where(lead, v_s[:, None], v_nb), SPEED_MIN)
-    is_closing = has & (closing > 1e-2)
-    gap_pos = np.maximum(gap, 0.0)
-    ttc = np.where(is_closing, gap_pos / np.where(is_closing, closing, 1.0), settings.TTC_MAX)
-    block = np.stack([has, gap, np.where(has, dv, 0.0), np.where(has, snap.d[jj] - snap.d[:, None], 0.0),
-                      np.where(has, v_d[jj] - v_d[:, None], 0.0),
-                      np.where(has, np.minimum(gap_pos / denom_speed, THW_MAX), THW_MAX),
-                      np.minimum(ttc, settings.TTC_MAX)], axis=2)  # [N, 6, 7]
-    out[:, col:col + 42] = block.reshape(n, 42)
-    col += 42
-    j = nb.alongside
-    has = j >= 0
-    jj = np.where(has, j, 0)
-    block = np.stack([has, np.where(has, v_s[jj] - v_s[:, None], 0.0),
-                      np.where(has, snap.d[jj] - snap.d[:, None], 0.0),
-                      np.where(has, v_d[jj] - v_d[:, None], 0.0)], axis=2)  # [N, 2, 4]
-    out[:, col:col + 8] = block.reshape(n, 8)
+
+@njit(inline="always")
+def _minimum(a, b):
+    """np.minimum of two floats: NaN if either is."""
+    return a if (a <= b or a != a) else b
+
+
+@njit(inline="always")
+def _maximum(a, b):
+    """np.maximum of two floats: NaN if either is."""
+    return a if (a >= b or a != a) else b
+
+
+@njit(inline="always", error_model="numpy")
+def instant_row(i, d, v_s, width, length, lane_right, lane_width, left_width, right_width, lane_end, lane,
+                n_lanes, truck, nb_index, nb_gap, nb_alongside, v_d, a_s, a_d, consts, out, r):
+    """The 72 instant features of vehicle ``i`` into ``out[r, :72]`` (any float dtype).
+
+    Arrays [N] are the snapshot's fields (neighbour indices into the same arrays) and the
+    kinematics ``v_d, a_s, a_d``; ``consts`` is :data:`CONSTANTS`. The same operations in
+    the same order as the array code it replaced::
+
+        dist_left  = lane_right + lane_width - (d + w/2),  dist_right = d - w/2 - lane_right
+        tlc_left   = max(dist_left, 0) / v_d   if v_d >  LATERAL_SPEED_MIN else TLC_MAX  (<= TLC_MAX)
+        tlc_right  = max(dist_right, 0) / -v_d if v_d < -LATERAL_SPEED_MIN else TLC_MAX
+        per neighbour j: gap = clip(gap_j, GAP_MIN, range), dv = v_j - v, dd = d_j - d,
+            dv_d = v_d,j - v_d, thw = max(gap, 0) / max(v (leader) or v_j (follower), SPEED_MIN),
+            ttc = max(gap, 0) / closing where closing > 0.01 m/s (<= TTC_MAX)
+    """
+    rng, ttc_max, tlc_max, thw_max, gap_min, speed_min, lat_min = consts
+    vs, vd, di = v_s[i], v_d[i], d[i]
+    half_w = 0.5 * width[i]
+    lw = lane_width[i]
+    dist_left = lane_right[i] + lw - (di + half_w)
+    dist_right = (di - half_w) - lane_right[i]
+    tlc_left = _maximum(dist_left, 0.0) / vd if vd > lat_min else tlc_max
+    tlc_right = _maximum(dist_right, 0.0) / -vd if vd < -lat_min else tlc_max
+    lane_end_gap = _minimum(_maximum(lane_end[i], 0.0), rng)
+    out[r, 0] = vs
+    out[r, 1] = vd
+    out[r, 2] = a_s[i]
+    out[r, 3] = a_d[i]
+    out[r, 4] = di
+    out[r, 5] = di - (lane_right[i] + 0.5 * lw)
+    out[r, 6] = dist_left
+    out[r, 7] = dist_right
+    out[r, 8] = lw
+    out[r, 9] = left_width[i]
+    out[r, 10] = right_width[i]
+    out[r, 11] = lane_end_gap
+    out[r, 12] = _minimum(tlc_left, tlc_max)
+    out[r, 13] = _minimum(tlc_right, tlc_max)
+    out[r, 14] = lane[i]
+    out[r, 15] = 1.0 if lane_end_gap < rng else 0.0
+    out[r, 16] = n_lanes[i]
+    out[r, 17] = 1.0 if left_width[i] > 0 else 0.0
+    out[r, 18] = 1.0 if right_width[i] > 0 else 0.0
+    out[r, 19] = length[i]
+    out[r, 20] = width[i]
+    out[r, 21] = 1.0 if truck[i] else 0.0
+    col = 22
+    for k in range(6):
+        j = nb_index[i, k]
+        lead = k % 2 == 0  # preceding slots: the ego closes in; following slots: they close in
+        if j >= 0:
+            gap = _minimum(_maximum(nb_gap[i, k], gap_min), rng)
+            v_nb = v_s[j]
+            dv = v_nb - vs
+            closing = -dv if lead else dv
+            denom = _maximum(vs if lead else v_nb, speed_min)
+            gap_pos = _maximum(gap, 0.0)
+            ttc = gap_pos / closing if closing > 1e-2 else ttc_max
+            out[r, col] = 1.0
+            out[r, col + 1] = gap
+            out[r, col + 2] = dv
+            out[r, col + 3] = d[j] - di
+            out[r, col + 4] = v_d[j] - vd
+            out[r, col + 5] = _minimum(gap_pos / denom, thw_max)
+            out[r, col + 6] = _minimum(ttc, ttc_max)
+        else:
+            out[r, col] = 0.0
+            out[r, col + 1] = rng
+            out[r, col + 2] = 0.0
+            out[r, col + 3] = 0.0
+            out[r, col + 4] = 0.0
+            out[r, col + 5] = thw_max
+            out[r, col + 6] = ttc_max
+        col += 7
+    for k in range(2):
+        j = nb_alongside[i, k]
+        if j >= 0:
+            out[r, col] = 1.0
+            out[r, col + 1] = v_s[j] - vs
+            out[r, col + 2] = d[j] - di
+            out[r, col + 3] = v_d[j] - vd
+        else:
+            out[r, col] = 0.0
+            out[r, col + 1] = 0.0
+            out[r, col + 2] = 0.0
+            out[r, col + 3] = 0.0
+        col += 4
+
+
+@njit(cache=True, error_model="numpy")
+def _instant_range(a, b, d, v_s, width, length, lane_right, lane_width, left_width, right_width, lane_end, lane,
+                   n_lanes, truck, nb_index, nb_gap, nb_alongside, v_d, a_s, a_d, consts, out):
+    for i in range(a, b):
+        instant_row(i, d, v_s, width, length, lane_right, lane_width, left_width, right_width, lane_end, lane,
+                    n_lanes, truck, nb_index, nb_gap, nb_alongside, v_d, a_s, a_d, consts, out, i - a)
+
+
+def snapshot_arrays(snap: Snapshot) -> tuple:
+    """The snapshot's fields :func:`instant_row` reads, in its order (floats as float64:
+    a float32 width or length converts exactly, as ``astype`` did)."""
+    f = lambda a: np.ascontiguousarray(a, np.float64)  # noqa: E731
+    return (f(snap.d), f(snap.v_s), f(snap.width), f(snap.length), f(snap.lane_right), f(snap.lane_width),
+            f(snap.left_width), f(snap.right_width), f(snap.lane_end), np.ascontiguousarray(snap.lane),
+            np.ascontiguousarray(snap.n_lanes), np.ascontiguousarray(snap.truck))
+
+
+def neighbour_arrays(nb: Neighbours) -> tuple:
+    return (np.ascontiguousarray(nb.index, np.int64), np.ascontiguousarray(nb.gap, np.float64),
+            np.ascontiguousarray(nb.alongside, np.int64))
+
+
+def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows=None,
+                     out: np.ndarray | None = None) -> np.ndarray:
+    """The 72 instant features [N, 72] (float64, or ``out``'s dtype) of the snapshot's
+    vehicles ``rows`` (a slice; default all; neighbours may be any vehicle of the snapshot),
+    in one compiled call."""
+    a, b, _ = (rows if rows is not None else slice(None)).indices(len(snap))
+    if out is None:
+        out = np.empty((max(b - a, 0), N_INSTANT), np.float64)
+    f = lambda x: np.ascontiguousarray(x, np.float64)  # noqa: E731
+    _instant_range(a, b, *snapshot_arrays(snap), *neighbour_arrays(nb), f(kin.v_d), f(kin.a_s), f(kin.a_d),
+                   CONSTANTS, out)
     return out
-
-
-_LEAD_SLOT = np.array([slot.endswith("receding") for slot in NEIGHBOURS])
-
-
-def _instant_rows(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows: slice) -> np.ndarray:
-    """Instant features of a contiguous range of rows: neighbours stay indices into the
-    whole snapshot, so the egos' arrays are sliced and the neighbours' read whole."""
-    ego = snap.take(rows)
-    # Neighbour indices relative to the slice: point them at appended copies of the rows
-    # they refer to, so the whole-array function applies unchanged.
-    idx = np.concatenate([nb.index[rows].ravel(), nb.alongside[rows].ravel()])
-    ref = np.unique(idx[idx >= 0])
-    n = len(ego)
-    merged = Snapshot(**{f: np.concatenate([getattr(ego, f), getattr(snap, f)[ref]])
-                         for f in ego.__dataclass_fields__})
-    remap = lambda a: np.where(a >= 0, n + np.searchsorted(ref, a), -1)  # noqa: E731
-    sub_nb = Neighbours(np.r_[remap(nb.index[rows]), np.full((len(ref), 6), -1)],
-                        np.r_[nb.gap[rows], np.full((len(ref), 6), np.nan)],
-                        np.r_[remap(nb.alongside[rows]), np.full((len(ref), 2), -1)])
-    sub_kin = Kinematics(*(np.r_[getattr(kin, k)[rows], getattr(kin, k)[ref]] for k in ("v_d", "a_s", "a_d")))
-    return instant_features(merged, sub_kin, sub_nb)[:n]

@@ -21,10 +21,11 @@ converge within a few seconds), and each vehicle's update is elementwise::
 The longitudinal acceleration a_s is the least-squares slope of v_s (reported by both
 sources) over the last ``KIN_FRAMES`` frames.
 
-:func:`kinematics_step` is the one function both sources call: offline
-(:func:`derive_kinematics_rows`) for all rows of one age at a time, online
-(:class:`~.history.FeatureHistory`) for the vehicles of one step; the same elementwise
-operations in the same order make them equal bit for bit. To derive them differently,
+:func:`lateral_row` and :func:`speed_slope` (numba, inlined into each caller) are the one
+definition both sources use: offline (:func:`derive_kinematics_rows`, one compiled pass
+over a recording's rows), online inside the fused step of
+:class:`~.history.FeatureHistory`; the same scalar operations in the same order make them
+equal bit for bit. To derive them differently,
 change this module: both sources follow.
 """
 from __future__ import annotations
@@ -33,6 +34,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from .. import settings
 from .windows import slope_weights
@@ -84,43 +86,73 @@ def lateral_gains(dt: float = settings.DT, sigma_position: float | None = None,
     return table
 
 
-def lateral_step(x: np.ndarray, d: np.ndarray, age: np.ndarray, dt: float = settings.DT) -> np.ndarray:
-    """One update of the lateral filter for N vehicles.
-
-    x [N, 3] each vehicle's previous estimate [d, v_d, a_d] (anything where age == 0),
-    d [N] the measured lateral position now, age [N] frames since the vehicle's first
-    (0 = this is its first frame). Returns the new estimates [N, 3].
-    """
-    K = lateral_gains(dt)
-    k = K[np.minimum(age, len(K) - 1)]
-    # F x written out: elementwise, so any batch gives the same numbers (no BLAS blocking)
-    p_d = x[:, 0] + dt * x[:, 1] + (0.5 * dt * dt) * x[:, 2]
-    p_v = x[:, 1] + dt * x[:, 2]
-    p_a = x[:, 2]
+@njit(inline="always", error_model="numpy")
+def lateral_row(x0, x1, x2, d, age, K, dt):
+    """One update of the lateral filter for one vehicle: its previous estimate
+    ``(x0, x1, x2)`` = [d, v_d, a_d] (anything where age == 0), the lateral position ``d``
+    measured now, ``age`` frames since its first (0: this is its first frame: [d, 0, 0]),
+    the gain table ``K`` (:func:`lateral_gains`). ``F x`` written out, as a scalar per
+    component (any batch, offline or online, gives the same numbers)."""
+    if age == 0:
+        return d, 0.0, 0.0
+    k = min(age, K.shape[0] - 1)
+    p_d = x0 + dt * x1 + (0.5 * dt * dt) * x2
+    p_v = x1 + dt * x2
     innov = d - p_d
-    out = np.empty((len(d), 3))
-    out[:, 0] = p_d + k[:, 0] * innov
-    out[:, 1] = p_v + k[:, 1] * innov
-    out[:, 2] = p_a + k[:, 2] * innov
-    first = age == 0
-    if first.any():
-        out[first] = 0.0
-        out[first, 0] = d[first]
-    return out
+    return p_d + K[k, 0] * innov, p_v + K[k, 1] * innov, x2 + K[k, 2] * innov
+
+
+@njit(inline="always", error_model="numpy")
+def speed_slope(W, age, window):
+    """a_s: the least-squares slope of the speeds ``window`` [KIN_FRAMES] (oldest first,
+    now last) over the vehicle's valid frames, ``sum_t W[n, t] v_t`` with n = min(age + 1,
+    KIN_FRAMES) (``W`` = slope_weights; the weights of frames before its first are 0)."""
+    T = window.shape[0]
+    n = min(age + 1, T)
+    acc = 0.0
+    for t in range(T):
+        acc += W[n, t] * window[t]
+    return acc
+
+
+@njit(cache=True, error_model="numpy")
+def _kinematics_batch(x, d, window, age, K, W, dt, x_new, a_s):
+    for i in range(d.shape[0]):
+        x_new[i, 0], x_new[i, 1], x_new[i, 2] = lateral_row(x[i, 0], x[i, 1], x[i, 2], d[i], age[i], K, dt)
+        a_s[i] = speed_slope(W, age[i], window[i])
+
+
+@njit(cache=True, error_model="numpy")
+def _kinematics_rows(d, v_s, track_start, K, W, dt, v_d, a_s, a_d):
+    """Offline: every row in order (rows sorted by track then frame: a row's previous frame
+    is the row before it), through the same row functions as the online step."""
+    T = W.shape[1]
+    window = np.zeros(T)
+    x0 = x1 = x2 = 0.0
+    for i in range(d.shape[0]):
+        first = track_start[i]
+        age = i - first
+        x0, x1, x2 = lateral_row(x0, x1, x2, d[i], age, K, dt)
+        for t in range(T):
+            window[t] = v_s[max(i - (T - 1 - t), first)]
+        v_d[i], a_s[i], a_d[i] = x1, speed_slope(W, age, window), x2
 
 
 def kinematics_step(x: np.ndarray, d: np.ndarray, v_s_window: np.ndarray, age: np.ndarray,
                     dt: float = settings.DT) -> tuple[np.ndarray, Kinematics]:
-    """The kinematics of N vehicles at one frame (the one code path of both sources).
+    """The kinematics of N vehicles at one frame, through the row functions of both
+    sources (:func:`lateral_row`, :func:`speed_slope`).
 
     x [N, 3] the lateral filter's previous estimates, d [N] lateral positions now,
     v_s_window [N, KIN_FRAMES] the speeds of the last frames (oldest first, now last;
     the last ``min(age + 1, KIN_FRAMES)`` are the vehicle's own), age [N] frames since
     the vehicle's first. Returns (the new filter estimates [N, 3], the kinematics).
     """
-    x_new = lateral_step(x, d, age, dt)
-    n_valid = np.minimum(age + 1, KIN_FRAMES)
-    a_s = np.einsum("nt,nt->n", slope_weights(KIN_FRAMES, dt)[n_valid], v_s_window)
+    f = lambda a: np.ascontiguousarray(a, np.float64)  # noqa: E731
+    n = len(d)
+    x_new, a_s = np.empty((n, 3)), np.empty(n)
+    _kinematics_batch(f(x), f(d), f(v_s_window), np.ascontiguousarray(age, np.int64), lateral_gains(dt),
+                      slope_weights(KIN_FRAMES, dt), float(dt), x_new, a_s)
     return x_new, Kinematics(x_new[:, 1].copy(), a_s, x_new[:, 2].copy())
 
 
@@ -132,23 +164,14 @@ def push_speed(window: np.ndarray, v_s: np.ndarray) -> np.ndarray:
     return out
 
 
-def derive_kinematics_rows(d: np.ndarray, v_s: np.ndarray, track_start: np.ndarray) -> Kinematics:
+def derive_kinematics_rows(d: np.ndarray, v_s: np.ndarray, track_start: np.ndarray,
+                           dt: float = settings.DT) -> Kinematics:
     """Offline: the kinematics of every row of a recording (sorted by track, then frame;
-    ``track_start`` [N] the first row of each row's track), through :func:`kinematics_step`
-    for the rows of one age at a time (every track's k-th frame together)."""
+    ``track_start`` [N] the first row of each row's track), in one compiled pass through
+    the same row functions as the online step."""
     n = len(track_start)
     out = Kinematics(np.empty(n), np.empty(n), np.empty(n))
-    if n == 0:
-        return out
-    age = np.arange(n) - track_start
-    order = np.argsort(age, kind="stable")
-    bounds = np.searchsorted(age[order], np.arange(int(age.max()) + 2))
-    x = np.zeros((n, 3))
-    lags = np.arange(KIN_FRAMES - 1, -1, -1)
-    for k in range(int(age.max()) + 1):
-        rows = order[bounds[k]:bounds[k + 1]]
-        prev = x[rows - 1] if k > 0 else x[rows]
-        idx = np.maximum(rows[:, None] - lags[None, :], track_start[rows][:, None])
-        x[rows], kin = kinematics_step(prev, d[rows], v_s[idx], age[rows])
-        out.v_d[rows], out.a_s[rows], out.a_d[rows] = kin.v_d, kin.a_s, kin.a_d
+    f = lambda a: np.ascontiguousarray(a, np.float64)  # noqa: E731
+    _kinematics_rows(f(d), f(v_s), np.ascontiguousarray(track_start, np.int64), lateral_gains(dt),
+                     slope_weights(KIN_FRAMES, dt), float(dt), out.v_d, out.a_s, out.a_d)
     return out

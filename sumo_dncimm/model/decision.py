@@ -17,15 +17,17 @@ not many)::
 
 Defaults (``DecisionConfig``): CONFIRM 1 frame, P_ON 0.55, P_OFF 0.2, WARMUP 1 s, chosen on
 the validation recordings of the training mix. Every metric is reported for both the raw
-argmax and this rule. :func:`decision_step` is the one code path: online per step
-(:class:`~sumo_dncimm.predictor.OnlinePredictor`), offline for all rows of one age at a
-time (:func:`decide_rows`).
+argmax and this rule. :func:`decision_row` (numba, inlined into each caller) is the one code path: online per
+step (:func:`decide_slots`, in place on the state rows of the vehicles' slots, called by
+:class:`~sumo_dncimm.predictor.OnlinePredictor`), offline in one pass over a recording's
+rows (:func:`decide_rows`), and :func:`decision_step` for a batch of states.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .. import settings
 
@@ -61,33 +63,127 @@ def _defaults(confirm, p_on, p_off, warmup):
             int(round(settings.DECISION_WARMUP_S * settings.FRAME_RATE)) if warmup is None else warmup)
 
 
+@njit(inline="always")
+def decision_row(declared, pending, count, age, p0, p1, p2, first, confirm, p_on, p_off, warmup):
+    """One frame of the rule for one vehicle and horizon: its state (``declared``,
+    ``pending``, ``count``, ``age``), its posterior now ``(p0, p1, p2)``, whether this is its
+    first frame. Returns the new state. The argmax is numpy's (the first of equals; a NaN
+    wins, as np.argmax's does); every comparison with NaN is False."""
+    if first:
+        declared, pending, count, age = 0, 0, 0, 0
+    else:
+        age = age + 1
+    cand, best = 0, p0
+    if best == best:  # numpy's argmax: the first NaN, else the first maximum
+        if p1 != p1:
+            cand, best = 1, p1
+        elif p1 > best:
+            cand, best = 1, p1
+        if best == best:
+            if p2 != p2:
+                cand, best = 2, p2
+            elif p2 > best:
+                cand, best = 2, p2
+    waiting = cand != LK and cand != declared and best >= p_on and age >= warmup
+    if waiting:
+        count = count + 1 if pending == cand else 1
+        pending = cand
+    else:
+        count, pending = 0, LK
+    confirmed = waiting and count >= confirm
+    p_declared = p0 if declared == 0 else (p1 if declared == 1 else p2)
+    holds = declared != LK and p_declared >= p_off
+    if confirmed:
+        declared, count, pending = cand, 0, LK
+    elif not holds:
+        declared = LK
+    return declared, pending, count, age
+
+
+@njit(cache=True)
+def _decide(declared, pending, count, age, rows, probs, first, confirm, p_on, p_off, warmup, out):
+    """The rule for the B state rows ``rows`` [B] with posteriors ``probs [B, 3]``, in place
+    (``first`` [B]); the declared classes into ``out`` [B]."""
+    for b in range(rows.shape[0]):
+        r = rows[b]
+        dc, pd, ct, ag = decision_row(declared[r], pending[r], count[r], age[r], probs[b, 0], probs[b, 1],
+                                      probs[b, 2], first[b], confirm, p_on, p_off, warmup)
+        declared[r], pending[r], count[r], age[r] = dc, pd, ct, ag
+        out[b] = dc
+
+
+@njit(cache=True)
+def _decide_slots(declared, pending, count, age, slots, probs, entering, confirm, p_on, p_off, warmup, out):
+    """Online: every vehicle i and horizon h in its state row ``slots[i] H + h``, in place;
+    ``probs [N, H, 3]``; declared classes into ``out [N, H]``."""
+    N, H = probs.shape[0], probs.shape[1]
+    for i in range(N):
+        for h in range(H):
+            r = slots[i] * H + h
+            dc, pd, ct, ag = decision_row(declared[r], pending[r], count[r], age[r], probs[i, h, 0],
+                                          probs[i, h, 1], probs[i, h, 2], entering[i], confirm, p_on, p_off, warmup)
+            declared[r], pending[r], count[r], age[r] = dc, pd, ct, ag
+            out[i, h] = dc
+
+
+@njit(cache=True)
+def _decide_track_rows(probs, track_start, confirm, p_on, p_off, warmup, out):
+    """Offline: rows sorted by track then frame, the state carried from each row to the next
+    of its track."""
+    n, H = probs.shape[0], probs.shape[1]
+    declared = np.zeros(H, np.int8)
+    pending = np.zeros(H, np.int8)
+    count = np.zeros(H, np.int32)
+    age = np.zeros(H, np.int32)
+    for i in range(n):
+        first = track_start[i] == i
+        for h in range(H):
+            dc, pd, ct, ag = decision_row(declared[h], pending[h], count[h], age[h], probs[i, h, 0],
+                                          probs[i, h, 1], probs[i, h, 2], first, confirm, p_on, p_off, warmup)
+            declared[h], pending[h], count[h], age[h] = dc, pd, ct, ag
+            out[i, h] = dc
+
+
+def _thresholds(probs: np.ndarray, confirm, p_on, p_off, warmup):
+    """The rule's parameters (defaults filled in); the thresholds in the posterior's float
+    type, so that they compare as numpy compares a float32 array with a Python float."""
+    confirm, p_on, p_off, warmup = _defaults(confirm, p_on, p_off, warmup)
+    t = probs.dtype.type if probs.dtype.kind == "f" else np.float64
+    return int(confirm), t(p_on), t(p_off), int(warmup)
+
+
 def decision_step(state: DecisionState, probs: np.ndarray, first: np.ndarray,
                   confirm: int | None = None, p_on: float | None = None,
                   p_off: float | None = None, warmup: int | None = None) -> DecisionState:
-    """One frame of the rule for N vehicles.
+    """One frame of the rule for N vehicles (through :func:`decision_row`).
 
     probs [N, 3] the posterior now; first [N] bool: the vehicle's first frame (its state
     starts from LK, nothing pending, age 0). ``confirm`` [frames], ``p_on``, ``p_off`` and
     ``warmup`` [frames] default to the settings' DECISION_*. Returns the new state
-    (``declared`` is the decision now).
+    (``declared`` is the decision now); ``state`` is left as it was.
     """
-    confirm, p_on, p_off, warmup = _defaults(confirm, p_on, p_off, warmup)
-    declared = np.where(first, LK, state.declared).astype(np.int8)
-    pending = np.where(first, LK, state.pending).astype(np.int8)
-    count = np.where(first, 0, state.count).astype(np.int32)
-    age = np.where(first, 0, state.age + 1).astype(np.int32)
-    cand = probs.argmax(axis=1).astype(np.int8)
-    p_cand = np.take_along_axis(probs, cand[:, None].astype(np.int64), axis=1)[:, 0]
-    waiting = (cand != LK) & (cand != declared) & (p_cand >= p_on) & (age >= warmup)
-    count = np.where(waiting, np.where(pending == cand, count + 1, 1), 0).astype(np.int32)
-    pending = np.where(waiting, cand, LK).astype(np.int8)
-    confirmed = waiting & (count >= confirm)
-    p_declared = np.take_along_axis(probs, declared[:, None].astype(np.int64), axis=1)[:, 0]
-    holds = (declared != LK) & (p_declared >= p_off)
-    declared = np.where(confirmed, cand, np.where(holds, declared, LK)).astype(np.int8)
-    count = np.where(confirmed, 0, count).astype(np.int32)
-    pending = np.where(confirmed, LK, pending).astype(np.int8)
-    return DecisionState(declared, pending, count, age)
+    probs = np.ascontiguousarray(probs)
+    new = DecisionState(state.declared.astype(np.int8), state.pending.astype(np.int8),
+                        state.count.astype(np.int32), state.age.astype(np.int32))
+    n = len(probs)
+    _decide(new.declared, new.pending, new.count, new.age, np.arange(n, dtype=np.int64), probs,
+            np.ascontiguousarray(first, np.bool_), *_thresholds(probs, confirm, p_on, p_off, warmup),
+            np.empty(n, np.int8))
+    return new
+
+
+def decide_slots(state: DecisionState, slots: np.ndarray, entering: np.ndarray, probs: np.ndarray,
+                 confirm: int | None = None, p_on: float | None = None, p_off: float | None = None,
+                 warmup: int | None = None) -> np.ndarray:
+    """Online, in place: one frame of the rule for the vehicles in ``slots`` [N] (state rows
+    ``slot H + h``; ``entering`` [N]: their first frame), probs [N, H, 3]. Returns the
+    declared classes [N, H]."""
+    probs = np.ascontiguousarray(probs)
+    out = np.empty(probs.shape[:2], np.int8)
+    _decide_slots(state.declared, state.pending, state.count, state.age, np.ascontiguousarray(slots, np.int64),
+                  probs, np.ascontiguousarray(entering, np.bool_),
+                  *_thresholds(probs, confirm, p_on, p_off, warmup), out)
+    return out
 
 
 def decide_rows(probs: np.ndarray, track_start: np.ndarray, confirm: int | None = None,
@@ -95,21 +191,9 @@ def decide_rows(probs: np.ndarray, track_start: np.ndarray, confirm: int | None 
                 warmup: int | None = None) -> np.ndarray:
     """Offline: the declared class [N, H] of every row of a recording (rows sorted by track
     then frame, ``track_start`` [N] each row's first row) from its posteriors
-    probs [N, H, 3], through :func:`decision_step` for all rows of one age together."""
-    n, H = probs.shape[:2]
-    out = np.zeros((n, H), np.int8)
-    if n == 0:
-        return out
-    age = np.arange(n) - track_start
-    order = np.argsort(age, kind="stable")
-    bounds = np.searchsorted(age[order], np.arange(int(age.max()) + 2))
-    state = DecisionState.empty(n * H)
-    flat = probs.reshape(n * H, 3)
-    for k in range(int(age.max()) + 1):
-        rows = order[bounds[k]:bounds[k + 1]]
-        idx = (rows[:, None] * H + np.arange(H)[None, :]).ravel()  # vehicle-major, as online
-        prev = idx - H if k > 0 else idx
-        s = decision_step(state.take(prev), flat[idx], np.full(len(idx), k == 0), confirm, p_on, p_off, warmup)
-        state.put(idx, s)
-        out[rows] = s.declared.reshape(len(rows), H)
+    probs [N, H, 3], in one compiled pass through :func:`decision_row`."""
+    probs = np.ascontiguousarray(probs)
+    out = np.zeros(probs.shape[:2], np.int8)
+    _decide_track_rows(probs, np.ascontiguousarray(track_start, np.int64),
+                       *_thresholds(probs, confirm, p_on, p_off, warmup), out)
     return out

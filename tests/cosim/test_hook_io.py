@@ -100,7 +100,7 @@ def test_a_vehicle_that_leaves_is_forgotten_and_the_caches_stay_small():
     assert world.cached_vehicles <= len(sumo.cars) + sumo_source.FORGET_EVERY // 5 + 1
     assert "c0" not in world._static  # left long ago: forgotten
     assert len(world._per_row) <= 64 and len(world._seen) == len(world._per_row)
-    assert len(hook.writer._last_codes) <= 16 and len(hook.predictor.slots._slot) == len(sumo.cars)
+    assert len(hook.writer._last_codes) <= 16 and len(hook.predictor.slots) == len(sumo.cars)
     assert not hook._expected
     assert len(set(seen_keys.values())) == len(seen_keys) == came  # keys stay unique: rows are reused, keys not
     assert hook.faults.rows == []  # removals announced: no fault
