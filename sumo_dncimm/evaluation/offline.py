@@ -20,7 +20,7 @@ from ..predictor import OnlinePredictor
 from ..sources.recording import RecordingData
 from ..torch_threads import one_thread
 
-TRACK_CHUNK = 512  # [tracks] stepped together: bounds the memory of one recording's run
+ROW_CHUNK = 1 << 17  # [rows] of whole tracks stepped together: bounds the memory of a run
 
 
 @dataclass
@@ -64,13 +64,15 @@ def run_tracks(model: DNCIMM, rec: RecordingData, ctx: RecordingContext, run: Re
     by side from their own first frame, longest first so the live ones are a prefix."""
     tracks = rec.tracks
     all_ids, all_first, all_lengths = tracks.ids, tracks.first, tracks.length
-    if track_ids is not None:
-        keep = np.isin(all_ids, np.asarray(list(track_ids), np.int64))
-        all_ids, all_first, all_lengths = all_ids[keep], all_first[keep], all_lengths[keep]
-    order = np.argsort(-all_lengths, kind="stable")
+    keep = np.ones(len(all_ids), bool) if track_ids is None else \
+        np.isin(all_ids, np.asarray(list(track_ids), np.int64))
     with one_thread():
-        for a in range(0, len(order), TRACK_CHUNK):
-            chunk = order[a:a + TRACK_CHUNK]
+        # Chunks of whole blocks of the context, so each block's features are computed once.
+        for a, e in ctx.block_chunks(ROW_CHUNK):
+            chunk = np.flatnonzero(keep & (all_first >= a) & (all_first < e))
+            if len(chunk) == 0:
+                continue
+            chunk = chunk[np.argsort(-all_lengths[chunk], kind="stable")]
             ids, first, lengths = all_ids[chunk], all_first[chunk], all_lengths[chunk]
             rows_all = np.concatenate([np.arange(f, f + k) for f, k in zip(first, lengths)])
             feats = ctx.features(rows_all)
@@ -115,8 +117,8 @@ def run_frames(model: DNCIMM, rec: RecordingData, horizons=settings.HORIZONS_S) 
 
 def _run_direct(model: DirectClassifier, ctx: RecordingContext, log_mu: np.ndarray, horizons) -> None:
     with torch.inference_mode():
-        for a in range(0, len(ctx), 50000):
-            rows = np.arange(a, min(a + 50000, len(ctx)))
+        for a, e in ctx.block_chunks(ROW_CHUNK):
+            rows = np.arange(a, e)
             base = torch.from_numpy(ctx.features(rows).base)
             for hi, h in enumerate(horizons):
                 onehot = torch.from_numpy(horizon_onehot(np.full(len(rows), settings.HORIZONS_S.index(h))))

@@ -20,7 +20,7 @@ from numba import njit
 from .. import settings
 from ..snapshot import Neighbours, Snapshot, find_neighbours
 from .instant import CONSTANTS as INSTANT_CONSTANTS
-from .instant import instant_features, instant_row, neighbour_arrays, snapshot_arrays
+from .instant import instant_features, instant_inputs, instant_row, neighbour_arrays, snapshot_arrays
 from .kinematics import KIN_FRAMES, derive_kinematics_rows, lateral_gains, lateral_row, speed_slope
 from .schema import CHANNEL_INDEX, HISTORY, HISTORY_FRAMES, INSTANT, N_BASE
 from .windows import slope_weights, stats_from_sums, window_row_stats
@@ -46,34 +46,77 @@ class RecordingContext:
     """Everything per row of a recording that features of any row may need.
 
     Built once per recording from a recording-wide snapshot (rows sorted by track then
-    frame, ``group`` = frame x carriageway): derived kinematics, neighbours and the
-    instant features (float32). ``features(rows)`` gives the :class:`RowFeatures` of any
-    subset of rows; the 1 s statistics are computed for it from cumulative sums over the
-    blocks of whole tracks that hold those rows, so memory stays bounded by the block
-    size (a 1M-row recording evaluates within 2 GB).
+    frame, ``group`` = frame x carriageway): derived kinematics and neighbours of every
+    row. ``features(rows)`` gives the :class:`RowFeatures` of any subset of rows. Rows
+    are handled in blocks of whole tracks (about CUMSUM_BLOCK rows): a block's instant
+    features (float32) are computed when a row of it is asked for, and its 1 s
+    statistics from cumulative sums over the block. Nothing of the size of the
+    recording times the 72 instant features is kept, so memory grows with the rows by
+    the snapshot, kinematics and neighbours only (a 2M-row recording evaluates within
+    2 GB); ask for rows block by block (:meth:`block_chunks`) to compute each block once.
     """
 
     def __init__(self, snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray):
         self.snap, self.track_start, self.s_ref = snap, track_start, s_ref
         self.kin = derive_kinematics_rows(snap.d, snap.v_s, track_start)
-        nb = find_neighbours(snap)
-        # one compiled pass, straight into float32 (no temporaries of all rows)
-        self.instants = instant_features(snap, self.kin, nb, out=np.empty((len(snap), len(INSTANT)), np.float32))
+        self.nb = find_neighbours(snap)
+        self._inputs = instant_inputs(snap, self.kin, self.nb)  # converted once, read per block
         self._block_start = _blocks(track_start)
         self._starts = np.unique(self._block_start)
+        self._cached: tuple[int, np.ndarray] | None = None  # the last block's instants
 
     def __len__(self) -> int:
         return len(self.snap)
+
+    def _block_end(self, a: int) -> int:
+        k = int(np.searchsorted(self._starts, a))
+        return int(self._starts[k + 1]) if k + 1 < len(self._starts) else len(self._block_start)
+
+    def _block_instants(self, a: int) -> np.ndarray:
+        """[rows of the block, 72] float32 instant features of the block starting at row ``a``."""
+        if self._cached is None or self._cached[0] != a:
+            e = self._block_end(a)
+            out = np.empty((e - a, len(INSTANT)), np.float32)  # one compiled pass, into float32
+            self._cached = (a, instant_features(self.snap, self.kin, self.nb, slice(a, e), out, self._inputs))
+        return self._cached[1]
+
+    def _by_block(self, rows: np.ndarray):
+        """(block start, positions in ``rows``) for each block the rows touch, in row order."""
+        blocks = self._block_start[rows]
+        order = np.argsort(blocks, kind="stable")
+        cuts = np.flatnonzero(np.r_[True, np.diff(blocks[order]) != 0, True])
+        for i, j in zip(cuts[:-1], cuts[1:]):
+            yield int(blocks[order[i]]), order[i:j]
+
+    def instants(self, rows: np.ndarray) -> np.ndarray:
+        """[len(rows), 72] float32 instant features of ``rows``."""
+        rows = np.asarray(rows, np.int64)
+        out = np.empty((len(rows), len(INSTANT)), np.float32)
+        for a, pick in self._by_block(rows):
+            out[pick] = self._block_instants(a)[rows[pick] - a]
+        return out
 
     def history(self, rows: np.ndarray) -> np.ndarray:
         """[len(rows), 111] statistics of each row's last HISTORY_FRAMES frames."""
         rows = np.asarray(rows, np.int64)
         out = np.empty((len(rows), len(HISTORY)))
-        blocks = self._block_start[rows]
-        for b in np.unique(blocks):
-            pick = np.flatnonzero(blocks == b)
-            out[pick] = self._block_history(int(b), rows[pick])
+        for a, pick in self._by_block(rows):
+            out[pick] = self._block_history(a, rows[pick])
         return out
+
+    def block_chunks(self, max_rows: int) -> list[tuple[int, int]]:
+        """Consecutive whole blocks in groups of at most ``max_rows`` rows (or one block):
+        (first row, end row) of each group, in row order. Groups hold whole tracks; asking
+        for one group's rows at a time computes every block's instant features once."""
+        ends = np.r_[self._starts[1:], len(self._block_start)]
+        groups, a = [], 0
+        while a < len(self._starts):
+            b = a + 1
+            while b < len(self._starts) and ends[b] - self._starts[a] <= max_rows:
+                b += 1
+            groups.append((int(self._starts[a]), int(ends[b - 1])))
+            a = b
+        return groups
 
     def _block_history(self, a: int, rows: np.ndarray) -> np.ndarray:
         """Statistics of ``rows``, all in the block starting at row ``a``.
@@ -82,10 +125,9 @@ class RecordingContext:
         relative to the track's first frame (a constant channel sums to exactly 0, as
         online) and blocks are short, so the sums stay small and so does their rounding.
         """
-        k = int(np.searchsorted(self._starts, a))
-        e = int(self._starts[k + 1]) if k + 1 < len(self._starts) else len(self._block_start)
+        e = self._block_end(a)
         start = self.track_start[a:e] - a  # block-local first row of each row's track
-        x = self.instants[a:e][:, CHANNEL_INDEX].astype(np.float64)
+        x = self._block_instants(a)[:, CHANNEL_INDEX].astype(np.float64)
         x_ref = x[start]
         x -= x_ref
         local = (np.arange(e - a) - start).astype(np.float64)[:, None]
@@ -107,8 +149,9 @@ class RecordingContext:
     def features(self, rows: np.ndarray | None = None) -> RowFeatures:
         rows = np.arange(len(self.snap)) if rows is None else np.asarray(rows, np.int64)
         base = np.empty((len(rows), N_BASE), np.float32)
-        base[:, :len(INSTANT)] = self.instants[rows]
-        base[:, len(INSTANT):] = self.history(rows)
+        for a, pick in self._by_block(rows):
+            base[pick, :len(INSTANT)] = self._block_instants(a)[rows[pick] - a]
+            base[pick, len(INSTANT):] = self._block_history(a, rows[pick])
         sub = self.snap.take(rows)
         z = np.stack([sub.s - self.s_ref[rows], sub.d, sub.v_s, self.kin.v_d[rows]], axis=1)
         lanes_valid = np.stack([np.ones(len(rows), bool), sub.has_left, sub.has_right], axis=1)

@@ -156,15 +156,20 @@ def neighbour_arrays(nb: Neighbours) -> tuple:
             np.ascontiguousarray(nb.alongside, np.int64))
 
 
+def instant_inputs(snap: Snapshot, kin: Kinematics, nb: Neighbours) -> tuple:
+    """The arrays :func:`instant_features` reads, converted once: pass them as ``inputs``
+    to many calls on the same snapshot (blocks of a recording)."""
+    f = lambda x: np.ascontiguousarray(x, np.float64)  # noqa: E731
+    return (*snapshot_arrays(snap), *neighbour_arrays(nb), f(kin.v_d), f(kin.a_s), f(kin.a_d))
+
+
 def instant_features(snap: Snapshot, kin: Kinematics, nb: Neighbours, rows=None,
-                     out: np.ndarray | None = None) -> np.ndarray:
+                     out: np.ndarray | None = None, inputs: tuple | None = None) -> np.ndarray:
     """The 72 instant features [N, 72] (float64, or ``out``'s dtype) of the snapshot's
     vehicles ``rows`` (a slice; default all; neighbours may be any vehicle of the snapshot),
-    in one compiled call."""
+    in one compiled call; ``inputs``: :func:`instant_inputs` of the same arguments."""
     a, b, _ = (rows if rows is not None else slice(None)).indices(len(snap))
     if out is None:
         out = np.empty((max(b - a, 0), N_INSTANT), np.float64)
-    f = lambda x: np.ascontiguousarray(x, np.float64)  # noqa: E731
-    _instant_range(a, b, *snapshot_arrays(snap), *neighbour_arrays(nb), f(kin.v_d), f(kin.a_s), f(kin.a_d),
-                   CONSTANTS, out)
+    _instant_range(a, b, *(inputs if inputs is not None else instant_inputs(snap, kin, nb)), CONSTANTS, out)
     return out

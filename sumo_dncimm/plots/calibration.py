@@ -69,7 +69,7 @@ def plot_calibration(source: Source, out: Path, case: Case, asked: str | None = 
     hi = settings.HORIZONS_S.index(h)
     x = settings.MODES.index(cls)
     rows, t = case_window(source, case, BEFORE_S, AFTER_S)
-    inst = item.context().instants[rows]
+    inst = item.context().instants(rows)
     side = "left" if cls == "LCL" else "right"
     gap = inst[:, _INSTANT_INDEX[f"{side}Preceding.gap"]].astype(np.float64)
     sign = 1.0 if cls == "LCL" else -1.0  # d is positive to the left

@@ -45,7 +45,7 @@ def test_history_statistics_match_explicit_windows(recording):
     lags = np.arange(F.HISTORY_FRAMES - 1, -1, -1)
     idx = rows[:, None] - lags[None, :]
     valid = idx >= start[rows][:, None]
-    values = ctx.instants[:, F.CHANNEL_INDEX][np.where(valid, idx, rows[:, None])]
+    values = ctx.instants(np.arange(len(snap)))[:, F.CHANNEL_INDEX][np.where(valid, idx, rows[:, None])]
     # std near 0 is sqrt of a cancellation: allow 1e-3 absolute (m, m/s) there
     np.testing.assert_allclose(ctx.history(rows), window_stats(values, valid), rtol=1e-5, atol=1e-3)
 
