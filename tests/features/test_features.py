@@ -193,6 +193,31 @@ def test_offline_and_online_features_are_identical(recording):
     assert np.array_equal(z, offline.z)
 
 
+def test_features_block_by_block_equal_all_rows_at_once(recording, monkeypatch):
+    """Small blocks (a block's instant features are computed on demand): any subset of rows
+    in any order gets the features of the whole-recording call, and the block groups
+    cover every row once, in whole tracks."""
+    from sumo_dncimm.features import history
+
+    snap, start, s_ref = recording.snapshot()
+    whole = RecordingContext(snap, start, s_ref).features()
+    monkeypatch.setattr(history, "CUMSUM_BLOCK", 40)
+    ctx = RecordingContext(snap, start, s_ref)
+    assert len(np.unique(ctx._block_start)) > 3  # several blocks: the test could fail
+    rows = np.random.default_rng(0).permutation(len(snap))[: len(snap) // 2]
+    part = ctx.features(rows)
+    np.testing.assert_array_equal(part.base, ctx.features().base[rows])  # same blocks: exact
+    np.testing.assert_array_equal(part.z, whole.z[rows])
+    np.testing.assert_array_equal(ctx.instants(rows), whole.base[rows, :len(F.INSTANT)])
+    # other blocks: the cumulative sums round differently (std near 0: see above)
+    np.testing.assert_allclose(part.base, whole.base[rows], rtol=1e-5, atol=1e-3)
+    groups = ctx.block_chunks(100)
+    assert groups[0][0] == 0 and groups[-1][1] == len(snap) and len(groups) > 1
+    assert all(b == c for (_, b), (c, _) in zip(groups[:-1], groups[1:]))  # contiguous
+    assert all(start[b - 1] >= a for a, b in groups)  # no track crosses a group's end
+    assert all(start[a] == a for a, _ in groups)
+
+
 def test_features_at_t_use_nothing_after_t(recording):
     snap, start, s_ref = recording.snapshot()
     full = RecordingContext(snap, start, s_ref).features().base

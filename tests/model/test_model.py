@@ -316,6 +316,27 @@ def test_the_online_predictor_frame_by_frame_equals_the_offline_run(tmp_path):
     assert (declared != 0).any() and (declared != online.pred).any()  # not vacuous: the rule differs from argmax
 
 
+def test_the_offline_run_does_not_depend_on_its_chunks(tmp_path, monkeypatch):
+    """Tracks stepped in chunks of a few rows (many chunks) give the posteriors of one chunk,
+    up to the float32 network's rounding in other batch sizes (as online vs offline)."""
+    from highd_rows import write_recording
+
+    from sumo_dncimm.evaluation import offline
+    from sumo_dncimm.features import history
+
+    rec = open_recordings(write_recording(tmp_path / "data"))[0]
+    model = _random_model(seed=2)
+    monkeypatch.setattr(history, "CUMSUM_BLOCK", 30)  # the same small blocks for both runs
+    ctx = history.RecordingContext(*rec.snapshot())
+    one = offline.run_recording(model, rec, keep_signals=True, context=ctx)
+    monkeypatch.setattr(offline, "ROW_CHUNK", 60)
+    assert len(ctx.block_chunks(offline.ROW_CHUNK)) > 2
+    many = offline.run_recording(model, rec, keep_signals=True, context=ctx)
+    np.testing.assert_allclose(many.log_mu, one.log_mu, atol=2e-4)
+    np.testing.assert_allclose(many.delta, one.delta, atol=2e-4)
+    assert np.isfinite(many.log_mu).all() and (many.log_mu != 0).any()
+
+
 def test_metrics_are_typed_and_their_json_keeps_its_layout(tmp_path):
     """score() gives Metrics (horizons by int, each a HorizonMetrics); its JSON is the
     metrics file's layout (horizons keyed "1", "2", "3") and reads back equal."""
