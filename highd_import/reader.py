@@ -175,8 +175,16 @@ def _read_csv(path: Path, columns: tuple[str, ...], string_columns: tuple[str, .
     del data
     if table.num_rows == 0:
         raise InputError("no data rows", file=path, row=2, expected="at least one row after the header")
-    out = {c: table.column(c).to_numpy() for c in numeric}
-    out.update({c: np.array(table.column(c).to_pylist(), dtype=object) for c in string_columns})
+    out = {}
+    for c in list(numeric) + list(string_columns):
+        col = table.column(c)
+        out[c] = col.to_numpy() if c in numeric else np.array(col.to_pylist(), dtype=object)
+        del col
+        table = table.drop_columns([c])  # its buffers go as soon as they are converted
+    del table
+    # pyarrow's allocator keeps freed memory for reuse (~0.5 KB per row of a tracks file):
+    # give it back, or it stays in the process through every later step of the import.
+    pa.default_memory_pool().release_unused()
     return out
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from highd_import.prepare import prepare
 from highd_import.reader import read_recording, read_recording_meta
@@ -114,9 +115,11 @@ def load_imported(folder: Path, columns: list[str] | None = None) -> RecordingDa
     rid = _read_imported(folder / "recording.json", lambda p: str(info["recording"]))
     frame_rate = _read_imported(folder / "recording.json", lambda p: int(info["meta"]["frameRate"]))
     road = _read_imported(folder / "road.json", lambda p: RoadGeometry.from_dict(json.loads(p.read_text())))
+    table = _read_imported(folder / "tracks.parquet", lambda p: pd.read_parquet(p, columns=columns))
+    # pyarrow's allocator keeps what reading freed (~90 B per row) unless told to return it
+    pa.default_memory_pool().release_unused()
     return RecordingData(
-        rid=rid, table=_read_imported(folder / "tracks.parquet", lambda p: pd.read_parquet(p, columns=columns)),
-        events=_read_imported(folder / "events.csv", pd.read_csv),
+        rid=rid, table=table, events=_read_imported(folder / "events.csv", pd.read_csv),
         road=road, frame_rate=frame_rate, folder=folder)
 
 
