@@ -3,12 +3,17 @@ verbatim as the reference the kernels are tested equal to (tests/*/test_compiled
 Not used by the package."""
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from sumo_dncimm import settings
 from sumo_dncimm.features.kinematics import KIN_FRAMES, Kinematics, lateral_gains
 from sumo_dncimm.features.schema import GAP_MIN, INSTANT, LATERAL_SPEED_MIN, SPEED_MIN, THW_MAX, TLC_MAX
 from sumo_dncimm.features.windows import slope_weights
+from sumo_dncimm.cosim.vehicles import (_PROB_TEXT, _VALUE_TEXT, INTENTION_COLOURS, PROB_DECIMALS, UNKNOWN_COLOUR,
+                                        UNKNOWN_INTENTION, UNKNOWN_PROBABILITY, parameter_choice, parameter_keys)
+from sumo_dncimm.model.bank import BankOutput
 from sumo_dncimm.model.decision import LK, DecisionState, _defaults
 from sumo_dncimm.snapshot import (FAULT_NON_FINITE, FAULT_OFF_CARRIAGEWAY, FAULT_OK, FAULT_POSITION, FAULT_SPEED,
                                   LATERAL_MARGIN, NEIGHBOURS, POSITION_MAX, SPEED_MAX, Neighbours, Snapshot)
@@ -260,3 +265,94 @@ class Slots:
                 entering[i] = True
             slots[i] = s
         return slots, entering, freed
+
+
+# --- cosim/vehicles.py ---------------------------------------------------------------------
+class VehicleWriter:
+    """Writes the bank's output onto the vehicles through ``conn.vehicle`` (libsumo or traci)."""
+
+    def __init__(self, conn, horizons, headline: int, parameters: bool | str = "all", colour: bool = False):
+        self.conn = conn
+        self.headline = headline  # index into horizons
+        self.which = parameter_choice(parameters)
+        self.parameters, self.colour = self.which != "none", colour
+        self.keys = parameter_keys(horizons, self.which)  # the names written
+        n_all = 4 * len(horizons) + 4
+        # Columns of codes() kept per slot: those written, and the headline intention for colours.
+        cols = list(range(n_all - len(self.keys), n_all))
+        if colour and n_all - 1 not in cols:
+            cols.append(n_all - 1)
+        self._cols = np.array(cols, np.int64)
+        self._colour_col = len(cols) - 1  # the headline intention (the last kept column)
+        self._keys_obj = np.array(self.keys + [""] * (len(cols) - len(self.keys)), object)
+        self._intention_col = self._cols % 4 == 3
+        self._last_codes = np.zeros((0, len(cols)), np.int32)  # per slot: what SUMO has
+        self._unknown_text = [UNKNOWN_INTENTION if k.endswith(".intention") else UNKNOWN_PROBABILITY
+                              for k in self.keys]
+        self._shown_unknown: set[str] = set()  # vehicles that carry the unknown values now
+
+    def codes(self, out: BankOutput) -> np.ndarray:
+        """[N, 4H + 4] the value of every parameter as a code: probability x 1000, or the
+        intention's class index."""
+        n, H = out.log_mu.shape[:2]
+        codes = np.empty((n, 4 * H + 4), np.int32)
+        probs, intent = out.probs, out.intention
+        scale = 10 ** PROB_DECIMALS
+        for h in range(H):
+            codes[:, 4 * h:4 * h + 3] = np.rint(probs[:, h] * scale)
+            codes[:, 4 * h + 3] = intent[:, h]
+        codes[:, 4 * H:] = codes[:, 4 * self.headline:4 * self.headline + 4]
+        return codes
+
+    def write(self, ids: list[str], slots: np.ndarray, entering: np.ndarray, out: BankOutput,
+              fault: np.ndarray | None = None) -> None:
+        """Send what changed since each vehicle's (slot's) last step; everything for
+        entering ones; the unknown values to vehicles left out (``fault`` != 0)."""
+        if len(ids) == 0 or not (self.parameters or self.colour):
+            return
+        if fault is not None and fault.any():
+            keep = np.flatnonzero(fault == 0)
+            self._write_unknown([ids[i] for i in np.flatnonzero(fault).tolist()])
+            if len(keep) == 0:
+                return
+            ids, slots, entering = [ids[i] for i in keep.tolist()], slots[keep], entering[keep]
+            out = BankOutput(out.keys[keep], out.log_mu[keep], out.delta[keep], out.r_centred[keep])
+        elif self._shown_unknown:
+            self._shown_unknown = set()  # all back (they enter afresh: everything is sent) or gone
+        codes = self.codes(out)
+        if len(self._cols) != codes.shape[1]:
+            codes = codes[:, self._cols]
+        cap = int(slots.max()) + 1
+        if cap > len(self._last_codes):
+            grown = np.full((max(cap, 2 * len(self._last_codes)), codes.shape[1]), -1, np.int32)
+            grown[:len(self._last_codes)] = self._last_codes
+            self._last_codes = grown
+        last = self._last_codes[slots]
+        last[entering] = -1
+        changed = codes != last
+        self._last_codes[slots] = codes
+        v = self.conn.vehicle
+        if self.parameters:
+            rows, cols = np.nonzero(changed[:, :len(self.keys)])
+            # Texts by table lookup: probability codes index _VALUE_TEXT directly, intention
+            # codes after them; then one C-level map over the calls, no Python loop body.
+            value = codes[rows, cols] + np.where(self._intention_col[cols], len(_PROB_TEXT), 0)
+            deque(map(v.setParameter, np.asarray(ids, object)[rows], self._keys_obj[cols],
+                      _VALUE_TEXT[value]), maxlen=0)
+        if self.colour:
+            col = self._colour_col
+            for i in np.flatnonzero(changed[:, col]).tolist():
+                v.setColor(ids[i], INTENTION_COLOURS[int(codes[i, col])])
+
+    def _write_unknown(self, ids: list[str]) -> None:
+        """The unknown values onto the vehicles left out this step that do not carry them yet."""
+        v = self.conn.vehicle
+        for vid in ids:
+            if vid in self._shown_unknown:
+                continue
+            if self.parameters:
+                for key, text in zip(self.keys, self._unknown_text):
+                    v.setParameter(vid, key, text)
+            if self.colour:
+                v.setColor(vid, UNKNOWN_COLOUR)
+        self._shown_unknown = set(ids)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from numba import njit
 
 from .. import settings
 from ..model.bank import BankOutput
@@ -106,33 +107,30 @@ class VehicleWriter:
             if len(keep) == 0:
                 return
             ids, slots, entering = [ids[i] for i in keep.tolist()], slots[keep], entering[keep]
-            out = BankOutput(out.keys[keep], out.log_mu[keep], out.delta[keep], out.r_centred[keep])
+            out = BankOutput(out.keys[keep], out.log_mu[keep], out.delta[keep], out.r_centred[keep],
+                             None if out.declared is None else out.declared[keep])
         elif self._shown_unknown:
             self._shown_unknown = set()  # all back (they enter afresh: everything is sent) or gone
-        codes = self.codes(out)
-        if len(self._cols) != codes.shape[1]:
-            codes = codes[:, self._cols]
         cap = int(slots.max()) + 1
         if cap > len(self._last_codes):
-            grown = np.full((max(cap, 2 * len(self._last_codes)), codes.shape[1]), -1, np.int32)
+            grown = np.full((max(cap, 2 * len(self._last_codes)), len(self._cols)), -1, np.int32)
             grown[:len(self._last_codes)] = self._last_codes
             self._last_codes = grown
-        last = self._last_codes[slots]
-        last[entering] = -1
-        changed = codes != last
-        self._last_codes[slots] = codes
+        # one compiled pass: each kept value's code, compared with what SUMO has, updated
+        rows, cols, value, n_sent, colour_rows, n_colour = _changes(
+            np.ascontiguousarray(out.probs), np.ascontiguousarray(out.intention), self.headline, self._cols,
+            self._intention_col, len(self.keys), self._colour_col if self.colour else -1, self._last_codes,
+            np.ascontiguousarray(slots, np.int64), np.ascontiguousarray(entering, np.bool_),
+            out.probs.dtype.type(10 ** PROB_DECIMALS), len(_PROB_TEXT))
         v = self.conn.vehicle
-        if self.parameters:
-            rows, cols = np.nonzero(changed[:, :len(self.keys)])
-            # Texts by table lookup: probability codes index _VALUE_TEXT directly, intention
-            # codes after them; then one C-level map over the calls, no Python loop body.
-            value = codes[rows, cols] + np.where(self._intention_col[cols], len(_PROB_TEXT), 0)
-            deque(map(v.setParameter, np.asarray(ids, object)[rows], self._keys_obj[cols],
-                      _VALUE_TEXT[value]), maxlen=0)
-        if self.colour:
-            col = self._colour_col
-            for i in np.flatnonzero(changed[:, col]).tolist():
-                v.setColor(ids[i], INTENTION_COLOURS[int(codes[i, col])])
+        if n_sent:
+            # texts by table lookup, then one C-level map over the calls, no Python loop body
+            deque(map(v.setParameter, np.asarray(ids, object)[rows[:n_sent]], self._keys_obj[cols[:n_sent]],
+                      _VALUE_TEXT[value[:n_sent]]), maxlen=0)
+        if n_colour:
+            codes = self._last_codes[slots[colour_rows[:n_colour]], self._colour_col]
+            for i, c in zip(colour_rows[:n_colour].tolist(), codes.tolist()):  # only those that changed
+                v.setColor(ids[i], INTENTION_COLOURS[int(c)])
 
     def _write_unknown(self, ids: list[str]) -> None:
         """The unknown values onto the vehicles left out this step that do not carry them yet."""
@@ -146,3 +144,40 @@ class VehicleWriter:
             if self.colour:
                 v.setColor(vid, UNKNOWN_COLOUR)
         self._shown_unknown = set(ids)
+
+
+@njit(cache=True)
+def _changes(probs, intention, headline, cols, is_intention, n_params, colour_col, last, slots, entering, scale,
+             n_prob_text):
+    """The kept columns ``cols`` of :meth:`VehicleWriter.codes` of every vehicle (the
+    probability's code ``rint(p x scale)`` in the posterior's float type (``scale`` is of
+    it), as numpy rounds the array, or
+    the intention's class), compared with ``last[slot]`` (what SUMO has; -1 for entering
+    vehicles), which is updated. Returns the changed parameters (rows, columns, index into
+    _VALUE_TEXT; the first ``n_sent``) and the rows whose colour column changed."""
+    N, K = slots.shape[0], cols.shape[0]
+    H = probs.shape[1]
+    rows = np.empty(N * n_params, np.int64)
+    pcols = np.empty(N * n_params, np.int64)
+    value = np.empty(N * n_params, np.int64)
+    colour_rows = np.empty(N, np.int64)
+    n_sent = n_colour = 0
+    for i in range(N):
+        sl = slots[i]
+        for k in range(K):
+            col = cols[k]
+            h = col // 4 if col < 4 * H else headline
+            j = col % 4
+            code = np.int32(intention[i, h]) if j == 3 else np.int32(np.rint(probs[i, h, j] * scale))
+            changed = entering[i] or code != last[sl, k]
+            last[sl, k] = code
+            if changed:
+                if k < n_params:
+                    rows[n_sent] = i
+                    pcols[n_sent] = k
+                    value[n_sent] = code + (n_prob_text if is_intention[k] else 0)
+                    n_sent += 1
+                if k == colour_col:
+                    colour_rows[n_colour] = i
+                    n_colour += 1
+    return rows, pcols, value, n_sent, colour_rows, n_colour
