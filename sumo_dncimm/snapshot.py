@@ -211,21 +211,55 @@ class LaneTable:
 
     def geometry(self, group: np.ndarray, d: np.ndarray, s: np.ndarray | None = None) -> dict:
         """Fields of :class:`Snapshot` for vehicles at ``d`` [N] (and ``s`` [N], where lanes
-        begin or end along the road) on carriageways ``group`` [N]."""
+        begin or end along the road) on carriageways ``group`` [N], in one compiled pass
+        (:func:`_lane_rows`). A vehicle of group -1 (its lane unknown to the source) gets
+        the placeholders of group 0 at d = s = 0 (the source leaves it out)."""
         if len(d) == 0 or not self.fields:
             return lane_geometry(np.empty(0), np.array([0.0, 1.0]))
-        # lane = number of inner boundaries at or left of d: lane_geometry's
-        # searchsorted(..., side="right") - 1, clipped to the carriageway
-        lane = (d[:, None] >= self.inner[group]).sum(axis=1)
-        row = self.first[group] + lane
-        out = {k: v[row] for k, v in self.fields.items()}
-        if self.partial and s is not None:
-            r = row + 1  # into begin/end, padded by one row on each side
-            for side, nb in (("left_width", r + 1), ("right_width", r - 1)):
-                there = (s >= self.begin[nb]) & (s <= self.end[nb])
-                out[side] = np.where(there, out[side], 0.0)
-            out["lane_end"] = self.end[r] - s
+        n = len(d)
+        f = self.fields
+        out = {"lane": np.empty(n, f["lane"].dtype), "n_lanes": np.empty(n, f["n_lanes"].dtype),
+               **{k: np.empty(n) for k in ("lane_right", "lane_width", "left_width", "right_width", "lane_end")}}
+        has_s = s is not None
+        _lane_rows(np.ascontiguousarray(group, np.int64), np.ascontiguousarray(d, np.float64),
+                   np.ascontiguousarray(s if has_s else d, np.float64), has_s, self.partial, self.inner, self.first,
+                   f["lane"], f["n_lanes"], f["lane_right"], f["lane_width"], f["left_width"], f["right_width"],
+                   f["lane_end"], self.begin, self.end, out["lane"], out["n_lanes"], out["lane_right"],
+                   out["lane_width"], out["left_width"], out["right_width"], out["lane_end"])
         return out
+
+
+@njit(cache=True, error_model="numpy")
+def _lane_rows(group, d, s, has_s, partial, inner, first, f_lane, f_n_lanes, f_right, f_width, f_left_width,
+               f_right_width, f_end, begin, end, lane, n_lanes, lane_right, lane_width, left_width, right_width,
+               lane_end):
+    """Per vehicle: its lane = the number of inner boundaries at or left of d
+    (lane_geometry's ``searchsorted(..., side="right") - 1``, clipped to the carriageway),
+    the fields of that lane's row; where lanes begin or end (``partial``, with s) a
+    neighbour lane not there at s has width 0 and ``lane_end = end - s``."""
+    for i in range(d.shape[0]):
+        g, di, si = group[i], d[i], s[i]
+        if g < 0:
+            g, di, si = 0, 0.0, 0.0
+        k = 0
+        for c in range(inner.shape[1]):
+            if di >= inner[g, c]:
+                k += 1
+        row = first[g] + k
+        lane[i] = f_lane[row]
+        n_lanes[i] = f_n_lanes[row]
+        lane_right[i] = f_right[row]
+        lane_width[i] = f_width[row]
+        left_width[i] = f_left_width[row]
+        right_width[i] = f_right_width[row]
+        lane_end[i] = f_end[row]
+        if partial and has_s:
+            r = row + 1  # into begin/end, padded by one row on each side
+            if not (si >= begin[r + 1] and si <= end[r + 1]):
+                left_width[i] = 0.0
+            if not (si >= begin[r - 1] and si <= end[r - 1]):
+                right_width[i] = 0.0
+            lane_end[i] = end[r] - si
 
 
 @dataclass

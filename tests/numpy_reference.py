@@ -15,6 +15,9 @@ from sumo_dncimm.cosim.vehicles import (_PROB_TEXT, _VALUE_TEXT, INTENTION_COLOU
                                         UNKNOWN_INTENTION, UNKNOWN_PROBABILITY, parameter_choice, parameter_keys)
 from sumo_dncimm.model.bank import BankOutput
 from sumo_dncimm.model.decision import LK, DecisionState, _defaults
+from sumo_dncimm.sensor import add_position_noise
+from sumo_dncimm.snapshot import lane_geometry
+from sumo_dncimm.sources.sumo import FORGET_EVERY
 from sumo_dncimm.snapshot import (FAULT_NON_FINITE, FAULT_OFF_CARRIAGEWAY, FAULT_OK, FAULT_POSITION, FAULT_SPEED,
                                   LATERAL_MARGIN, NEIGHBOURS, POSITION_MAX, SPEED_MAX, Neighbours, Snapshot)
 from sumo_dncimm.snapshot import SPEED_MIN as V_MIN
@@ -356,3 +359,65 @@ class VehicleWriter:
             if self.colour:
                 v.setColor(vid, UNKNOWN_COLOUR)
         self._shown_unknown = set(ids)
+
+
+# --- snapshot.py: LaneTable.geometry ---------------------------------------------------------
+def lane_table_geometry(self, group, d, s=None):
+    """Fields of :class:`Snapshot` for vehicles at ``d`` [N] (and ``s`` [N], where lanes
+    begin or end along the road) on carriageways ``group`` [N]."""
+    if len(d) == 0 or not self.fields:
+        return lane_geometry(np.empty(0), np.array([0.0, 1.0]))
+    # lane = number of inner boundaries at or left of d: lane_geometry's
+    # searchsorted(..., side="right") - 1, clipped to the carriageway
+    lane = (d[:, None] >= self.inner[group]).sum(axis=1)
+    row = self.first[group] + lane
+    out = {k: v[row] for k, v in self.fields.items()}
+    if self.partial and s is not None:
+        r = row + 1  # into begin/end, padded by one row on each side
+        for side, nb in (("left_width", r + 1), ("right_width", r - 1)):
+            there = (s >= self.begin[nb]) & (s <= self.end[nb])
+            out[side] = np.where(there, out[side], 0.0)
+        out["lane_end"] = self.end[r] - s
+    return out
+
+
+# --- sources/sumo.py: SumoWorld.read -----------------------------------------------------------
+def sumo_read(self, now=None):
+    """(vehicle ids, snapshot, neighbours or None for geometry, fault codes [N]) of
+    the current step (simulation time ``now`` [s]); fills :attr:`departures`."""
+    v = self.conn.vehicle
+    ids = list(v.getIDList())
+    n = len(ids)
+    # libsumo has no batched getters: one call per value, one comprehension per
+    # quantity (cheaper than a Python loop building tuples).
+    # Keys and lane rows by dict look-ups, everything else by one index into a table.
+    static, lanes = self._static, self._lanes
+    vrows = np.fromiter((static.get(x) or self._vehicle(x) for x in ids), np.int64, n)
+    keys = self._row_key[vrows]
+    self.lane_ids = lane_ids = [v.getLaneID(x) for x in ids]
+    rows = np.fromiter((lanes.get(x) or self._lane(x) for x in lane_ids), np.int64, n)
+    st, ln = self._per_row[vrows], self._per_lane[rows]  # (the tables grow in the look-ups)
+    length, width, truck = st[:, 0], st[:, 1], st[:, 2] > 0.5
+    group = ln[:, 0].astype(np.int64)
+    source_faults = ln[:, 5].astype(np.int8)
+    d = ln[:, 1] + np.array([v.getLateralLanePosition(x) for x in ids], np.float64)
+    front = np.array([v.getLanePosition(x) for x in ids], np.float64)  # on its lane
+    s = front + ln[:, 2] - 0.5 * length
+    speed = np.array([v.getSpeed(x) for x in ids], np.float64)
+    if self.position_noise > 0:  # the sensor model, on the straight road's two axes
+        s, d = add_position_noise(s, d, self.position_noise, self._noise_rng)
+    self._steps += 1
+    self._note_departures(now, ids, vrows, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 4]))
+    if self._steps % FORGET_EVERY == 0 and len(static) > n:
+        self._forget_departed(ids)
+    known = group >= 0
+    table = self._lanes_table()
+    if table.groups and known.any():
+        geo_fields = table.geometry(np.where(known, group, 0), np.where(known, d, 0.0),
+                                    np.where(known, s, 0.0))
+    else:  # no lane of anyone can be read: placeholders (every vehicle is left out)
+        geo_fields = lane_geometry(np.zeros(n), np.array([0.0, 1.0]))
+    snap = Snapshot(key=keys, group=group, s=s, d=d, v_s=speed, length=length, width=width,
+                    truck=truck, **geo_fields)
+    nb = self._sumo_neighbours(ids, snap, source_faults) if self.neighbour_mode == "sumo" else None
+    return ids, snap, nb, source_faults

@@ -40,6 +40,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from highd_import.lanes import LaneExtents
 
@@ -236,28 +237,25 @@ class SumoWorld:
         # Keys and lane rows by dict look-ups, everything else by one index into a table.
         static, lanes = self._static, self._lanes
         vrows = np.fromiter((static.get(x) or self._vehicle(x) for x in ids), np.int64, n)
-        keys = self._row_key[vrows]
         self.lane_ids = lane_ids = [v.getLaneID(x) for x in ids]
         rows = np.fromiter((lanes.get(x) or self._lane(x) for x in lane_ids), np.int64, n)
-        st, ln = self._per_row[vrows], self._per_lane[rows]  # (the tables grow in the look-ups)
-        length, width, truck = st[:, 0], st[:, 1], st[:, 2] > 0.5
-        group = ln[:, 0].astype(np.int64)
-        source_faults = ln[:, 5].astype(np.int8)
-        d = ln[:, 1] + np.array([v.getLateralLanePosition(x) for x in ids], np.float64)
-        front = np.array([v.getLanePosition(x) for x in ids], np.float64)  # on its lane
-        s = front + ln[:, 2] - 0.5 * length
+        # every per-vehicle field from the tables and the three getters, in one compiled pass
+        # (the tables grow in the look-ups above)
+        (keys, length, width, truck, group, source_faults, d, s, front, edge, lane_len,
+         final) = _vehicle_fields(vrows, rows, self._row_key, self._per_row, self._per_lane,
+                                  np.array([v.getLateralLanePosition(x) for x in ids], np.float64),
+                                  np.array([v.getLanePosition(x) for x in ids], np.float64))
         speed = np.array([v.getSpeed(x) for x in ids], np.float64)
         if self.position_noise > 0:  # the sensor model, on the straight road's two axes
             s, d = add_position_noise(s, d, self.position_noise, self._noise_rng)
         self._steps += 1
-        self._note_departures(now, ids, vrows, lane_ids, (ln[:, 4], ln[:, 3], front, speed, st[:, 4]))
+        self._note_departures(now, ids, vrows, lane_ids, (edge, lane_len, front, speed, final))
         if self._steps % FORGET_EVERY == 0 and len(static) > n:
             self._forget_departed(ids)
         known = group >= 0
         table = self._lanes_table()
         if table.groups and known.any():
-            geo_fields = table.geometry(np.where(known, group, 0), np.where(known, d, 0.0),
-                                        np.where(known, s, 0.0))
+            geo_fields = table.geometry(group, d, s)  # group -1 (unknown): placeholders
         else:  # no lane of anyone can be read: placeholders (every vehicle is left out)
             geo_fields = lane_geometry(np.zeros(n), np.array([0.0, 1.0]))
         snap = Snapshot(key=keys, group=group, s=s, d=d, v_s=speed, length=length, width=width,
@@ -321,3 +319,29 @@ class SumoWorld:
                 else:
                     index[i, slot], gap[i, slot] = pos[o], g
         return Neighbours(index, gap, alongside)
+
+
+@njit(cache=True)
+def _vehicle_fields(vrows, rows, row_key, per_row, per_lane, lateral, front):
+    """Per vehicle, from its row of the vehicle table (``vrows``: key; length, width,
+    truck, minGap, its route's last edge) and of the lane table (``rows``: group, d of the
+    lane centre, s of its edge's start, lane length, edge number, fault code) and the
+    lateral and front positions read: key, length, width, truck, group, fault code,
+    d = lane centre + lateral offset, s = front + s0 - length / 2, front, edge number,
+    lane length, the route's last edge."""
+    n = vrows.shape[0]
+    keys, group, final, edge = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64), \
+        np.empty(n, np.int64)
+    length, width, d, s, lane_len = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    truck = np.empty(n, np.bool_)
+    faults = np.empty(n, np.int8)
+    for i in range(n):
+        vr, lr = vrows[i], rows[i]
+        keys[i] = row_key[vr]
+        length[i], width[i], truck[i], final[i] = per_row[vr, 0], per_row[vr, 1], per_row[vr, 2] > 0.5, \
+            np.int64(per_row[vr, 4])
+        group[i], faults[i] = np.int64(per_lane[lr, 0]), np.int8(per_lane[lr, 5])
+        d[i] = per_lane[lr, 1] + lateral[i]
+        s[i] = front[i] + per_lane[lr, 2] - 0.5 * length[i]
+        lane_len[i], edge[i] = per_lane[lr, 3], np.int64(per_lane[lr, 4])
+    return keys, length, width, truck, group, faults, d, s, front, edge, lane_len, final

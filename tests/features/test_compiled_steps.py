@@ -223,3 +223,32 @@ def test_slots_follow_the_dict_rule():
         assert len(set(slots.tolist())) == len(keys) and len(new) == len(keys)
         most = max(most, len(keys))
         assert slots.max() < most
+
+
+def test_lane_geometry_equals_the_array_code():
+    """Two carriageways of 3 and 2 lanes, one with a merging lane that begins and ends
+    (its neighbours' widths 0 outside, lane_end), positions beyond the edges, NaN."""
+    from sumo_dncimm.snapshot import LaneTable
+
+    rng = np.random.default_rng(9)
+    bounds = [BOUNDS, np.array([0.0, 3.75, 7.5])]
+    for extents in (None, [(np.array([100.0, -np.inf, -np.inf]), np.array([400.0, np.inf, np.inf])), None]):
+        table = LaneTable(bounds, extents)
+        n = 500
+        group = rng.integers(0, 2, n)
+        d = rng.uniform(-3, 14, n)
+        d[::50] = np.nan
+        d[1::7] = np.r_[BOUNDS, 3.75][rng.integers(0, 5, len(d[1::7]))]  # on a marking: the lane left of it
+        s = rng.uniform(0, 500, n)
+        s[2::5] = rng.choice([100.0, 400.0], len(s[2::5]))  # where the merging lane begins and ends
+        for args in ((group, d, s), (group, d)):
+            got, want = table.geometry(*args), ref.lane_table_geometry(table, *args)
+            assert got.keys() == want.keys()
+            for k in want:
+                assert got[k].dtype == want[k].dtype, k
+                np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+    # an unknown lane (group -1): the placeholders of group 0 at d = s = 0
+    got = table.geometry(np.array([-1, 1]), np.array([5.0, 5.0]), np.array([7.0, 7.0]))
+    want = ref.lane_table_geometry(table, np.array([0, 1]), np.array([0.0, 5.0]), np.array([0.0, 7.0]))
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
