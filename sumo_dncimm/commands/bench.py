@@ -167,7 +167,7 @@ def bench_sumo(counts=(50, 150, 300), steps: int = 250, repeats: int = 3, headli
                          "parameters": parameters,
                          "sumo_ms": alone * 1e3, "sumo_hook_ms": hooked * 1e3, "ratio": hooked / alone,
                          "ratio_min": min(each), "ratio_max": max(each),
-                         "hook_us_per_vehicle": hook_s * 1e6 / max(vehicles, 1)})
+                         "hook_ms": hook_s * 1e3, "hook_us_per_vehicle": hook_s * 1e6 / max(vehicles, 1)})
             say(f"  SUMO {'sublane' if sublane else 'plain'} {rows[-1]['vehicles']} vehicles "
                 f"(parameters {parameters}): "
                 f"{rows[-1]['sumo_ms']:.2f} ms alone, {rows[-1]['sumo_hook_ms']:.2f} ms with the hook "
@@ -395,6 +395,28 @@ def bench_bank(counts=(100, 1000)) -> list[dict]:
     return rows
 
 
+def bench_predictor(counts=(1, 26, 300), steps: int = 200) -> list[dict]:
+    """``OnlinePredictor.step`` (faults, slots, neighbours, features, bank, decision rule:
+    everything of the hook's step but SUMO's reads and writes) on a steady frame of n
+    vehicles; the median of 5 blocks of ``steps`` steps."""
+    from ..predictor import OnlinePredictor
+
+    model, _ = load_model(pretrained_path())
+    rows = []
+    for n in counts:
+        snap, _, _ = _frame_features(n)
+        predictor = OnlinePredictor(model, threads="auto")
+
+        def step():
+            snap.s = snap.s + snap.v_s * settings.DT
+            predictor.step(snap)
+
+        t = float(np.median([_time(step, steps) for _ in range(5)]))
+        rows.append({"vehicles": n, "step_us": t * 1e6, "us_per_vehicle": t * 1e6 / n})
+        say(f"  OnlinePredictor.step at {n} vehicles: {t * 1e6:.0f} us")
+    return rows
+
+
 def bench_filterpy(n: int = 50, steps: int = 20) -> dict:
     """The same three IMMs per vehicle as a Python loop of FilterPy IMMEstimators."""
     from filterpy.kalman import IMMEstimator, KalmanFilter  # a test extra, not a dependency
@@ -518,7 +540,7 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
     say(f"machine: {result['machine']}")
     if "sumo" not in skip:
         say("SUMO alone vs with the hook:")
-        result["sumo"] = bench_sumo((20,) if quick else (50, 150, 300), 40 if quick else 250,
+        result["sumo"] = bench_sumo((1, 20) if quick else (1, 50, 150, 300), 40 if quick else 250,
                                     1 if quick else 3, 20 if quick else 300)
     if "io" not in skip:
         say("reading SUMO, getters vs subscriptions:")
@@ -533,6 +555,7 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
     if "bank" not in skip:
         say("the bank:")
         result["bank"] = bench_bank((50,) if quick else (100, 1000))
+        result["predictor"] = bench_predictor((1,) if quick else (1, 26, 300))
         result["filterpy"] = bench_filterpy(5 if quick else 50, 3 if quick else 20)
         say(f"  FilterPy IMMEstimator loop: {result['filterpy']['filterpy_us']:.0f} us per vehicle-step")
     if "highd" not in skip and not quick:
@@ -567,8 +590,16 @@ def format_bench(r: dict) -> str:
             lines.append(f"| {model} | {row['vehicles']} | "
                          f"{row['sumo_ms']:.2f} | {row['sumo_hook_ms']:.2f} | {row['ratio']:.2f} | "
                          f"{row.get('ratio_min', row['ratio']):.2f}-{row.get('ratio_max', row['ratio']):.2f} | "
-                         f"{row['hook_us_per_vehicle']:.1f} |")
+                         f"{row.get('hook_ms', float('nan')):.3f} | {row['hook_us_per_vehicle']:.1f} |")
+        one = [row for row in r["sumo"] if row["vehicles"] == 1]
+        if one:
+            lines += ["", "The hook's fixed cost per step (its time at 1 vehicle): " +
+                      ", ".join(f"{row.get('hook_ms', float('nan')):.3f} ms "
+                                f"({'sublane' if row['sublane'] else 'plain'})" for row in one) + "."]
         lines.append("")
+    if "predictor" in r:
+        lines += ["`OnlinePredictor.step` (steady frame; everything of the hook's step but SUMO's reads and writes): " +
+                  ", ".join(f"{row['step_us']:.0f} us at {row['vehicles']} vehicles" for row in r["predictor"]) + ".", ""]
     if "bank" in r:
         fp = r["filterpy"]["filterpy_us"]
         lines += ["| vehicles | bank, 3 horizons [us/vehicle-step] | IMM only (no network) | features | features + bank | FilterPy loop | FilterPy / bank |",

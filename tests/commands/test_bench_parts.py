@@ -46,3 +46,15 @@ def test_the_spinner_burns_one_core_and_ends_with_its_block():
             utime = int(f.read().split()[13])  # clock ticks in user mode: it computes
         assert utime > 0
     assert spin.proc.poll() is not None  # ended
+
+
+def test_the_sumo_table_gives_the_hooks_fixed_cost_and_the_predictor_line():
+    row = {"sublane": False, "repeats": 3, "parameters": "all", "sumo_ms": 0.01, "sumo_hook_ms": 0.16,
+           "ratio": 16.0, "ratio_min": 15.0, "ratio_max": 17.0, "hook_ms": 0.15, "hook_us_per_vehicle": 150.0}
+    r = {"machine": "m", "sumo": [{**row, "vehicles": 1}, {**row, "vehicles": 300, "hook_ms": 1.2}],
+         "predictor": [{"vehicles": 1, "step_us": 61.0, "us_per_vehicle": 61.0},
+                       {"vehicles": 26, "step_us": 140.0, "us_per_vehicle": 5.4}]}
+    md = bench.format_bench(r)
+    assert "fixed cost per step (its time at 1 vehicle): 0.150 ms (plain)." in md
+    assert "| 0.150 | 150.0 |" in md and "| 1.200 |" in md
+    assert "61 us at 1 vehicles, 140 us at 26 vehicles" in md
