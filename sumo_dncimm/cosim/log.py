@@ -44,6 +44,7 @@ class PredictionLog:
         self._rows = 0
         self._names: dict[int, str] = {}  # key -> vehicle id, for the chunk in memory
         self._key_of: dict[str, int] = {}  # when the caller gives no keys
+        self._named = np.empty(0, np.int64)  # the keys of the last step, all in _names (sorted)
         self._written_parts = 0
         self.rows_written = 0
         if fmt == "parquet":
@@ -68,15 +69,25 @@ class PredictionLog:
         if keys is None:
             keys = np.array([self._key_of.setdefault(v, len(self._key_of)) for v in ids], np.int64)
         else:
-            for k, v in zip(keys.tolist(), ids):
-                if k not in self._names:
-                    self._names[k] = v
+            self._note_names(np.asarray(keys, np.int64), ids)
         if intention is None:
             intention = probs.argmax(axis=-1)
         self._parts.append((time, frame, keys, probs, lane, d, delta, r_centred, extra, H, horizons, intention))
         self._rows += n * H
         if self._rows >= self.chunk_rows:
             self.flush()
+
+    def _note_names(self, keys: np.ndarray, ids: list[str]) -> None:
+        """Each new key's vehicle id into ``_names`` (the first id a key was given wins):
+        only keys that were not in the last step are looked at (none, most steps)."""
+        named = self._named
+        pos = np.minimum(np.searchsorted(named, keys), max(len(named) - 1, 0))
+        new = np.flatnonzero(named[pos] != keys) if len(named) else np.arange(len(keys))
+        if len(new):
+            names = self._names
+            for i in new.tolist():  # the vehicles new since the last step
+                names.setdefault(int(keys[i]), ids[i])
+            self._named = np.sort(keys)
 
     def _table(self):
         """The buffered steps as one Arrow table (vehicle and intention dictionary-encoded)."""
@@ -128,6 +139,7 @@ class PredictionLog:
         self.rows_written += table.num_rows
         self._parts, self._rows = [], 0
         self._names = {}
+        self._named = self._named[:0]
 
     def close(self) -> None:
         self.flush()

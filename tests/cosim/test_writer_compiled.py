@@ -71,3 +71,29 @@ def test_vehicles_beside_one_left_out_keep_the_decision_rules_intention():
     out.log_mu[1, :] = np.log([0.98, 0.01, 0.01])  # the argmax says LK, the rule LCR
     w.write(["a", "b"], np.array([0, 1]), np.array([True, True]), out, np.array([3, 0], np.int8))
     assert ("p", "b", "dncimm.intention", "LCR") in conn.calls
+
+
+def test_the_log_names_every_row_with_its_vehicle_as_vehicles_come_and_go(tmp_path):
+    """The log stores each key's id once per chunk, looking only at keys new since the last
+    step: every row still carries its vehicle's id, across chunk boundaries."""
+    from sumo_dncimm.cosim.log import PredictionLog, read_log
+
+    rng = np.random.default_rng(5)
+    log = PredictionLog(tmp_path, chunk_rows=50)
+    H, want = 3, []
+    present = list(range(6))
+    nxt = 6
+    for t in range(40):
+        if t % 3:  # the same vehicles, or some leave and new ones come
+            present = [k for k in present if rng.random() > 0.2] + list(range(nxt, nxt + rng.integers(0, 3)))
+            nxt = max(present + [nxt - 1]) + 1
+        keys = np.array(present, np.int64)
+        ids = [f"v{k}" for k in present]
+        n = len(ids)
+        probs = np.full((n, H, 3), 1 / 3, np.float32)
+        log.append(t * 0.04, t, ids, probs, np.zeros(n, np.int8), np.zeros(n), np.zeros((n, H, 3, 3)),
+                   np.zeros((n, H, 3)), keys=keys)
+        want += [i for i in ids for _ in range(H)]
+    log.close()
+    got = read_log(tmp_path)
+    assert got["vehicle"].astype(str).tolist() == want and log.rows_written == len(want) > 150
