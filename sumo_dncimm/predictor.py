@@ -22,7 +22,7 @@ import torch
 
 from . import settings
 from .features import FeatureHistory, RowFeatures
-from .model.bank import BankOutput, IntentionBank
+from .model.bank import BankOutput, IntentionBank, same_keys
 from .model.decision import DecisionState, decide_slots
 from .model.dncimm import DNCIMM
 from .snapshot import FAULT_OK, Neighbours, Snapshot, vehicle_faults
@@ -54,7 +54,7 @@ class Slots:
         """(slots [N], entering [N] bool, released slots) for this step's keys (unique)."""
         keys = np.asarray(keys, np.int64)
         n = len(keys)
-        if n == len(self._keys) and np.array_equal(keys, self._keys):
+        if same_keys(keys, self._keys):
             if len(self._none) != n:
                 self._none = np.zeros(n, bool)
             return self._slots, self._none, self._slots[:0]

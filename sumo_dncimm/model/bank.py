@@ -30,6 +30,7 @@ from functools import cached_property
 
 import numpy as np
 import torch
+from numba import njit
 
 from .. import settings
 from ..features import N_BASE, RowFeatures, horizon_onehot
@@ -249,7 +250,7 @@ class IntentionBank:
     def _step_compiled(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
         """:meth:`step` through the compiled kernels (:mod:`.compiled`)."""
         N, H, c = len(keys), self.H, self._c
-        if len(self._clm) and np.array_equal(keys, self.keys):
+        if len(self._clm) and same_keys(keys, self.keys):
             if len(self._src_same) != N * H:
                 self._src_same = np.arange(N * H, dtype=np.int64)
             src = self._src_same
@@ -278,12 +279,13 @@ class IntentionBank:
             *self._model_args)
         self._cx, self._cP, self._clm = x, P, lm
         self.keys = keys
-        dt = self._np_dtype
-        log_mu = lm.reshape(N, H, 3).astype(dt, copy=False)
+        if self._np_dtype == np.float32:  # the outputs in the bank's dtype, in one call
+            log_mu, delta, r_c = _outputs32(lm, delta, r_c, N, H)
+        else:
+            log_mu, delta, r_c = lm.reshape(N, H, 3), delta.reshape(N, H, 3, 3), r_c.reshape(N, H, 3)
         if not finite:
             self._drop_non_finite(log_mu)
-        return BankOutput(keys, log_mu, delta.reshape(N, H, 3, 3).astype(dt, copy=False),
-                          r_c.reshape(N, H, 3).astype(dt, copy=False))
+        return BankOutput(keys, log_mu, delta, r_c)
 
     def _drop_non_finite(self, log_mu: np.ndarray) -> None:
         """Vehicles with a non-finite posterior ``log_mu [N, H, 3]`` in any horizon get the
@@ -295,3 +297,22 @@ class IntentionBank:
         bad = ~np.isfinite(log_mu).all(axis=(1, 2))
         self.keys = self.keys.copy()
         self.keys[bad] = DROPPED_KEY
+
+
+@njit(cache=True)
+def same_keys(a, b):
+    """``np.array_equal`` of two int64 key arrays, without its Python-level overhead."""
+    if a.shape[0] != b.shape[0]:
+        return False
+    for i in range(a.shape[0]):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _outputs32(log_mu, delta, r_c, N, H):
+    """The bank's float64 outputs (rows vehicle-major) as float32 ``[N,H,3]``,
+    ``[N,H,3,3]``, ``[N,H,3]`` (each value rounded as ``astype`` rounds it)."""
+    return (log_mu.reshape(N, H, 3).astype(np.float32), delta.reshape(N, H, 3, 3).astype(np.float32),
+            r_c.reshape(N, H, 3).astype(np.float32))

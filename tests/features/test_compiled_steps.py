@@ -252,3 +252,21 @@ def test_lane_geometry_equals_the_array_code():
     want = ref.lane_table_geometry(table, np.array([0, 1]), np.array([0.0, 5.0]), np.array([0.0, 7.0]))
     for k in want:
         np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+
+
+def test_the_banks_small_kernels_equal_numpy():
+    from sumo_dncimm.model.bank import _outputs32, same_keys
+
+    rng = np.random.default_rng(6)
+    a = rng.integers(0, 50, 30)
+    for b in (a.copy(), a[:-1], np.r_[a[:-1], a[-1] + 1], np.r_[a[0] + 1, a[1:]], np.r_[a[:5], a[5] - 1, a[6:]],
+              a[::-1].copy(), a[:0]):
+        assert same_keys(a, b) == np.array_equal(a, b)
+    assert same_keys(a[:0], a[:0])
+    N, H = 7, 3
+    lm, delta, r = rng.normal(0, 3, (N * H, 3)), rng.normal(0, 1, (N * H, 3, 3)), rng.normal(0, 1, (N * H, 3))
+    lm[0, 0] = np.nan
+    got = _outputs32(lm, delta, r, N, H)
+    for g, w in zip(got, (lm.reshape(N, H, 3), delta.reshape(N, H, 3, 3), r.reshape(N, H, 3))):
+        assert g.dtype == np.float32
+        np.testing.assert_array_equal(g, w.astype(np.float32))
