@@ -581,8 +581,9 @@ def format_bench(r: dict) -> str:
         how = (f"Medians of {reps} alternating runs of each; ratio range over the pairs of runs."
                if reps > 1 else "One run of each.")
         lines += [how, "",
-                  "| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | range | hook [us/vehicle-step] |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | range "
+                  "| hook [ms/step] | hook [us/vehicle-step] |",
+                  "|---|---|---|---|---|---|---|---|"]
         for row in r["sumo"]:
             model = 'sublane 0.25 m' if row['sublane'] else 'plain'
             if row.get("parameters", "all") != "all":

@@ -56,5 +56,6 @@ def test_the_sumo_table_gives_the_hooks_fixed_cost_and_the_predictor_line():
                        {"vehicles": 26, "step_us": 140.0, "us_per_vehicle": 5.4}]}
     md = bench.format_bench(r)
     assert "fixed cost per step (its time at 1 vehicle): 0.150 ms (plain)." in md
+    assert "| ratio | range | hook [ms/step] | hook [us/vehicle-step] |\n|---|---|---|---|---|---|---|---|\n" in md
     assert "| 0.150 | 150.0 |" in md and "| 1.200 |" in md
     assert "61 us at 1 vehicles, 140 us at 26 vehicles" in md
