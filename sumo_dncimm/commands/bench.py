@@ -46,6 +46,7 @@ from ..imm import MotionModels
 from ..model.bank import IntentionBank
 from ..model.dncimm import DNCIMM
 from ..model.modelfile import load_model
+from ..predictor import OnlinePredictor
 from ..pretrained import pretrained_path
 from ..progress import say
 from ..snapshot import Snapshot, lane_geometry
@@ -399,8 +400,6 @@ def bench_predictor(counts=(1, 26, 300), steps: int = 200) -> list[dict]:
     """``OnlinePredictor.step`` (faults, slots, neighbours, features, bank, decision rule:
     everything of the hook's step but SUMO's reads and writes) on a steady frame of n
     vehicles; the median of 5 blocks of ``steps`` steps."""
-    from ..predictor import OnlinePredictor
-
     model, _ = load_model(pretrained_path())
     rows = []
     for n in counts:
