@@ -7,11 +7,12 @@ libsumo) happen inside the handlers so that ``--help`` is instant. A user's mist
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 
 from . import settings
-from .common.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_RUNS_FAILED, InputError
+from .common.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NO_SPACE, EXIT_OK, EXIT_RUNS_FAILED, InputError
 from .generator.drivers import ABANDON_RATE, DEFAULT_LATERAL, WANDER_SD
 from .sensor import POSITION_NOISE_SD
 
@@ -502,6 +503,15 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        # Not a bug and not bad input: one line, and the way on (every writer writes under a
+        # temporary name and renames, so nothing half-written is taken for a result).
+        where = f" writing {exc.filename}" if exc.filename else ""
+        print(f"{PROG}: error: no space left on the device{where}: free some space, then run the "
+              "same command again (reproduce resumes where it stopped)", file=sys.stderr)
+        return EXIT_NO_SPACE
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGINT caught by cosim.signals
         name = getattr(exc, "signal", None)
         print(f"{PROG}: interrupted" + (f" ({name})" if name else ""), file=sys.stderr)

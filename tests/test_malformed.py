@@ -354,3 +354,28 @@ def test_a_damaged_import_is_named_in_one_line(name, imported, tmp_path, capsys)
     assert rc == 2, err
     assert err.count("\n") == 1 and f"{work / '01' / name}: not readable" in err, err
     assert not out.exists()
+
+
+def test_a_full_disk_ends_with_one_line_exit_3_and_nothing_in_out(base, tmp_path, capsys, monkeypatch):
+    """ENOSPC while writing is no bug and no bad input: one line naming the path, exit 3,
+    and the import's staging folder is gone (the same command runs again once there is space)."""
+    import errno
+
+    import pandas as pd
+
+    def full(self, path, *a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", full)
+    out = tmp_path / "work"
+    rc = main(["import", str(base), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    assert err.startswith("sumo-dncimm: error: no space left on the device writing ") and err.count("\n") == 1, err
+    assert "tracks.parquet" in err and "Traceback" not in err
+    assert not out.exists()
+    # any other OSError is a bug and stays a traceback
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", lambda self, p, *a, **k: (_ for _ in ()).throw(
+        OSError(errno.EIO, "I/O error", str(p))))
+    with pytest.raises(OSError):
+        main(["import", str(base), "--out", str(out)])

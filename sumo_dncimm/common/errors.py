@@ -12,6 +12,7 @@ from pathlib import Path
 EXIT_OK = 0
 EXIT_RUNS_FAILED = 1  # a batch finished, but some of its runs failed after their retries
 EXIT_BAD_INPUT = 2  # a user's mistake: one line on stderr, nothing half-written
+EXIT_NO_SPACE = 3  # the disk (or quota) filled up while writing: free space, run the same command again
 EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT, as shells report it)
 
 
