@@ -273,8 +273,14 @@ def _number(v: float) -> str:
 
 
 def _as_frame(cols: dict, columns, integer_columns) -> pd.DataFrame:
-    return pd.DataFrame({c: cols[c].astype(np.int64) if c in integer_columns else cols[c]
-                         for c in columns})
+    """The columns as a frame, moved out of ``cols`` one at a time (emptied): a frame
+    built from the whole dict at once holds every column twice while it is made."""
+    out = pd.DataFrame(index=pd.RangeIndex(len(cols[columns[0]])))
+    for c in columns:
+        v = cols.pop(c)
+        out[c] = v.astype(np.int64) if c in integer_columns else v
+        del v
+    return out
 
 
 def _check_strings(cols: dict, path: Path, columns) -> dict:

@@ -271,3 +271,21 @@ def test_counts_in_recording_meta_must_match(data, tmp_path, capsys):
     assert main(["import", str(data), "--out", str(tmp_path / "w")]) == 2
     err = capsys.readouterr().err
     assert "01_recordingMeta.csv, line 2, column 'numTrucks'" in err
+
+
+def test_columns_move_into_the_frame_one_at_a_time():
+    """_as_frame gives the frame built from the whole dict at once (same dtypes, values,
+    order) and empties the dict as it goes, so no column is held twice for long."""
+    import numpy as np
+    import pandas as pd
+
+    from highd_import.reader import _as_frame
+
+    rng = np.random.default_rng(0)
+    cols = {"id": rng.integers(1, 9, 50).astype(float), "x": rng.normal(size=50), "laneId": np.full(50, 2.0)}
+    want = pd.DataFrame({c: cols[c].astype(np.int64) if c in ("id", "laneId") else cols[c] for c in cols})
+    got = _as_frame(dict(cols), ("id", "x", "laneId"), ("id", "laneId"))
+    pd.testing.assert_frame_equal(got, want)
+    left = dict(cols)
+    _as_frame(left, ("id", "x", "laneId"), ("id", "laneId"))
+    assert left == {}
