@@ -491,7 +491,8 @@ def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE, name: str = "highd-si
                 f"RESULT={{'seconds': time.perf_counter()-t}}")
     say(f"  evaluate: {ev['seconds']:.1f} s, peak {ev['peak_rss_mb']:.0f} MB")
     rp = _child(f"from sumo_dncimm.cosim.replay import replay\nimport tempfile\n"
-                f"d=tempfile.mkdtemp()\ns=replay({str(work / '01')!r}, None, d, progress=False)\n"
+                f"with tempfile.TemporaryDirectory(prefix='dncimm-bench-replay-') as d:\n"
+                f"    s=replay({str(work / '01')!r}, None, d, progress=False)\n"
                 f"RESULT={{'seconds': s['wall_seconds'], 'real_time_factor': s['real_time_factor'], "
                 f"'hook_us_per_vehicle_step': s['hook_us_per_vehicle_step'], 'hook_seconds': s['hook_seconds'], "
                 f"'faults': s['faults']}}")

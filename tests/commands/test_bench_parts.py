@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 from sumo_dncimm.commands import bench
 
@@ -59,3 +60,34 @@ def test_the_sumo_table_gives_the_hooks_fixed_cost_and_the_predictor_line():
     assert "| ratio | range | hook [ms/step] | hook [us/vehicle-step] |\n|---|---|---|---|---|---|---|---|\n" in md
     assert "| 0.150 | 150.0 |" in md and "| 1.200 |" in md
     assert "61 us at 1 vehicles, 140 us at 26 vehicles" in md
+
+
+def test_the_highd_replay_child_leaves_nothing_in_tmp(monkeypatch, tmp_path):
+    """The replay's log (some 100 MB for the 17-min recording) goes into a temporary folder
+    that the child removes: a bench run must not fill the disk run by run."""
+    import sumo_dncimm.cosim.replay as replay_module
+
+    codes = []
+
+    def child(code):
+        codes.append(code)
+        return {"seconds": 1.0, "rows": 1, "tracks": 1, "duration_s": 60.0, "peak_rss_mb": 1.0,
+                "real_time_factor": 1.0, "hook_us_per_vehicle_step": 1.0, "hook_seconds": 0.5, "faults": 0}
+
+    monkeypatch.setattr(bench, "_child", child)
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "01_tracks.csv").write_text("")
+    bench.bench_highd_size(tmp_path, name="x")
+    seen = []
+
+    def fake_replay(folder, model, out, progress=True):
+        (Path(out) / "predictions").mkdir()
+        (Path(out) / "predictions" / "part-00000.parquet").write_bytes(b"x" * 1000)
+        seen.append(Path(out))
+        return {"wall_seconds": 2.0, "real_time_factor": 30.0, "hook_us_per_vehicle_step": 5.0,
+                "hook_seconds": 1.0, "faults": 0}
+
+    monkeypatch.setattr(replay_module, "replay", fake_replay)
+    scope: dict = {}
+    exec(codes[-1], scope)
+    assert scope["RESULT"]["seconds"] == 2.0 and seen and not seen[0].exists()
