@@ -167,6 +167,8 @@ class DNCIMMListener(StepListener):
                 return self._update()
         except BaseException as exc:
             self._ended_by = signals.ended_by(exc)
+            if signals.ctrl_c_behind(exc):  # Ctrl-C inside a compiled call: say it as Ctrl-C
+                raise KeyboardInterrupt from exc
             raise
 
     def _update(self) -> BankOutput:

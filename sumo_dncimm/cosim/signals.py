@@ -57,12 +57,24 @@ def received_since(since: int) -> str | None:
     return _received if _caught > since else None
 
 
+def ctrl_c_behind(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C in disguise: a KeyboardInterrupt raised while a compiled
+    (numba) or C function was calling back into Python surfaces as a ``SystemError``
+    ("returned a result with an exception set") whose context is the KeyboardInterrupt."""
+    e, hops = exc, 0
+    while isinstance(e, SystemError) and hops < 8:
+        e, hops = e.__context__, hops + 1
+        if isinstance(e, KeyboardInterrupt):
+            return True
+    return False
+
+
 def ended_by(exc: BaseException) -> str:
     """What to write into run.json's ``interrupted`` for an exception that ended a run:
     the signal's name, or the exception's type."""
     if isinstance(exc, Interrupted):
         return exc.signal
-    if isinstance(exc, KeyboardInterrupt):
+    if isinstance(exc, KeyboardInterrupt) or ctrl_c_behind(exc):
         return "SIGINT"  # Python's own Ctrl-C
     return type(exc).__name__
 

@@ -58,3 +58,31 @@ def test_run_json_records_the_whole_configuration(tmp_path):
     trained = Config.from_dict(run["model"]["settings"])
     assert trained.training.epochs == 20 and trained.training.lk_ratio == 0.5 and trained.imm == DEFAULT.imm
     assert run["finished"] and run["summary"]["steps"] == 1
+
+
+def test_a_ctrl_c_inside_a_compiled_call_ends_the_step_as_ctrl_c(tmp_path, monkeypatch):
+    """A KeyboardInterrupt that lands while numba calls back into Python (its unpickling
+    of constants) surfaces as a SystemError with the interrupt as its context: the hook
+    raises it as KeyboardInterrupt and the run record says SIGINT. Other errors stay."""
+    import pytest
+
+    from sumo_dncimm.cosim import signals
+
+    def disguised():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise SystemError("CPUDispatcher(<function _changes>) returned a result with an exception set")
+
+    sumo = FakeSumo()
+    sumo.cars["a"] = Car(s=120.0, d=1.5 * LANE_WIDTH)
+    hook = DNCIMMListener(None, out=tmp_path / "run", conn=sumo, threads=None)
+    sumo.step(hook)
+    monkeypatch.setattr(hook.writer, "write", lambda *a, **k: disguised())
+    with pytest.raises(KeyboardInterrupt) as info:
+        sumo.step(hook)
+    assert isinstance(info.value.__cause__, SystemError)
+    hook.close()
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["interrupted"] == "SIGINT"
+    # a SystemError of its own is no Ctrl-C
+    assert not signals.ctrl_c_behind(SystemError("x")) and signals.ended_by(SystemError("x")) == "SystemError"
