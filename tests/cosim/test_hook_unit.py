@@ -86,3 +86,44 @@ def test_a_ctrl_c_inside_a_compiled_call_ends_the_step_as_ctrl_c(tmp_path, monke
     assert json.loads((tmp_path / "run" / "run.json").read_text())["interrupted"] == "SIGINT"
     # a SystemError of its own is no Ctrl-C
     assert not signals.ctrl_c_behind(SystemError("x")) and signals.ended_by(SystemError("x")) == "SystemError"
+
+
+def test_a_ctrl_c_lost_inside_a_compiled_call_still_ends_the_step(tmp_path, monkeypatch):
+    """Python's Ctrl-C handler ran during the step but its KeyboardInterrupt was lost
+    (numba can drop it while calling back into Python): the hook raises it at the end of
+    the step. A step without a Ctrl-C goes on; a user's own SIGINT handler is left alone."""
+    import signal
+
+    import pytest
+
+    from sumo_dncimm.cosim import signals
+
+    sumo = FakeSumo()
+    sumo.cars["a"] = Car(s=120.0, d=1.5 * LANE_WIDTH)
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        hook = DNCIMMListener(None, out=tmp_path / "run", conn=sumo, threads=None)
+        assert signal.getsignal(signal.SIGINT) is signals._counting_int_handler
+        sumo.step(hook)
+        write = hook.writer.write
+
+        def swallowed(*a, **k):
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                pass  # as the compiled call lost it
+            return write(*a, **k)
+
+        monkeypatch.setattr(hook.writer, "write", swallowed)
+        with pytest.raises(KeyboardInterrupt):
+            sumo.step(hook)
+        monkeypatch.setattr(hook.writer, "write", write)
+        sumo.step(hook)  # no Ctrl-C in this step: it goes on
+        hook.close()
+        own = lambda s, f: None  # noqa: E731
+        signal.signal(signal.SIGINT, own)
+        DNCIMMListener(None, out=tmp_path / "run2", conn=sumo, threads=None).close()
+        assert signal.getsignal(signal.SIGINT) is own
+    finally:
+        signal.signal(signal.SIGINT, previous)
