@@ -146,7 +146,6 @@ class DNCIMMListener(StepListener):
         self._expected: set[str] = set()  # vehicles the driving script removes on purpose
         self._ended_by: str | None = None  # what ended the run, when an exception passed through a step
         self._signals_mark = signals.mark()  # a signal caught later stops this run
-        signals.observe_ctrl_c()  # a Ctrl-C lost in a compiled call still ends the run
         if self.out:
             self._write_record(finished=False)
             atexit.register(self._close_at_exit)
@@ -164,12 +163,8 @@ class DNCIMMListener(StepListener):
         """One step: read, predict, write back, note faults, log. A signal caught by
         :func:`~.signals.stop_on_signals` meanwhile stops the run at the end of the step."""
         try:
-            seen = signals.observe_ctrl_c()
             with signals.step_guard:
-                out = self._update()
-            if signals.observe_ctrl_c() != seen:  # a Ctrl-C inside the step, lost there
-                raise KeyboardInterrupt
-            return out
+                return self._update()
         except BaseException as exc:
             self._ended_by = signals.ended_by(exc)
             if signals.ctrl_c_behind(exc):  # Ctrl-C inside a compiled call: say it as Ctrl-C

@@ -57,26 +57,6 @@ def received_since(since: int) -> str | None:
     return _received if _caught > since else None
 
 
-_ctrl_c_count = 0  # Ctrl-Cs seen by Python's own handler, wrapped by observe_ctrl_c
-
-
-def _counting_int_handler(signum, frame) -> None:
-    global _ctrl_c_count
-    _ctrl_c_count += 1
-    signal.default_int_handler(signum, frame)  # Python's own: raises KeyboardInterrupt
-
-
-def observe_ctrl_c() -> int:
-    """Count Ctrl-Cs where Python's own handler is installed (main thread only; a handler
-    of the user's is left alone), and return the count so far. A KeyboardInterrupt raised
-    while numba calls back into Python can be lost inside the compiled call; the count is
-    not, so the hook raises it at the end of its step (:meth:`DNCIMMListener.update`)."""
-    if threading.current_thread() is threading.main_thread() and \
-            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, _counting_int_handler)
-    return _ctrl_c_count
-
-
 def ctrl_c_behind(exc: BaseException) -> bool:
     """Whether ``exc`` is a Ctrl-C in disguise: a KeyboardInterrupt raised while a compiled
     (numba) or C function was calling back into Python surfaces as a ``SystemError``

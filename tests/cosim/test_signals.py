@@ -105,10 +105,16 @@ def ready():
     return script
 
 
+def _sigint_as_in_a_terminal() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _run_script(script: Path, tmp_path: Path, sig, then=None):
     env = dict(os.environ, SUMO_DNCIMM_LOG_CHUNK="2000")
+    # Ctrl-C as a terminal gives it: a shell without job control starts background jobs with
+    # SIGINT ignored, which the child inherits, and Python then never raises KeyboardInterrupt.
     proc = subprocess.Popen([sys.executable, str(script)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_as_in_a_terminal)
     _wait_for(lambda: (tmp_path / "ready").exists(), proc)
     time.sleep(0.5)
     proc.send_signal(sig)
