@@ -120,7 +120,12 @@ def _run_script(script: Path, tmp_path: Path, sig, then=None):
     proc.send_signal(sig)
     if then:
         then(proc)
-    out, err = proc.communicate(timeout=180)  # the clean end, on a machine shared with other jobs
+    try:
+        out, err = proc.communicate(timeout=180)  # the clean end, on a machine shared with other jobs
+    except subprocess.TimeoutExpired:
+        proc.kill()  # a script that ignored the signal must not step on after the test
+        out, err = proc.communicate()
+        raise AssertionError(f"the script did not end within 180 s of the signal: {err[-2000:]}")
     return proc.returncode, out, err
 
 
