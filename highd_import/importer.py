@@ -32,7 +32,7 @@ from sumo_dncimm.common.files import atomic_write
 from sumo_dncimm.common.selection import discover_recordings, parse_selection
 
 from .lanecheck import lane_agreement
-from .prepare import prepare
+from .prepare import PREPARE_COLUMNS, prepare
 from .reader import Recording, read_recording
 from .sumo_network import build_network
 from .sumo_routes import write_routes, write_sumocfg
@@ -113,7 +113,7 @@ def import_recordings(data: str | Path, out: str | Path, recordings: str | None 
     done = False
     try:
         for rid in chosen:
-            rec = read_recording(data, rid)
+            rec = read_recording(data, rid, PREPARE_COLUMNS)  # every column validated, these kept
             summaries.append(write_recording(rec, staging / rid))
             if progress:
                 progress(summaries[-1].line())

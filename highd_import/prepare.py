@@ -21,6 +21,12 @@ from .roadframe import RoadGeometry
 from .roadtable import road_table
 
 
+# The columns of highD's tracks that prepare reads (the rest are validated and then needed
+# no more: a reader asked for these alone keeps less than half of a recording's rows).
+PREPARE_COLUMNS = ("frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity",
+                   "xAcceleration", "yAcceleration", "laneId")
+
+
 class Prepared(NamedTuple):
     road: RoadGeometry  # geometry of both carriageways over the recorded section, lane extents included
     table: pd.DataFrame  # the road-frame table, sorted by (id, frame)

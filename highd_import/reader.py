@@ -46,7 +46,7 @@ _DIRECTION_CHECK_MIN_SPEED = 0.5  # [m/s]
 class Recording:
     """A validated highD recording.
 
-    ``tracks`` holds the 25 columns of ``XX_tracks.csv`` sorted by (id, frame);
+    ``tracks`` holds the 25 columns of ``XX_tracks.csv`` (or those asked for) sorted by (id, frame);
     ``tracks_meta`` is indexed by track id; ``road`` is the geometry of both
     carriageways taken from the lane markings.
     """
@@ -139,11 +139,72 @@ def _shown(text: str, limit: int = 40) -> str:
 _NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
 
 
+_BLOCK = 1 << 20  # [bytes] of CSV text parsed at a time (~8k rows of a tracks file; larger blocks
+# cost more than they save: the reader reads several ahead, and what it frees stays in the process)
+_CHUNK = 1 << 24  # [bytes] read at a time by the checks that scan a whole file
+
+
+class _Head(io.RawIOBase):
+    """The first ``size`` bytes of a file, read as pyarrow asks for them."""
+
+    def __init__(self, path: Path, size: int):
+        self.file, self.left = open(path, "rb"), size
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        n = self.file.readinto(memoryview(buffer)[: self.left])
+        self.left -= n
+        return n
+
+    def close(self) -> None:
+        self.file.close()
+        super().close()
+
+
+def _check_text(path: Path) -> tuple[bytes, int, int, int]:
+    """What :func:`_read_bytes` checks, read in chunks: (the first line, where the text ends
+    without the blank lines at its very end, that end with the last line's line break,
+    the line breaks before the text's end = its data rows if it parses)."""
+    if not path.exists():
+        raise InputError("file not found", file=path,
+                         expected=f"the highD file {path.name} in {path.parent}")
+    if not path.is_file():
+        raise InputError("is not a file", file=path, expected=f"the highD CSV file {path.name}")
+    first, size, text_end, after, checked = b"", 0, 0, b"", False
+    breaks = trailing = 0  # line breaks in all, and in the blank lines at the end
+    with open(path, "rb") as f:
+        while chunk := f.read(_CHUNK):
+            if not checked and not chunk.isascii():  # highD's files are ASCII: the full check only where not
+                _read_bytes(path)
+                checked = True
+            if b"\n" not in first:
+                first += chunk[: chunk.find(b"\n") + 1 or len(chunk)]
+            kept = len(chunk.rstrip(b"\r\n"))
+            n = chunk.count(b"\n")
+            if kept:  # the last chunk with text: where it ends, and what follows it
+                text_end, after = size + kept, chunk[kept:kept + 2]
+                trailing = n - chunk.count(b"\n", 0, kept)
+            else:
+                after += chunk[:2 - len(after)] if len(after) < 2 else b""
+                trailing += n
+            breaks += n
+            size += len(chunk)
+    if not size:
+        raise InputError("file is empty", file=path, row=1, expected="a header line and data rows")
+    return first, text_end, text_end + (2 if after == b"\r\n" else 1 if after else 0), breaks - trailing
+
+
 def _read_csv(path: Path, columns: tuple[str, ...], string_columns: tuple[str, ...]) -> dict:
     """Columns of a highD CSV file: float64 arrays (NaN where a cell is empty) and, for
-    ``string_columns``, object arrays. Every failure names the line (and column)."""
-    data = _read_bytes(path)
-    header = _header_fields(data)
+    ``string_columns``, object arrays. Every failure names the line (and column).
+
+    The text is parsed in blocks (:data:`_BLOCK`), each block's columns converted as they
+    come: neither the whole text nor pyarrow's table of the whole file is held at once
+    (a 4.7M-row tracks file: 570 MB of text and a 950 MB table), only the arrays."""
+    first, text_end, end, rows = _check_text(path)
+    header = _header_fields(first)
     twice = [c for c in columns if header.count(c) > 1]
     if twice:
         raise InputError(f"column '{twice[0]}' appears twice in the header", file=path, row=1,
@@ -154,36 +215,42 @@ def _read_csv(path: Path, columns: tuple[str, ...], string_columns: tuple[str, .
                          column=missing[0], expected="the header " + ",".join(columns))
     numeric = [c for c in columns if c not in string_columns]
     types = {c: pa.float64() for c in numeric} | {c: pa.string() for c in string_columns}
-    end = len(data)
-    while end and data[end - 1] in b"\r\n":  # blank lines at the very end are harmless
-        end -= 1
-    if data.find(b"\n", 0, end) < 0:
+    if not 0 <= first.find(b"\n") < text_end:
         raise InputError("no data rows", file=path, row=2, expected="at least one row after the header")
-    end += 2 if data[end:end + 2] == b"\r\n" else 1 if end < len(data) else 0  # the last line's end
+    # Filled block by block: arrays joined from blocks would hold every column twice (the
+    # blocks' memory is not given back to the system), the whole file's table a third time.
+    out = {c: np.empty(rows, np.float64 if c in numeric else object) for c in list(numeric) + list(string_columns)}
+    n = 0
+    source = _Head(path, end)  # blank lines at the very end are harmless: left out
     try:
         # pyarrow's reader takes a highD-size file (1M rows) in well under a second. A blank
         # line is an error, not skipped, and a value may not hold a line break: so data row
         # i is line i + 2 of the file, as every error names it.
-        table = pacsv.read_csv(
-            pa.BufferReader(pa.py_buffer(data).slice(0, end)),
+        reader = pacsv.open_csv(
+            pa.PythonFile(source, mode="r"), read_options=pacsv.ReadOptions(block_size=_BLOCK, use_threads=False),
             parse_options=pacsv.ParseOptions(ignore_empty_lines=False, newlines_in_values=False),
             convert_options=pacsv.ConvertOptions(column_types=types, include_columns=list(columns)))
+        for batch in reader:
+            k = batch.num_rows
+            if n + k > len(out[columns[0]]):  # more rows than line feeds (a bare CR ends a line too)
+                out = {c: np.concatenate([v[:n], np.empty(n + k, v.dtype)]) for c, v in out.items()}
+            for c in out:
+                col = batch.column(c)
+                out[c][n:n + k] = col.to_pylist() if c in string_columns else col.to_numpy(zero_copy_only=False)
+            n += k
+            del batch, col
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
-        _diagnose(path, data, header, str(exc))
+        source.close()
+        _diagnose(path, _read_bytes(path), header, str(exc))  # the error path: the whole text
         raise InputError(f"not a readable CSV file ({_shown(str(exc).splitlines()[0], 120)})",
                          file=path, expected="comma-separated values with a header line") from None
-    del data
-    if table.num_rows == 0:
+    source.close()
+    if n < len(out[columns[0]]):
+        out = {c: v[:n].copy() for c, v in out.items()}
+    if len(out[columns[0]]) == 0:
         raise InputError("no data rows", file=path, row=2, expected="at least one row after the header")
-    out = {}
-    for c in list(numeric) + list(string_columns):
-        col = table.column(c)
-        out[c] = col.to_numpy() if c in numeric else np.array(col.to_pylist(), dtype=object)
-        del col
-        table = table.drop_columns([c])  # its buffers go as soon as they are converted
-    del table
-    # pyarrow's allocator keeps freed memory for reuse (~0.5 KB per row of a tracks file):
-    # give it back, or it stays in the process through every later step of the import.
+    # pyarrow's allocator keeps freed memory for reuse: give it back, or it stays in the
+    # process through every later step of the import.
     pa.default_memory_pool().release_unused()
     return out
 
@@ -420,11 +487,20 @@ def read_tracks_meta(path: Path) -> pd.DataFrame:
     return out.set_index("id", drop=False)
 
 
-def read_tracks(path: Path) -> pd.DataFrame:
+# What the cross-checks of the tracks (_check_tracks) read, besides the columns kept.
+_TRACKS_CHECKED = ("frame", "id", "y", "height", "xVelocity", "laneId") + NEIGHBOUR_ID_COLUMNS
+
+
+def read_tracks(path: Path, keep: tuple[str, ...] = TRACKS_COLUMNS) -> pd.DataFrame:
+    """The tracks file, every column validated; the frame holds ``keep`` and the columns
+    the cross-checks still read (the others are dropped as soon as they are checked)."""
     cols = _read_csv(path, TRACKS_COLUMNS, ())
     _check_numeric(cols, path, TRACKS_COLUMNS, _TRACKS_INT)
     _check_ranges(cols, path, P.TRACKS)
-    return _as_frame(cols, TRACKS_COLUMNS, _TRACKS_INT)
+    wanted = [c for c in TRACKS_COLUMNS if c in keep or c in _TRACKS_CHECKED]
+    for c in set(TRACKS_COLUMNS) - set(wanted):
+        del cols[c]
+    return _as_frame(cols, wanted, _TRACKS_INT)
 
 
 def _check_tracks(tracks: pd.DataFrame, tracks_meta: pd.DataFrame, road: RoadGeometry,
@@ -600,8 +676,10 @@ def _check_final_frames(tracks_meta: pd.DataFrame, final_frame: int, path: Path)
                                   f"+ {P.FRAME_SLACK} frames)")
 
 
-def read_recording(folder: str | Path, rid: str) -> Recording:
-    """Read and validate recording ``rid`` ('01'..'60') from ``folder``."""
+def read_recording(folder: str | Path, rid: str, columns: tuple[str, ...] = TRACKS_COLUMNS) -> Recording:
+    """Read and validate recording ``rid`` ('01'..'60') from ``folder``; ``columns``: those
+    of the tracks to keep in ``Recording.tracks`` (all are validated; e.g.
+    :data:`highd_import.prepare.PREPARE_COLUMNS`: what an import needs)."""
     folder = Path(folder)
     paths = {k: folder / t.format(rid=rid) for k, t in (
         ("recordingMeta", RECORDING_META_FILE), ("tracksMeta", TRACKS_META_FILE),
@@ -612,8 +690,11 @@ def read_recording(folder: str | Path, rid: str) -> Recording:
     final = last_frame(meta)
     tracks_meta = read_tracks_meta(paths["tracksMeta"])
     _check_final_frames(tracks_meta, final, paths["tracksMeta"])
-    tracks = read_tracks(paths["tracks"])
+    tracks = read_tracks(paths["tracks"], columns)
     tracks = _check_tracks(tracks, tracks_meta, road, paths["tracks"], paths["tracksMeta"], final)
+    unwanted = [c for c in tracks.columns if c not in columns]
+    if unwanted:
+        tracks = tracks.drop(columns=unwanted)
     _check_counts(meta, tracks_meta, paths["recordingMeta"])
     return Recording(rid=rid, folder=folder, meta=meta, tracks_meta=tracks_meta,
                      tracks=tracks, road=road)

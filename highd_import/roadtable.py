@@ -54,4 +54,5 @@ def road_table(rec: Recording, road: RoadGeometry | None = None) -> pd.DataFrame
         "length": length.astype(np.float32),
         "width": width.astype(np.float32),
         "truck": truck,
-    }, columns=list(ROAD_TABLE_COLUMNS))
+    }, columns=list(ROAD_TABLE_COLUMNS), copy=False)  # new arrays, taken as they are: joining them
+    # into one block per dtype would hold the float columns twice (~340 MB at 4.7M rows)

@@ -128,10 +128,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         from .common.parent import follow_parent
 
         follow_parent()
-    from .commands.reproduce import JobFailed, reproduce, run_job
-
     if args.job:  # one job of a run, started by reproduce itself
+        from .commands.reproduce.jobs import run_job
+
         return run_job(args.out, args.job, args.threads)
+    from .commands.reproduce import JobFailed, reproduce
+
     try:
         report = reproduce(args.data, args.out, args.split, args.recordings, args.workers, args.scheduler,
                            args.epochs, args.seed, args.lk_ratio, args.threads)

@@ -6,7 +6,6 @@ import time
 from dataclasses import asdict, replace
 from pathlib import Path
 
-import pandas as pd
 import torch
 
 from .. import settings
@@ -17,15 +16,9 @@ from ..model.modelfile import save_model
 from ..progress import say
 from ..sources.recording import fingerprint, open_recordings
 from ..training.dataset import build_windows, window_frames
-from ..training.samples import training_samples
+from ..training.samples import samples_of
 from ..training.split import choose_split
 from ..training.train import TrainConfig, TrainResult, train
-
-
-def samples_of(recs, lk_ratio: float, seed: int) -> pd.DataFrame:
-    frames = [training_samples(r, lk_ratio, seed) for r in recs]
-    frames = [f for f in frames if len(f)]
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def prepare(data: Path, split: dict, lk_ratio: float, seed: int):

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from highd_import.prepare import prepare
+from highd_import.prepare import PREPARE_COLUMNS, prepare
 from highd_import.reader import read_recording, read_recording_meta
 from highd_import.roadframe import RoadGeometry
 
@@ -126,7 +126,7 @@ def load_imported(folder: Path, columns: list[str] | None = None) -> RecordingDa
 def load_raw(folder: Path, rid: str) -> RecordingData:
     """Read and validate a raw highD recording and prepare it in memory, through the stage
     ``import`` writes to disk (:func:`highd_import.prepare.prepare`)."""
-    rec = read_recording(folder, rid)
+    rec = read_recording(folder, rid, PREPARE_COLUMNS)  # every column validated, these kept
     road, table, events = prepare(rec)
     return RecordingData(rid=rid, table=table, events=events, road=road, frame_rate=rec.frame_rate)
 

@@ -179,3 +179,10 @@ def recording_samples(rec: RecordingData, lk_ratio: float = settings.LK_RATIO,
         return pd.DataFrame(columns=list(SAMPLE_COLUMNS))
     return pd.concat(frames, ignore_index=True).sort_values(["horizon", "row"], kind="stable") \
         .reset_index(drop=True)
+
+
+def samples_of(recs, lk_ratio: float, seed: int) -> pd.DataFrame:
+    """The training samples of several recordings, one table."""
+    frames = [training_samples(r, lk_ratio, seed) for r in recs]
+    frames = [f for f in frames if len(f)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()

@@ -147,3 +147,26 @@ def test_missing_file_and_changed_plan(data, tmp_path, capsys):
     assert main(["reproduce", str(data), "--out", str(other)]) == 2
     assert "is not empty and holds no reproduction" in capsys.readouterr().err
     assert [p.name for p in other.iterdir()] == ["notes.txt"]
+
+
+def test_the_plan_names_every_variant_and_the_direct_classifier():
+    from sumo_dncimm.commands.reproduce.plan import MODELS
+    from sumo_dncimm.model.dncimm import VARIANTS
+
+    assert MODELS == VARIANTS + ("direct",)  # spelled out in the plan (it does not import torch)
+
+
+def test_the_import_and_windows_jobs_load_neither_torch_nor_matplotlib():
+    """~300 MB resident in each of the jobs that hold a recording's rows: they import
+    only what they use (the modules of import_job and windows_job, as the CLI loads them)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from sumo_dncimm import cli; from sumo_dncimm.commands.reproduce.jobs import run_job; "
+            "from highd_import.importer import write_recording; from highd_import.reader import read_recording; "
+            "from sumo_dncimm.sources.recording import load_imported; "
+            "from sumo_dncimm.training.dataset import build_windows; "
+            "from sumo_dncimm.training.samples import samples_of; from sumo_dncimm.training.store import write_part; "
+            "print(sorted(m for m in ('torch', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out

@@ -21,8 +21,18 @@ touched and written to ``DIR/reproduce.json``; a rerun on ``DIR`` resumes: finis
 (with ``DIR/jobs/NAME/done.json``) are not run again, and a rerun with another DATA,
 split or options is refused.
 """
-from .jobs import run_job
 from .plan import MODELS, make_plan, parse_split
-from .run import JobFailed, reproduce
+
+# The rest on first use: a job process imports .jobs alone, without the runner's and the
+# report's imports (torch, matplotlib: ~300 MB resident in every job).
+_LAZY = {"run_job": ".jobs", "JobFailed": ".run", "reproduce": ".run"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = ["JobFailed", "MODELS", "make_plan", "parse_split", "reproduce", "run_job"]

@@ -38,18 +38,11 @@ import numpy as np
 from ... import settings
 from ...common.errors import InputError
 from ...common.files import write_json
-from ...evaluation.offline import run_recording
-from ...evaluation.score import score
-from ...model.modelfile import load_model
 from ...progress import Progress, say
-from ...sources.recording import load_imported
-from ...training.dataset import build_windows
-from ...training.store import load_parts, write_part
-from ..train import samples_of, train_model
 from .plan import DONE, Layout, read_plan
-from .report import write_report
-from highd_import.importer import write_recording
-from highd_import.reader import read_recording
+
+# Each job imports what it needs when it runs: torch and matplotlib alone are ~300 MB
+# resident, which the import and windows jobs, the largest in memory, never use.
 
 LOG = "log.txt"
 
@@ -93,7 +86,12 @@ def _scratch(target: Path) -> Path:
 
 # --- the jobs -------------------------------------------------------------------------------------
 def import_job(plan: dict, layout: Layout, rid: str) -> dict:
-    rec = read_recording(Path(plan["data"]), rid)  # every check of `import`: file, line and column
+    from highd_import.importer import write_recording
+    from highd_import.prepare import PREPARE_COLUMNS
+    from highd_import.reader import read_recording
+
+    # every check of `import` (file, line and column); only the columns the import reads kept
+    rec = read_recording(Path(plan["data"]), rid, PREPARE_COLUMNS)
     tmp = _scratch(layout.work / rid)
     summary = write_recording(rec, tmp)
     _replace_dir(tmp, layout.work / rid)
@@ -102,6 +100,11 @@ def import_job(plan: dict, layout: Layout, rid: str) -> dict:
 
 
 def windows_job(plan: dict, layout: Layout, rid: str) -> dict:
+    from ...sources.recording import load_imported
+    from ...training.dataset import build_windows
+    from ...training.samples import samples_of
+    from ...training.store import write_part
+
     opts = plan["options"]
     rec = load_imported(layout.work / rid)
     samples = samples_of([rec], opts["lk_ratio"], opts["seed"])
@@ -120,6 +123,9 @@ def windows_job(plan: dict, layout: Layout, rid: str) -> dict:
 
 
 def train_job(plan: dict, layout: Layout, variant: str, threads: int) -> dict:
+    from ...training.store import load_parts
+    from ..train import train_model
+
     opts, split = plan["options"], plan["split"]
     sets = []
     for part in ("train", "val"):
@@ -140,6 +146,11 @@ def train_job(plan: dict, layout: Layout, variant: str, threads: int) -> dict:
 
 
 def eval_job(plan: dict, layout: Layout, variant: str, rid: str) -> dict:
+    from ...evaluation.offline import run_recording
+    from ...evaluation.score import score
+    from ...model.modelfile import load_model
+    from ...sources.recording import load_imported
+
     model, info = load_model(layout.model(variant))
     rec = load_imported(layout.work / rid)
     bar = Progress(len(rec.tracks.ids), f"evaluate {variant} {rid}", "tracks")
@@ -177,6 +188,8 @@ def run_job(out: Path, name: str, threads: int = 1) -> int:
         variant, _, rid = rest.rpartition("-")
         result = eval_job(plan, layout, variant, rid)
     elif name == "report":
+        from .report import write_report
+
         result = write_report(plan, layout)
     else:
         raise InputError(f"unknown job '{name}'", column="--job", expected="a job of the plan")

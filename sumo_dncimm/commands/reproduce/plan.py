@@ -35,7 +35,6 @@ from ... import settings
 from ...common.errors import InputError
 from ...common.selection import parse_selection
 from ...common.version import __version__
-from ...model.dncimm import VARIANTS
 from ...sources.recording import available as recording_folder
 from ...sources.recording import fingerprint
 from ...training.split import split_recordings
@@ -43,7 +42,9 @@ from highd_import.columns import RECORDING_META_FILE, TRACKS_FILE, TRACKS_META_F
 from highd_import.reader import read_recording_meta
 
 FORMAT = "sumo-dncimm reproduce 1"
-MODELS = VARIANTS + ("direct",)  # DNC-IMM, the three ablation variants, the direct classifier
+# DNC-IMM, the three ablation variants (model.dncimm.VARIANTS, tested equal), the direct classifier:
+# spelled out so that a job importing the plan does not load torch (~250 MB resident)
+MODELS = ("full", "likelihood-only", "transition-only", "no-neural", "direct")
 MOZAFFARI = ((1, 50), (51, 55), (56, 60))  # train / validation / test recording numbers
 LOCATION_DEFAULT = ((1, 4, 5), (2,), (3, 6))  # train / validation / test locations
 PARTS = ("train", "val", "test")
