@@ -32,8 +32,11 @@ PLOTS_MAY_NOT = ("sumo_dncimm.model.modelfile", "sumo_dncimm.model.bank", "sumo_
                  "sumo_dncimm.evaluation.offline", "sumo_dncimm.cosim", "sumo_dncimm.reports")
 NEVER_IMPORT_REPORTS = ("sumo_dncimm.evaluation", "sumo_dncimm.cosim", "sumo_dncimm.plots")
 # Imports inside a function: the command line's (so that --help needs no torch or SUMO),
-# the package's lazy DNCIMMListener, and third-party packages that are heavy or optional.
-LAZY_MODULES = ("sumo_dncimm.cli", "sumo_dncimm")
+# the package's lazy DNCIMMListener, reproduce's jobs (each process imports only what its
+# job uses: no torch in the import and windows jobs) and its package's lazy runner, and
+# third-party packages that are heavy or optional.
+LAZY_MODULES = ("sumo_dncimm.cli", "sumo_dncimm", "sumo_dncimm.commands.reproduce.jobs",
+                "sumo_dncimm.commands.reproduce")
 # Circles known and left to their owners, with the late import that hides each: none
 # (the last, generator.networks <-> generator.locations, was cut by generator/shipped.py).
 KNOWN_CIRCLES: list[set[str]] = []
