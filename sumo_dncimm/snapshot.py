@@ -271,12 +271,12 @@ class Neighbours:
     bumper-to-bumper gap along s (NaN where absent).
     """
 
-    index: np.ndarray  # [N, 6] int64
+    index: np.ndarray  # [N, 6] int64 (or int32, where asked for)
     gap: np.ndarray  # [N, 6] float64
-    alongside: np.ndarray  # [N, 2] int64
+    alongside: np.ndarray  # [N, 2] int64 (or int32)
 
 
-def find_neighbours(snap: Snapshot) -> Neighbours:
+def find_neighbours(snap: Snapshot, index_dtype=np.int64) -> Neighbours:
     """The six neighbours and two alongside vehicles of every vehicle, by geometry.
 
     Same lane: preceding/following = nearest vehicle ahead/behind by centre. In each
@@ -284,21 +284,29 @@ def find_neighbours(snap: Snapshot) -> Neighbours:
     ego's, and preceding/following are the nearest non-overlapping ones ahead/behind.
     One sort of all vehicles by (group, lane, s), then one compiled pass
     (:func:`_neighbour_pass`) for every vehicle; the offline (a whole recording) and the
-    online path (one step) both come here.
+    online path (one step) both come here. ``index_dtype`` np.int32 (fewer than 2^31
+    vehicles): the same indices in half the memory (a whole recording: 4 B x 8 per row).
     """
     n = len(snap)
-    index = np.full((n, 6), -1, np.int64)
+    if np.iinfo(index_dtype).max < n:
+        raise ValueError(f"{n} vehicles do not fit {np.dtype(index_dtype).name} indices")
+    index = np.full((n, 6), -1, index_dtype)
     gap = np.full((n, 6), np.nan)
-    alongside = np.full((n, 2), -1, np.int64)
+    alongside = np.full((n, 2), -1, index_dtype)
     if n == 0:
         return Neighbours(index, gap, alongside)
-    lane = snap.lane.astype(np.int64)
-    # A key that orders by group, then lane; s orders within it.
-    lane_key = snap.group.astype(np.int64) * 64 + lane + 1
+    lane = np.ascontiguousarray(snap.lane)  # any integer type: the pass widens what it reads
+    # A key that orders by group, then lane; s orders within it (computed in place: a whole
+    # recording's temporaries are 38 MB each at 4.7M rows).
+    lane_key = snap.group.astype(np.int64)
+    lane_key *= 64
+    lane_key += lane
+    lane_key += 1
     s = np.ascontiguousarray(snap.s, np.float64)
     order = np.lexsort((s, lane_key))
-    _neighbour_pass(order, lane_key, lane, snap.n_lanes.astype(np.int64), s,
-                    0.5 * snap.length.astype(np.float64), index, gap, alongside)
+    half = snap.length.astype(np.float64)
+    half *= 0.5
+    _neighbour_pass(order, lane_key, lane, np.ascontiguousarray(snap.n_lanes), s, half, index, gap, alongside)
     return Neighbours(index, gap, alongside)
 
 

@@ -59,7 +59,8 @@ class RecordingContext:
     def __init__(self, snap: Snapshot, track_start: np.ndarray, s_ref: np.ndarray):
         self.snap, self.track_start, self.s_ref = snap, track_start, s_ref
         self.kin = derive_kinematics_rows(snap.d, snap.v_s, track_start)
-        self.nb = find_neighbours(snap)
+        # int32 indices: the same neighbours, 150 MB less at 4.7M rows (a recording's rows fit)
+        self.nb = find_neighbours(snap, np.int32 if len(snap) < 2**31 else np.int64)
         self._inputs = instant_inputs(snap, self.kin, self.nb)  # converted once, read per block
         self._block_start = _blocks(track_start)
         self._starts = np.unique(self._block_start)

@@ -152,8 +152,9 @@ def snapshot_arrays(snap: Snapshot) -> tuple:
 
 
 def neighbour_arrays(nb: Neighbours) -> tuple:
-    return (np.ascontiguousarray(nb.index, np.int64), np.ascontiguousarray(nb.gap, np.float64),
-            np.ascontiguousarray(nb.alongside, np.int64))
+    """Neighbour indices as int64, or int32 where they are (no copy: a recording's are)."""
+    idx = lambda a: np.ascontiguousarray(a, np.int32 if a.dtype == np.int32 else np.int64)  # noqa: E731
+    return idx(nb.index), np.ascontiguousarray(nb.gap, np.float64), idx(nb.alongside)
 
 
 def instant_inputs(snap: Snapshot, kin: Kinematics, nb: Neighbours) -> tuple:

@@ -18,6 +18,11 @@ from ..features import RecordingContext, horizon_onehot
 from ..sources.recording import RecordingData
 
 
+# The road-table columns that samples (training.samples) and windows read: a recording
+# loaded with these alone holds half of its table (4.7M rows: ~210 MB instead of ~400 MB).
+WINDOW_COLUMNS = ("id", "frame", "direction", "laneId", "s", "d", "v_s", "length", "width", "truck")
+
+
 def window_frames(window_s: float = settings.TRAIN_WINDOW_S, fps: int = settings.FRAME_RATE) -> int:
     return int(round(window_s * fps)) + 1
 

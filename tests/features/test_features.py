@@ -144,6 +144,11 @@ def test_the_neighbour_search_equals_a_brute_force_one(seed):
         np.testing.assert_array_equal(got.index, index)
         np.testing.assert_array_equal(got.alongside, alongside)
         np.testing.assert_array_equal(got.gap, gap)
+        small = find_neighbours(snap, np.int32)  # what a recording's context keeps: the same
+        assert small.index.dtype == small.alongside.dtype == np.int32
+        np.testing.assert_array_equal(small.index, index)
+        np.testing.assert_array_equal(small.alongside, alongside)
+        np.testing.assert_array_equal(small.gap, gap)
         if n > 12:
             assert got.alongside[12, 0] >= 0 and (index >= 0).mean() > 0.5  # the truck has one
 

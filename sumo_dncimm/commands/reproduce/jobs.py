@@ -101,12 +101,12 @@ def import_job(plan: dict, layout: Layout, rid: str) -> dict:
 
 def windows_job(plan: dict, layout: Layout, rid: str) -> dict:
     from ...sources.recording import load_imported
-    from ...training.dataset import build_windows
+    from ...training.dataset import WINDOW_COLUMNS, build_windows
     from ...training.samples import samples_of
     from ...training.store import write_part
 
     opts = plan["options"]
-    rec = load_imported(layout.work / rid)
+    rec = load_imported(layout.work / rid, list(WINDOW_COLUMNS))
     samples = samples_of([rec], opts["lk_ratio"], opts["seed"])
     ws = None
     if len(samples):
