@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from .. import settings
+from ..common.native import native
 from ..model.bank import BankOutput
 
 PARAM_PREFIX = "dncimm"
@@ -64,6 +65,7 @@ class VehicleWriter:
 
     def __init__(self, conn, horizons, headline: int, parameters: bool | str = "all", colour: bool = False):
         self.conn = conn
+        self._set_parameter = native(conn.vehicle, "setParameter")  # libsumo's C function where it is its own
         self.headline = headline  # index into horizons
         self.which = parameter_choice(parameters)
         self.parameters, self.colour = self.which != "none", colour
@@ -125,7 +127,7 @@ class VehicleWriter:
         v = self.conn.vehicle
         if n_sent:
             # texts by table lookup, then one C-level map over the calls, no Python loop body
-            deque(map(v.setParameter, np.asarray(ids, object)[rows[:n_sent]], self._keys_obj[cols[:n_sent]],
+            deque(map(self._set_parameter, np.asarray(ids, object)[rows[:n_sent]], self._keys_obj[cols[:n_sent]],
                       _VALUE_TEXT[value[:n_sent]]), maxlen=0)
         if n_colour:
             codes = self._last_codes[slots[colour_rows[:n_colour]], self._colour_col]

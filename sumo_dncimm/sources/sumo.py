@@ -44,6 +44,7 @@ from numba import njit
 
 from highd_import.lanes import LaneExtents
 
+from ..common.native import native
 from ..sensor import add_position_noise, check_noise_sd
 from ..snapshot import FAULT_NO_LANE, FAULT_OK, FAULT_UNKNOWN_EDGE, LaneTable, Neighbours, Snapshot, lane_geometry
 
@@ -97,6 +98,10 @@ class SumoWorld:
         self.departures: list[Departure] = []  # gone since the previous read
         self.lane_ids: list[str] = []  # of the last read, in its order
         self._extents: dict[object, tuple[np.ndarray, np.ndarray]] = {}  # carriageway -> lane s ranges
+        # the per-vehicle getters of every step, as libsumo's C functions where they are its own
+        v = conn.vehicle
+        self._get = tuple(native(v, name) for name in ("getIDList", "getLaneID", "getLateralLanePosition",
+                                                       "getLanePosition", "getSpeed"))
 
     # --- caches ---------------------------------------------------------------------
     def _vehicle(self, vid: str) -> int:
@@ -229,23 +234,29 @@ class SumoWorld:
     def read(self, now: float | None = None) -> tuple[list[str], Snapshot, Neighbours | None, np.ndarray]:
         """(vehicle ids, snapshot, neighbours or None for geometry, fault codes [N]) of
         the current step (simulation time ``now`` [s]); fills :attr:`departures`."""
-        v = self.conn.vehicle
-        ids = list(v.getIDList())
+        get_ids, get_lane, get_lateral, get_front, get_speed = self._get
+        ids = list(get_ids())
         n = len(ids)
-        # libsumo has no batched getters: one call per value, one comprehension per
-        # quantity (cheaper than a Python loop building tuples).
-        # Keys and lane rows by dict look-ups, everything else by one index into a table.
+        # libsumo has no batched getters: one call per value, each quantity by one C-level
+        # map over the ids (no Python frame per vehicle). Vehicle and lane rows by dict
+        # look-ups the same way; only ids and lanes not seen before take the Python path.
         static, lanes = self._static, self._lanes
-        vrows = np.fromiter((static.get(x) or self._vehicle(x) for x in ids), np.int64, n)
-        self.lane_ids = lane_ids = [v.getLaneID(x) for x in ids]
-        rows = np.fromiter((lanes.get(x) or self._lane(x) for x in lane_ids), np.int64, n)
-        # every per-vehicle field from the tables and the three getters, in one compiled pass
+        vrows = list(map(static.get, ids))
+        if None in vrows:
+            vrows = [self._vehicle(x) if r is None else r for x, r in zip(ids, vrows)]
+        vrows = np.array(vrows, np.int64).reshape(n)
+        self.lane_ids = lane_ids = list(map(get_lane, ids))
+        rows = list(map(lanes.get, lane_ids))
+        if None in rows:
+            rows = [self._lane(x) if r is None else r for x, r in zip(lane_ids, rows)]
+        rows = np.array(rows, np.int64).reshape(n)
+        # every per-vehicle field from the tables and the getters, in one compiled pass
         # (the tables grow in the look-ups above)
         (keys, length, width, truck, group, source_faults, d, s, front, edge, lane_len,
          final) = _vehicle_fields(vrows, rows, self._row_key, self._per_row, self._per_lane,
-                                  np.array([v.getLateralLanePosition(x) for x in ids], np.float64),
-                                  np.array([v.getLanePosition(x) for x in ids], np.float64))
-        speed = np.array([v.getSpeed(x) for x in ids], np.float64)
+                                  np.fromiter(map(get_lateral, ids), np.float64, n),
+                                  np.fromiter(map(get_front, ids), np.float64, n))
+        speed = np.fromiter(map(get_speed, ids), np.float64, n)
         if self.position_noise > 0:  # the sensor model, on the straight road's two axes
             s, d = add_position_noise(s, d, self.position_noise, self._noise_rng)
         self._steps += 1
