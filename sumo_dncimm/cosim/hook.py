@@ -49,6 +49,7 @@ from . import signals
 from .log import PredictionLog
 from .record import FaultLog, RunRecord
 from .vehicles import VehicleWriter, parameter_choice
+from .warmup import warm_up
 
 
 ARRIVAL_SLACK = 1.0  # [m] a vehicle last seen within its step's travel + this of its route's end arrived there
@@ -127,6 +128,8 @@ class DNCIMMListener(StepListener):
         self.threads = hook_threads(threads)
         self.predictor = OnlinePredictor(model, self.horizons, self.threads)
         self.writer = VehicleWriter(self.conn, self.horizons, self.headline, parameters, colour)
+        # the compiled kernels loaded now, not in SUMO's first step (0.6-0.9 s there)
+        warm_up(model, self.horizons, self.headline, parameters, colour, self.threads)
         self.sumo_intention = sumo_intention
         self.latest: tuple[list[str], BankOutput] | None = None
         self.out = Path(out) if out is not None else None
