@@ -183,7 +183,6 @@ class IntentionBank:
         delta, r = self._net.from_first_layer(pre.reshape(n * self.H, -1))
         return m.calibration_from_signals(delta, r, self._log_pi_base)
 
-    @torch.inference_mode()
     def step(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
         """Advance every present vehicle by one frame.
 
@@ -196,8 +195,13 @@ class IntentionBank:
             self.reset()
             e = np.empty
             return BankOutput(keys, e((0, H, 3)), e((0, H, 3, 3)), e((0, H, 3)))
-        if self.backend == "compiled":
+        if self.backend == "compiled":  # no autograd there (tensors from numpy): no inference mode to enter
             return self._step_compiled(keys, feats)
+        return self._step_torch(keys, feats)
+
+    @torch.inference_mode()
+    def _step_torch(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
+        N, H = len(keys), self.H
         np_dtype = np.float32 if self.dtype == torch.float32 else np.float64
         z = torch.from_numpy(np.repeat(feats.z[:, self._obs], H, axis=0).astype(np_dtype))  # vehicle-major rows
         targets = torch.from_numpy(np.repeat(feats.targets, H, axis=0).astype(np_dtype))
