@@ -69,6 +69,19 @@ class DNCIMM(Normalised):
             self._models_cache[dtype] = self.models.to(dtype=dtype)
         return self._models_cache[dtype]
 
+    def posterior_models(self, dtype: torch.dtype) -> tuple[MotionModels, list[int] | None]:
+        """The models that give the mode posterior, and the measured components they take
+        (None: all four). When the longitudinal motion is shared by all modes (it is, by
+        construction) its likelihood factor is common to the modes and cancels in the
+        posterior: the lateral half [d, v_d, a_d] gives the same posterior at about half
+        the cost of training (:meth:`MotionModels.longitudinal_shared`; the bank does the same)."""
+        key = ("posterior", dtype)
+        if key not in self._models_cache:
+            full = self.models_as(dtype)
+            self._models_cache[key] = (full.lateral(), list(full.LATERAL_OBS)) if full.longitudinal_shared() \
+                else (full, None)
+        return self._models_cache[key]
+
     @property
     def use_delta(self) -> bool:
         return self.variant in ("full", "transition-only")
@@ -110,10 +123,6 @@ class DNCIMM(Normalised):
         return self.calibration_from_signals(delta, r)
 
     # --- the IMM, unrolled over a window ------------------------------------------------
-    def init_state(self, z: Tensor) -> IMMState:
-        models = self.models_as(z.dtype)
-        return imm_init(z, models.log_mu_initial(), models.P0_diag)
-
     def unroll(self, z: Tensor, g: Tensor, targets: Tensor, path: bool = False):
         """Run the calibrated IMM over windows of B vehicles.
 
@@ -125,9 +134,10 @@ class DNCIMM(Normalised):
         also the posterior log-probabilities of every calibrated step [B, T-1, 3].
         """
         B, T, _ = z.shape
-        dtype = z.dtype
-        models = self.models_as(dtype)
-        state = self.init_state(z[:, 0])
+        models, obs = self.posterior_models(z.dtype)
+        if obs is not None:
+            z = z[..., obs]
+        state = imm_init(z[:, 0], models.log_mu_initial(), models.P0_diag)
         cal = self.calibrate(self.normalise(g[:, 1:].reshape(B * (T - 1), -1)))
         def per_step(t: Tensor | None) -> list:
             if t is None:

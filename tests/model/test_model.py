@@ -53,6 +53,30 @@ def test_model_file_loads_with_weights_only_and_gives_the_same_posteriors(tmp_pa
     torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 
+@pytest.mark.parametrize("dtype,tol", [(torch.float64, 1e-12), (torch.float32, 2e-5)])
+def test_training_unrolls_the_lateral_half_and_gets_the_six_state_posterior_and_gradients(dtype, tol):
+    """The training unroll runs the lateral half of the IMM (the longitudinal likelihood is
+    common to the modes and cancels); posterior, path and gradients equal the six-state
+    filter's, and the lateral noise does matter (a wrong half would not agree)."""
+    z, g, targets = _windows(B=8, T=26)
+    z = z.to(dtype)
+    z[:, :, 1] += 0.05 * torch.randn(z.shape[:2], generator=torch.Generator().manual_seed(3), dtype=dtype)
+    out = {}
+    for name in ("lateral", "six-state"):
+        m = _random_model().to(dtype)
+        m.set_models(m.models.to(dtype=dtype))
+        if name == "six-state":
+            m.posterior_models = lambda dt, m=m: (m.models_as(dt), None)
+        else:
+            assert m.posterior_models(dtype)[1] == [1, 3]
+        log_mu, delta, steps = m.unroll(z, g.to(dtype), targets.to(dtype), path=True)
+        (log_mu[:, 1].sum() + steps[:, :, 0].mean()).backward()
+        out[name] = (log_mu.detach(), steps.detach(), torch.cat([p.grad.flatten() for p in m.net.parameters()]))
+    for a, b in zip(out["lateral"], out["six-state"]):
+        torch.testing.assert_close(a, b, rtol=tol, atol=tol)
+    assert float(out["lateral"][0].exp()[:, 0].std()) > 1e-3  # the windows tell the modes apart
+
+
 def test_a_model_of_another_schema_is_refused(tmp_path, capsys):
     path = save_model(tmp_path / "m.pt", _random_model(), {})
     raw = torch.load(path, weights_only=True)
