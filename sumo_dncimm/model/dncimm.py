@@ -21,7 +21,7 @@ from torch import Tensor
 
 from .. import settings
 from ..features import N_FEATURES
-from ..imm import IMMState, MotionModels, calibrate_transition, imm_init, imm_step
+from ..imm import MotionModels, calibrate_transition, imm_init, imm_step
 from .calibration import CalibrationNet, Normalised
 
 VARIANTS = ("full", "likelihood-only", "transition-only", "no-neural")
