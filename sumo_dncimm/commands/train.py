@@ -15,25 +15,35 @@ from ..common.version import __version__
 from ..model.modelfile import save_model
 from ..progress import say
 from ..sources.recording import fingerprint, open_recordings
-from ..training.dataset import build_windows, window_frames
+from ..training.dataset import WindowSet, build_windows, concat_windows, window_frames
 from ..training.samples import samples_of
 from ..training.split import choose_split
 from ..training.train import TrainConfig, TrainResult, train
 
 
+def windows_of(data: Path, rids: list[str], lk_ratio: float, seed: int) -> WindowSet | None:
+    """The training windows of the recordings ``rids`` of ``data``, built one recording at
+    a time (so that memory holds one recording besides the windows, not all of them); the
+    same set as :func:`build_windows` of all recordings at once. None: no samples."""
+    parts = []
+    for rid in rids:
+        rec = open_recordings(data, rid)[0]
+        samples = samples_of([rec], lk_ratio, seed)
+        if len(samples):
+            parts.append(build_windows([rec], samples))
+        del rec
+    return concat_windows(parts) if parts else None
+
+
 def prepare(data: Path, split: dict, lk_ratio: float, seed: int):
     """Window sets of the train and validation recordings."""
     t0 = time.perf_counter()
-    train_recs = open_recordings(data, ",".join(split["train"]))
-    val_recs = open_recordings(data, ",".join(split["val"]))
-    train_samples = samples_of(train_recs, lk_ratio, seed)
-    val_samples = samples_of(val_recs, lk_ratio, seed)
-    if len(train_samples) == 0 or len(val_samples) == 0:
-        which = "training" if len(train_samples) == 0 else "validation"
+    train_set = windows_of(data, split["train"], lk_ratio, seed)
+    val_set = windows_of(data, split["val"], lk_ratio, seed)
+    if train_set is None or val_set is None:
+        which = "training" if train_set is None else "validation"
         raise InputError(f"the {which} recordings hold no lane changes to learn from", file=data,
                          expected="recordings with lane changes (longer or denser recordings)")
-    train_set = build_windows(train_recs, train_samples)
-    val_set = build_windows(val_recs, val_samples)
     say(f"samples: {len(train_set)} train ({_counts(train_set)}), {len(val_set)} validation "
         f"({_counts(val_set)}); features in {time.perf_counter() - t0:.1f} s")
     return train_set, val_set

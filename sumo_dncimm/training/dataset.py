@@ -93,3 +93,14 @@ def build_windows(recs: list[RecordingData], samples: pd.DataFrame, T: int | Non
     return WindowSet(*(np.concatenate(parts[k]) for k in ("base", "z", "targets", "lanes_valid")),
                      windows=np.concatenate(windows), horizon=table["horizon"].to_numpy(),
                      label=table["label"].to_numpy(), samples=table)
+
+
+def concat_windows(sets: list[WindowSet]) -> WindowSet:
+    """One window set of several (e.g. one per recording): rows stacked, each set's window
+    indices shifted by the rows before it."""
+    offsets = np.cumsum([0] + [len(ws.base) for ws in sets[:-1]])
+    return WindowSet(*(np.concatenate([getattr(ws, k) for ws in sets]) for k in ("base", "z", "targets", "lanes_valid")),
+                     windows=np.concatenate([ws.windows + o for ws, o in zip(sets, offsets)]),
+                     horizon=np.concatenate([ws.horizon for ws in sets]),
+                     label=np.concatenate([ws.label for ws in sets]),
+                     samples=pd.concat([ws.samples for ws in sets], ignore_index=True))
