@@ -53,7 +53,7 @@ from ..snapshot import Snapshot, lane_geometry
 from ..sources.recording import open_recordings
 from ..training.dataset import WindowSet, build_windows
 from ..training.samples import recording_samples
-from ..training.train import TrainConfig, train
+from ..training.train import TrainConfig, train, train_threads
 
 # highD's size by duration and tracks (17 min, ~1,800 tracks); our vehicles stay ~14 s in
 # view, so that is ~650k rows. The 26-min one has highD's ~1M rows (and ~2,750 tracks).
@@ -518,7 +518,7 @@ def bench_training(cache: Path, samples: int = 100_000, epochs: int = settings.E
     train(tiled, ws, TrainConfig(epochs=epochs))
     seconds = time.perf_counter() - t0
     say(f"  training: {epochs} epochs on {samples} samples in {seconds:.0f} s")
-    return {"samples": samples, "epochs": epochs, "seconds": seconds, "threads": torch.get_num_threads()}
+    return {"samples": samples, "epochs": epochs, "seconds": seconds, "threads": train_threads()}  # what training ran on
 
 
 # --- everything ----------------------------------------------------------------------
