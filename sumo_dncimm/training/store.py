@@ -37,9 +37,8 @@ class RowStore:
     resident memory of a training process stays that of one batch, whatever the number
     of rows (the file pages stay in the page cache, shared and reclaimable).
 
-    It also answers the one whole-array use of the training code, the feature
-    normalisation (``astype(np.float64).mean(axis=0)`` / ``.std(axis=0)``), in chunks
-    (:meth:`moments`), without a float64 copy of every row.
+    The one whole-array use of the training code, the feature normalisation, reads it in
+    order through :meth:`chunks` (:func:`~sumo_dncimm.training.train.normalisation`).
     """
 
     dtype = np.dtype(np.float32)
@@ -91,48 +90,6 @@ class RowStore:
             for a in range(0, self.counts[p], rows):
                 yield np.array(data[a:a + rows])
                 self._release(p)
-
-    def moments(self) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and (population) standard deviation [F] of every row, in float64, two
-        passes as ``x.astype(np.float64).mean(0)`` and ``.std(0)`` compute them."""
-        n = len(self)
-        total = np.zeros(self.width)
-        for c in self.chunks():
-            total += c.sum(axis=0, dtype=np.float64)
-        mean = total / n
-        sq = np.zeros(self.width)
-        for c in self.chunks():
-            d = c.astype(np.float64) - mean
-            sq += (d * d).sum(axis=0)
-        return mean, np.sqrt(sq / n)
-
-    def astype(self, dtype, copy: bool = True) -> "_Float64Rows":
-        if np.dtype(dtype) != np.float64:
-            raise TypeError("a RowStore converts only to float64, for its moments")
-        return _Float64Rows(self)
-
-
-class _Float64Rows:
-    """What ``RowStore.astype(np.float64)`` stands for: its mean and std over axis 0."""
-
-    def __init__(self, store: RowStore):
-        self.store = store
-        self._moments: tuple[np.ndarray, np.ndarray] | None = None
-
-    def _get(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._moments is None:
-            self._moments = self.store.moments()
-        return self._moments
-
-    def mean(self, axis=None):
-        if axis != 0:
-            raise TypeError("only the mean over rows (axis=0)")
-        return self._get()[0]
-
-    def std(self, axis=None):
-        if axis != 0:
-            raise TypeError("only the std over rows (axis=0)")
-        return self._get()[1]
 
 
 def write_part(ws: WindowSet | None, folder: Path, info: dict | None = None) -> Path:

@@ -63,11 +63,35 @@ class TrainResult:
 def normalisation(train: WindowSet) -> tuple[torch.Tensor, torch.Tensor]:
     """Mean and std [186] of the training split: base features over every window row,
     the horizon indicator over the samples."""
-    base = train.base.astype(np.float64)
+    base_mean, base_std = _column_stats(train.base)
     onehot = np.eye(3)[train.horizon]
-    mean = np.r_[base.mean(axis=0), onehot.mean(axis=0)]
-    std = np.r_[base.std(axis=0), onehot.std(axis=0)]
+    mean = np.r_[base_mean, onehot.mean(axis=0)]
+    std = np.r_[base_std, onehot.std(axis=0)]
     return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
+
+
+NORM_CHUNK = 65536  # [rows] float64 copies of a chunk, not of every window row (~0.9 GB per 600k rows)
+
+
+def _column_stats(x) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and population std of each column of x [N, C] (an array, or a
+    :class:`~sumo_dncimm.training.store.RowStore` read through its ``chunks()``) in
+    float64, two passes over chunks of rows: what x.astype(float64).mean / .std give, to
+    rounding, without a float64 copy of x."""
+    def chunks():
+        if hasattr(x, "chunks"):
+            return x.chunks()
+        return (x[a:a + NORM_CHUNK] for a in range(0, len(x), NORM_CHUNK))
+    n = len(x)
+    total = np.zeros(x.shape[1])
+    for c in chunks():
+        total += c.sum(axis=0, dtype=np.float64)
+    mean = total / n
+    sq = np.zeros(x.shape[1])
+    for c in chunks():
+        d = c.astype(np.float64) - mean
+        sq += np.einsum("ij,ij->j", d, d)
+    return mean, np.sqrt(sq / n)
 
 
 def sample_weights(label: np.ndarray, lk_loss_share: float) -> np.ndarray:

@@ -10,7 +10,7 @@ import torch
 
 from sumo_dncimm.training.dataset import WindowSet, build_windows
 from sumo_dncimm.training.store import BASE_FILE, RowStore, load_parts, write_part
-from sumo_dncimm.training.train import normalisation
+from sumo_dncimm.training.train import _column_stats, normalisation
 
 
 def _random_set(rng, rows: int, samples: int, rid: str) -> WindowSet:
@@ -51,15 +51,15 @@ def test_parts_read_back_as_the_concatenated_set(tmp_path):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(got.sample_features(), mem.sample_features())
     # the trainer's normalisation, in chunks without a float64 copy, equals numpy's
-    mean, std = got.base.moments()
+    mean, std = _column_stats(got.base)
     np.testing.assert_allclose(mean, base.astype(np.float64).mean(axis=0), rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(std, base.astype(np.float64).std(axis=0), rtol=1e-12)
-    for a, b in zip(normalisation(got), normalisation(mem)):
-        assert torch.equal(a, b)
+    for a, b in zip(normalisation(got), normalisation(mem)):  # chunked differently: to float32 rounding
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=0)
     with pytest.raises(IndexError):
         got.base[np.array([len(base)])]
     with pytest.raises(TypeError):
-        got.base.astype(np.float16)
+        got.base[np.array([0.5])]
     assert load_parts([tmp_path / "04"]) is None
 
 
