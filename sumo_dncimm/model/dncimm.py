@@ -148,7 +148,7 @@ class DNCIMM(Normalised):
         steps = []
         for k in range(1, T):
             res = imm_step(state, z[:, k], None, targets[:, k], models, log_Pis[k - 1],
-                           corrections[k - 1])
+                           corrections[k - 1], combine=False)  # only the posterior is read
             state = res.state
             if path:
                 steps.append(state.log_mu)
