@@ -268,8 +268,18 @@ def test_the_unedited_recording_is_accepted(base):
     assert len(read_recording(base, "01").tracks) == 1000
 
 
+@pytest.mark.parametrize("blocks", ["default", "small"])
 @pytest.mark.parametrize("case", list(CASES))
-def test_import_refuses_with_one_line_exit_2_and_nothing_in_out(case, base, tmp_path, capsys):
+def test_import_refuses_with_one_line_exit_2_and_nothing_in_out(case, blocks, base, tmp_path, capsys, monkeypatch):
+    """Every edit of the corpus: one line naming the file, line and column, exit 2, no output.
+    ``small``: the reader parses in blocks and scans in chunks (highd_import.reader._BLOCK,
+    _CHUNK); with blocks of 4 KB (~30 lines) and chunks of 1000 bytes every edit lies past the
+    first block, and the same file, line and column are named."""
+    if blocks == "small":
+        import highd_import.reader as reader
+
+        monkeypatch.setattr(reader, "_BLOCK", 4096)
+        monkeypatch.setattr(reader, "_CHUNK", 1000)
     edit, name, line, column, fragment = CASES[case]
     data = _variant(base, tmp_path, edit)
     out = tmp_path / "work"
@@ -379,22 +389,3 @@ def test_a_full_disk_ends_with_one_line_exit_3_and_nothing_in_out(base, tmp_path
         OSError(errno.EIO, "I/O error", str(p))))
     with pytest.raises(OSError):
         main(["import", str(base), "--out", str(out)])
-
-
-@pytest.mark.parametrize("case", list(CASES))
-def test_the_corpus_read_in_small_blocks_names_the_same_line(case, base, tmp_path, capsys, monkeypatch):
-    """The reader parses in blocks and scans in chunks (highd_import.reader._BLOCK, _CHUNK):
-    with blocks of 4 KB (~30 lines) and chunks of 1000 bytes every edit lies past the first
-    block, and the same file, line and column are named."""
-    import highd_import.reader as reader
-
-    monkeypatch.setattr(reader, "_BLOCK", 4096)
-    monkeypatch.setattr(reader, "_CHUNK", 1000)
-    edit, name, line, column, fragment = CASES[case]
-    data = _variant(base, tmp_path, edit)
-    out = tmp_path / "work"
-    rc = main(["import", str(data), "--out", str(out)])
-    captured = capsys.readouterr()
-    assert rc == 2, captured.err
-    _assert_one_line(captured.err, data, name, line, column, fragment)
-    assert not out.exists()
