@@ -15,7 +15,7 @@ from ..common.version import __version__
 from ..model.modelfile import save_model
 from ..progress import say
 from ..sources.recording import fingerprint, open_recordings
-from ..training.dataset import WindowSet, build_windows, concat_windows, window_frames
+from ..training.dataset import WINDOW_COLUMNS, WindowSet, build_windows, concat_windows, window_frames
 from ..training.samples import samples_of
 from ..training.split import choose_split
 from ..training.train import TrainConfig, TrainResult, train
@@ -27,7 +27,7 @@ def windows_of(data: Path, rids: list[str], lk_ratio: float, seed: int) -> Windo
     same set as :func:`build_windows` of all recordings at once. None: no samples."""
     parts = []
     for rid in rids:
-        rec = open_recordings(data, rid)[0]
+        rec = open_recordings(data, rid, list(WINDOW_COLUMNS))[0]  # what the windows job reads too
         samples = samples_of([rec], lk_ratio, seed)
         if len(samples):
             parts.append(build_windows([rec], samples))

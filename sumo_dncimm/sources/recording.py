@@ -145,15 +145,18 @@ def available(path: Path) -> tuple[str, list[str]]:
     return "raw", discover_recordings(path)
 
 
-def open_recordings(path: str | Path, selection: str | None = None) -> list[RecordingData]:
-    """Load the selected recordings of ``path`` (raw highD or imported)."""
+def open_recordings(path: str | Path, selection: str | None = None,
+                    columns: list[str] | None = None) -> list[RecordingData]:
+    """Load the selected recordings of ``path`` (raw highD or imported); ``columns``: of an
+    imported recording's table only these (as :func:`load_imported`; a raw one is
+    prepared whole)."""
     path = Path(path)
     kind, ids = available(path)
     if kind == "single":
-        return [load_imported(path)]
+        return [load_imported(path, columns)]
     chosen = parse_selection(selection, ids)
     if kind == "imported":
-        return [load_imported(path / rid) for rid in chosen]
+        return [load_imported(path / rid, columns) for rid in chosen]
     return [load_raw(path, rid) for rid in chosen]
 
 

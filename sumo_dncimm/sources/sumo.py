@@ -240,16 +240,9 @@ class SumoWorld:
         # libsumo has no batched getters: one call per value, each quantity by one C-level
         # map over the ids (no Python frame per vehicle). Vehicle and lane rows by dict
         # look-ups the same way; only ids and lanes not seen before take the Python path.
-        static, lanes = self._static, self._lanes
-        vrows = list(map(static.get, ids))
-        if None in vrows:
-            vrows = [self._vehicle(x) if r is None else r for x, r in zip(ids, vrows)]
-        vrows = np.array(vrows, np.int64).reshape(n)
+        vrows = _table_rows(ids, self._static, self._vehicle)
         self.lane_ids = lane_ids = list(map(get_lane, ids))
-        rows = list(map(lanes.get, lane_ids))
-        if None in rows:
-            rows = [self._lane(x) if r is None else r for x, r in zip(lane_ids, rows)]
-        rows = np.array(rows, np.int64).reshape(n)
+        rows = _table_rows(lane_ids, self._lanes, self._lane)
         # every per-vehicle field from the tables and the getters, in one compiled pass
         # (the tables grow in the look-ups above)
         (keys, length, width, truck, group, source_faults, d, s, front, edge, lane_len,
@@ -261,7 +254,7 @@ class SumoWorld:
             s, d = add_position_noise(s, d, self.position_noise, self._noise_rng)
         self._steps += 1
         self._note_departures(now, ids, vrows, lane_ids, (edge, lane_len, front, speed, final))
-        if self._steps % FORGET_EVERY == 0 and len(static) > n:
+        if self._steps % FORGET_EVERY == 0 and len(self._static) > n:
             self._forget_departed(ids)
         known = group >= 0
         table = self._lanes_table()
@@ -330,6 +323,15 @@ class SumoWorld:
                 else:
                     index[i, slot], gap[i, slot] = pos[o], g
         return Neighbours(index, gap, alongside)
+
+
+def _table_rows(keys: list, rows: dict, add) -> np.ndarray:
+    """[len(keys)] int64 the cached row of every key: one C-level map of ``rows.get``, and
+    ``add(key)`` (which caches it) only for keys not seen before."""
+    found = list(map(rows.get, keys))
+    if None in found:
+        found = [add(k) if r is None else r for k, r in zip(keys, found)]
+    return np.array(found, np.int64).reshape(len(keys))
 
 
 @njit(cache=True)
