@@ -134,11 +134,18 @@ class DNCIMM(Normalised):
         also the posterior log-probabilities of every calibrated step [B, T-1, 3].
         """
         B, T, _ = z.shape
+        return self.unroll_normalised(z, self.normalise(g[:, 1:].reshape(B * (T - 1), -1)), targets, path)
+
+    def unroll_normalised(self, z: Tensor, g_norm: Tensor, targets: Tensor, path: bool = False):
+        """:meth:`unroll` from the normalised features of the calibrated steps,
+        g_norm [B (T-1), 186] (step k of window b in row b (T-1) + k - 1): what training
+        gathers and normalises in one pass (:meth:`WindowSet.normalised_inputs`)."""
+        B, T, _ = z.shape
         models, obs = self.posterior_models(z.dtype)
         if obs is not None:
             z = z[..., obs]
         state = imm_init(z[:, 0], models.log_mu_initial(), models.P0_diag)
-        cal = self.calibrate(self.normalise(g[:, 1:].reshape(B * (T - 1), -1)))
+        cal = self.calibrate(g_norm)
         def per_step(t: Tensor | None) -> list:
             if t is None:
                 return [None] * (T - 1)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from .. import settings
 from ..features import RecordingContext, horizon_onehot
@@ -54,9 +55,42 @@ class WindowSet:
         g = np.concatenate([base, np.broadcast_to(onehot[:, None, :], base.shape[:2] + (3,))], axis=2)
         return self.z[w], g, self.targets[w], self.lanes_valid[w[:, -1]]
 
+    def normalised_inputs(self, idx: np.ndarray, mean: np.ndarray, std: np.ndarray, clip: float):
+        """(z [B,T,4], g~ [B (T-1), 186], targets [B,T,3], lanes_valid [B,3]): as :meth:`inputs`,
+        with the features of the calibrated steps 1..T-1 already normalised and clipped,
+        ``clip((g - mean) / std, -clip, clip)`` in float32 (bit for bit what
+        :meth:`~sumo_dncimm.model.calibration.Normalised.normalise` gives), in one compiled
+        pass over the gathered rows instead of a concatenation and three torch passes."""
+        w = self.windows[idx]
+        rows = self.base[w[:, 1:]]  # [B,T-1,183]
+        g = _normalise_window_rows(rows, horizon_onehot(self.horizon[idx]), np.asarray(mean, np.float32),
+                                   np.asarray(std, np.float32), np.float32(clip))
+        return self.z[w], g, self.targets[w], self.lanes_valid[w[:, -1]]
+
     def sample_features(self) -> np.ndarray:
         """g [S, 186] at the sample rows (for the direct classifier)."""
         return np.concatenate([self.base[self.windows[:, -1]], horizon_onehot(self.horizon)], axis=1)
+
+
+@njit(cache=True, error_model="numpy")
+def _normalise_window_rows(rows, onehot, mean, std, clip):
+    """``clip((g - mean) / std)`` [B (T-1), 186] of g = rows [B,T-1,183] beside the sample's
+    horizon one-hot [B,3], float32 throughout (sub, then div, as torch); NaN stays NaN."""
+    B, T1, F = rows.shape
+    H = onehot.shape[1]
+    out = np.empty((B * T1, F + H), np.float32)
+    for b in range(B):
+        for t in range(T1):
+            o = b * T1 + t
+            for k in range(F + H):
+                x = rows[b, t, k] if k < F else onehot[b, k - F]
+                v = (x - mean[k]) / std[k]
+                if v > clip:
+                    v = clip
+                elif v < -clip:
+                    v = -clip
+                out[o, k] = v
+    return out
 
 
 def build_windows(recs: list[RecordingData], samples: pd.DataFrame, T: int | None = None,

@@ -106,13 +106,14 @@ def sample_weights(label: np.ndarray, lk_loss_share: float) -> np.ndarray:
 
 
 def losses(model: DNCIMM, ws: WindowSet, idx: np.ndarray, cfg: TrainConfig):
-    z, g, targets, lanes_valid = (torch.from_numpy(np.ascontiguousarray(a)) for a in ws.inputs(idx))
+    z, g_norm, targets, lanes_valid = (torch.from_numpy(np.ascontiguousarray(a)) for a in ws.normalised_inputs(
+        idx, model.norm_mean.numpy(), model.norm_std.numpy(), model.feature_clip))
     label_np = ws.label[idx]
     path = cfg.lambda_lk_path > 0 and bool((label_np == 0).any())
     if path:
-        log_mu, delta, steps = model.unroll(z, g, targets, path=True)
+        log_mu, delta, steps = model.unroll_normalised(z, g_norm, targets, path=True)
     else:
-        log_mu, delta = model.unroll(z, g, targets)
+        log_mu, delta = model.unroll_normalised(z, g_norm, targets)
     label = torch.from_numpy(label_np)
     w = torch.from_numpy(ws.weights[idx]) if ws.weights is not None else torch.ones(len(idx))
     post = (w * -log_mu.gather(1, label[:, None])[:, 0]).sum() / w.sum()
