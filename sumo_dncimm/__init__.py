@@ -24,4 +24,8 @@ def __getattr__(name):  # lazy: importing the package stays cheap (no torch, no 
         from .cosim.signals import stop_on_signals
 
         return stop_on_signals
+    if name == "decision_rule":  # the hook's decision=: another operating point of dncimm.intention
+        from .model.decision import decision_rule
+
+        return decision_rule
     raise AttributeError(name)

@@ -52,6 +52,37 @@ def _option_value(check, text: str, option: str):
         raise InputError(str(exc), column=option) from None
 
 
+def _decision_option(args: argparse.Namespace):
+    """The decision rule of ``--p-on`` / ``--confirm`` (None where neither is given), or the
+    InputError naming the option (one line, exit 2)."""
+    from .model.decision import decision_rule
+
+    if args.p_on is None and args.confirm is None:
+        return None
+    values = {}
+    for option, name, kind in (("--p-on", "p_on", float), ("--confirm", "confirm", int)):
+        text = getattr(args, name)
+        if text is None:
+            continue
+        try:
+            values[name] = kind(text)
+        except ValueError:
+            raise InputError(f"{option} {text!r} is not a {'number' if kind is float else 'whole number'}",
+                             column=option, expected="P_ON in (P_OFF, 1], CONFIRM >= 1 frames") from None
+    try:
+        return decision_rule(**values)
+    except ValueError as exc:
+        option = "--confirm" if "confirm" in str(exc) else "--p-on"
+        raise InputError(str(exc), column=option, expected="P_ON in (P_OFF, 1], CONFIRM >= 1 frames") from None
+
+
+def _decision_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--p-on", metavar="P_ON", help="decision rule behind dncimm.intention: declare a lane change "
+                   f"at this posterior (default {settings.DECISION_P_ON}; higher: fewer false alarms, later)")
+    p.add_argument("--confirm", metavar="FRAMES", help="decision rule: ... on this many frames in a row "
+                   f"(default {settings.DECISION_CONFIRM_FRAMES})")
+
+
 def cmd_generate(args: argparse.Namespace) -> int:
     from .generator import format_stats, generate
     from .generator.drivers import LateralOptions, check_abandon_rate, check_model, check_wander
@@ -100,7 +131,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .commands.evaluate import evaluate_model
 
-    evaluate_model(args.data, args.model, args.out, args.recordings)
+    evaluate_model(args.data, args.model, args.out, args.recordings, decision=_decision_option(args))
     if args.out:
         print(f"wrote {Path(args.out).resolve()}")
     return 0
@@ -161,6 +192,7 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     from .sensor import check_noise_sd
 
     noise = _option_value(check_noise_sd, args.position_noise, "--position-noise")
+    decision = _decision_option(args)
     if args.fcd and args.parameters == "none":
         raise InputError("--fcd writes the dncimm.* parameters, --parameters none writes none", column="--parameters",
                          expected="headline or all with --fcd")
@@ -171,13 +203,14 @@ def cmd_cosim(args: argparse.Namespace) -> int:
                                  expected="cosim WORK/XX ... or cosim --free --network NAME ...")
             cosim_free(args.network, args.demand, args.minutes, args.model, args.out, args.seed,
                        not args.no_sublane, args.log_format, args.gui, args.fcd, position_noise=noise,
-                       parameters=args.parameters)
+                       parameters=args.parameters, decision=decision)
         else:
             if args.recording is None:
                 raise InputError("no recording folder given", column="WORK/XX",
                                  expected="an imported recording folder, or --free for free traffic")
             cosim_replay(args.recording, args.model, args.out, args.log_format, args.gui, args.fcd,
-                         args.compare_offline, args.neighbours, position_noise=noise, parameters=args.parameters)
+                         args.compare_offline, args.neighbours, position_noise=noise, parameters=args.parameters,
+                         decision=decision)
     return 0
 
 
@@ -385,6 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path, required=True, metavar="MODEL", help="model file written by train")
     p.add_argument("--out", type=Path, metavar="METRICS_JSON", help="metrics file to write")
     p.add_argument("--recordings", metavar="LIST", help="default: the model's test split")
+    _decision_arguments(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("robustness", help="macro F1 and false alarms per hour against position noise",
@@ -435,6 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
                    f"off; {POSITION_NOISE_SD} stands for a tracker like highD's)")
     p.add_argument("--neighbours", choices=("geometry", "sumo"), default="geometry",
                    help="neighbour search: by geometry (exact on straight highways) or SUMO's getLeader/getNeighbors")
+    _decision_arguments(p)
     p.set_defaults(func=cmd_cosim)
 
     p = sub.add_parser("sweep", help="free traffic at several demands: table and plot against density",

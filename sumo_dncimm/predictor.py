@@ -21,9 +21,10 @@ import numpy as np
 import torch
 
 from . import settings
+from .common.config import DecisionConfig
 from .features import FeatureHistory, RowFeatures
 from .model.bank import BankOutput, IntentionBank, same_keys
-from .model.decision import DecisionState, decide_slots
+from .model.decision import DecisionState, decide_slots, decision_rule, rule_args
 from .model.dncimm import DNCIMM
 from .snapshot import FAULT_OK, Neighbours, Snapshot, vehicle_faults
 from .torch_threads import cores_allowed
@@ -118,7 +119,8 @@ class OnlinePredictor:
             None leaves torch as it is.
     """
 
-    def __init__(self, model: DNCIMM, horizons=None, threads: int | str | None = None):
+    def __init__(self, model: DNCIMM, horizons=None, threads: int | str | None = None,
+                 decision: DecisionConfig | None = None):
         if not isinstance(model, DNCIMM):
             raise TypeError("the online predictor needs a DNC-IMM model (not a direct classifier)")
         self.model = model
@@ -127,6 +129,8 @@ class OnlinePredictor:
         self.bank = IntentionBank(model, self.horizons)
         self.slots = Slots()
         self.decision = DecisionState.empty(0)  # rows slot * H + h: the rule behind dncimm.intention
+        self.rule = decision_rule() if decision is None else decision  # its parameters
+        self._rule_args = rule_args(self.rule)
         self._threads_big = None  # "auto": threads for big batches
         if threads == "auto":
             self._threads_big = min(2, cores_allowed())
@@ -173,7 +177,7 @@ class OnlinePredictor:
             grown = DecisionState.empty(max(need, 2 * len(self.decision.declared)))
             grown.put(np.arange(len(self.decision.declared)), self.decision)
             self.decision = grown
-        return decide_slots(self.decision, slots, entering, probs)
+        return decide_slots(self.decision, slots, entering, probs, **self._rule_args)
 
     def advance(self, keys: np.ndarray, feats: RowFeatures) -> BankOutput:
         """The bank's step for vehicles whose features are already known (offline runs

@@ -35,18 +35,19 @@ def _model(model):
 
 def cosim_replay(folder: Path, model=None, out: Path = Path("run"), log_format: str = "parquet",
                  gui: bool = False, fcd: bool = False, compare_offline: bool = False,
-                 neighbours: str = "geometry", position_noise: float = 0.0, parameters: str = "all") -> Metrics:
+                 neighbours: str = "geometry", position_noise: float = 0.0, parameters: str = "all",
+                 decision=None) -> Metrics:
     rec = load_imported(folder)  # checks the folder before SUMO starts
     path, loaded, info = _model(model)
     summary = replay(folder, path, out, log_format, gui, fcd, neighbours, position_noise=position_noise,
-                     parameters=parameters)
+                     parameters=parameters, decision=decision)
     lm = replay_log_posteriors(rec, out)
     samples = recording_samples(rec)
-    metrics = score([rec], [lm], samples)
+    metrics = score([rec], [lm], samples, rule=decision)
     metrics.model = {"file": str(path), "variant": loaded.variant, "sha256": info.get("file_sha256")}
     metrics.run = summary
     if compare_offline:
-        metrics.consistency = consistency(rec, loaded, lm, samples, metrics)
+        metrics.consistency = consistency(rec, loaded, lm, samples, metrics, decision)
     write_json(out / "metrics.json", metrics.to_dict())
     print(format_report("DNC-IMM in SUMO (this run)", metrics))
     _report(out, metrics, path)
@@ -76,10 +77,11 @@ def cosim_figures(run: Path, metrics: Metrics, model_path: Path | None) -> list[
     return out
 
 
-def consistency(rec, model, lm_cosim: np.ndarray, samples: pd.DataFrame, metrics_cosim: Metrics) -> dict:
+def consistency(rec, model, lm_cosim: np.ndarray, samples: pd.DataFrame, metrics_cosim: Metrics,
+                decision=None) -> dict:
     """Co-simulation vs offline evaluation of the same recording and model."""
     offline = run_recording(model, rec)
-    m_off = score([rec], [offline.log_mu], samples)
+    m_off = score([rec], [offline.log_mu], samples, rule=decision)
     rows, hz = samples["row"].to_numpy(), samples["horizon"].to_numpy()
     diff = np.abs(np.exp(lm_cosim[rows, hz]) - np.exp(offline.log_mu[rows, hz])).max(axis=1)
     per_h = {str(h): {"cosim": m.macro_f1, "offline": m_off.horizons[h].macro_f1,
@@ -107,15 +109,15 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),
                seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
                gui: bool = False, fcd: bool = False, quiet: bool = False, warmup: float | None = None,
-               position_noise: float = 0.0, parameters: str = "all") -> Metrics:
+               position_noise: float = 0.0, parameters: str = "all", decision=None) -> Metrics:
     resolve_network(network)  # an unknown network is a user's mistake: say so first
     path, loaded, info = _model(model)
     summary = free(network, demand, minutes, path, out, seed, sublane, log_format, gui, fcd,
                    warmup=WARMUP_S if warmup is None else warmup, progress=not quiet,
-                   position_noise=position_noise, parameters=parameters)
+                   position_noise=position_noise, parameters=parameters, decision=decision)
     rec, lm, wish, _ = run_as_recording(Path(out))
     samples = recording_samples(rec, seed=seed)
-    metrics = score([rec], [lm], samples)
+    metrics = score([rec], [lm], samples, rule=decision)
     sumo_lm = np.log(np.where(np.eye(3, dtype=bool)[wish], 1.0, 1e-6)).astype(np.float32)
     metrics.sumo_own_wish = score([rec], [np.repeat(sumo_lm[:, None], lm.shape[1], axis=1)], samples,
                                    decision=False)

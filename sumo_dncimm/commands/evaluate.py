@@ -22,9 +22,10 @@ from .figures import attempt, calibration_figure, modes_figure, offline_source
 
 
 def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: str | None = None,
-                   model=None, info=None, quiet: bool = False, report: bool = True) -> Metrics:
+                   model=None, info=None, quiet: bool = False, report: bool = True, decision=None) -> Metrics:
     """Score the model on the recordings; with ``out`` write the metrics JSON and (unless
-    ``report`` is False) report.md / report.html with figures beside it."""
+    ``report`` is False) report.md / report.html with figures beside it. ``decision``: the
+    decision rule scored beside the argmax (None: the default)."""
     if out is not None and Path(out).is_dir():
         raise InputError("is a folder", file=out, column="--out",
                          expected="the path of the metrics file to write (.json)")
@@ -36,7 +37,7 @@ def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: s
     bar = Progress(sum(r.table["id"].nunique() for r in recs), "evaluate", "tracks")
     runs = [run_recording(model, r, progress=bar.update) for r in recs]
     bar.close()
-    metrics = score(recs, [run.log_mu for run in runs])
+    metrics = score(recs, [run.log_mu for run in runs], rule=decision)
     variant = info.get("variant", "full")
     metrics.model = {"file": str(model_path) if model_path else None, "variant": variant,
                      "sha256": info.get("file_sha256")}

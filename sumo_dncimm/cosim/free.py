@@ -79,7 +79,8 @@ def free_command(layout: dict, routes: Path, seed: int, end: float, sublane: boo
 def free(network: str, demand: float, minutes: float, model=None, out: str | Path = "run",
          seed: int = settings.SEED, sublane: bool = True, log_format: str = "parquet",
          gui: bool = False, fcd: bool = False, warmup: float = WARMUP_S, progress: bool = True,
-         lateral: LateralOptions | None = None, position_noise: float = 0.0, parameters: str = "all") -> dict:
+         lateral: LateralOptions | None = None, position_noise: float = 0.0, parameters: str = "all",
+         decision=None) -> dict:
     """Run free traffic with the hook; returns the run summary (see :func:`score_free`).
 
     The drivers are the generator's (``generator.drivers``): ``lateral`` defaults to the
@@ -118,7 +119,7 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
             conn.simulationStep()
             controller.step(conn)
         hook = DNCIMMListener(model, out, conn, log_format=log_format, colour=gui, sumo_intention=True,
-                              position_noise=position_noise, parameters=parameters,
+                              position_noise=position_noise, parameters=parameters, decision=decision,
                               meta={"mode": "free", "network": name, "demand_veh_per_h": demand,
                                     "minutes": minutes, "seed": seed, "sublane": sublane,
                                     "lateral": lateral.as_dict(),

@@ -28,6 +28,7 @@ from __future__ import annotations
 import atexit
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ from traci import StepListener
 from traci.constants import LCA_LEFT, LCA_RIGHT
 
 from .. import settings
-from ..common.config import DEFAULT, Config
+from ..common.config import DEFAULT, Config, DecisionConfig
 from ..model.bank import BankOutput
 from ..model.dncimm import DNCIMM
 from ..model.modelfile import load_model
@@ -102,13 +103,16 @@ class DNCIMMListener(StepListener):
             (:func:`hook_threads`).
         position_noise: sd [m] of the sensor model applied to the positions read (0: off,
             the default; :mod:`sumo_dncimm.sensor`), ``noise_seed`` its seed.
+        decision: the decision rule behind ``dncimm.intention`` and the log's intention
+            (:func:`~sumo_dncimm.model.decision.decision_rule`; None: the default, P_ON 0.55,
+            CONFIRM 1); run.json records the one applied.
     """
 
     def __init__(self, model=None, out: str | Path | None = None, conn=None,
                  headline: int = settings.HEADLINE_HORIZON_S, neighbours: str = "geometry",
                  log_format: str = "parquet", parameters: bool | str = "all", colour: bool = False,
                  sumo_intention: bool = False, meta: dict | None = None, threads: int | str | None = "auto",
-                 position_noise: float = 0.0, noise_seed: int = 0):
+                 position_noise: float = 0.0, noise_seed: int = 0, decision: DecisionConfig | None = None):
         super().__init__()
         info: dict = {}
         if model is None:
@@ -126,7 +130,7 @@ class DNCIMMListener(StepListener):
         self.world = SumoWorld(self.conn, neighbours, position_noise, noise_seed)
         parameters = parameter_choice(parameters)
         self.threads = hook_threads(threads)
-        self.predictor = OnlinePredictor(model, self.horizons, self.threads)
+        self.predictor = OnlinePredictor(model, self.horizons, self.threads, decision)
         self.writer = VehicleWriter(self.conn, self.horizons, self.headline, parameters, colour)
         # the compiled kernels loaded now, not in SUMO's first step (0.6-0.9 s there)
         warm_up(model, self.horizons, self.headline, parameters, colour, self.threads)
@@ -137,7 +141,7 @@ class DNCIMMListener(StepListener):
         self.record = RunRecord(
             self.out, {"file_sha256": info.get("file_sha256"), "variant": model.variant, "split": info.get("split"),
                        # the model's settings, with the decision rule this run applies (not a training setting)
-                       "settings": {**Config.of_model(info).to_dict(), "decision": DEFAULT.to_dict()["decision"]}},
+                       "settings": {**Config.of_model(info).to_dict(), "decision": asdict(self.predictor.rule)}},
             {"headline_horizon_s": headline, "horizons_s": list(self.horizons), "neighbours": neighbours,
              "step_length_s": settings.DT, "log_format": log_format if self.out else None,
              "position_noise_m": position_noise, "noise_seed": noise_seed, "parameters": parameters,

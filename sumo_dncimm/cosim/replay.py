@@ -82,7 +82,7 @@ def sumo_command(rec: RecordingData, gui: bool, out: Path, fcd: bool, extra: lis
 def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: str = "parquet",
            gui: bool = False, fcd: bool = False, neighbours: str = "geometry",
            sumo_args: list[str] | None = None, progress: bool = True, position_noise: float = 0.0,
-           parameters: str = "all") -> dict:
+           parameters: str = "all", decision=None) -> dict:
     """Replay the imported recording in ``folder`` with the hook; returns the run summary
     (timings, faults) with the metrics under ``metrics``."""
     folder, out = Path(folder), Path(out)
@@ -93,7 +93,7 @@ def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: 
     cmd = sumo_command(rec, gui, out, fcd, sumo_args)
     conn.start(cmd)
     hook = DNCIMMListener(model, out, conn, neighbours=neighbours, log_format=log_format,
-                          colour=gui, position_noise=position_noise, parameters=parameters, meta={"mode": "replay", "recording": rec.rid,
+                          colour=gui, position_noise=position_noise, parameters=parameters, decision=decision, meta={"mode": "replay", "recording": rec.rid,
                                             "source": str(folder.resolve()), "command": cmd})
     conn.addStepListener(hook)
     v = conn.vehicle

@@ -142,6 +142,7 @@ class Metrics:
     consistency: dict | None = None
     sumo_own_wish: "Metrics | None" = None
     decision: "Metrics | None" = None  # the same scores of the decision rule (dncimm.intention)
+    rule: dict | None = None  # of a decision's scores: the rule's parameters (DecisionConfig)
 
     def to_dict(self) -> dict:
         out = {"horizons": {str(h): m.to_dict() for h, m in self.horizons.items()}, "recordings": self.recordings,
@@ -149,7 +150,7 @@ class Metrics:
         if self.macro_f1_2_3s is not None:
             out["macro_f1_2_3s"] = self.macro_f1_2_3s
         out["n_samples"] = self.n_samples
-        for name in ("model", "seconds", "run", "consistency"):
+        for name in ("model", "seconds", "run", "consistency", "rule"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         if self.sumo_own_wish is not None:
@@ -165,4 +166,4 @@ class Metrics:
         return cls({int(h): HorizonMetrics.from_dict(m) for h, m in d["horizons"].items()}, list(d["recordings"]),
                    d["mean_macro_f1"], d["n_samples"], d.get("macro_f1_2_3s"), d.get("model"), d.get("seconds"),
                    d.get("run"), d.get("consistency"), cls.from_dict(wish) if wish else None,
-                   cls.from_dict(decision) if decision else None)
+                   cls.from_dict(decision) if decision else None, d.get("rule"))

@@ -92,17 +92,18 @@ def run_tracks(model: DNCIMM, rec: RecordingData, ctx: RecordingContext, run: Re
                 progress(len(chunk))
 
 
-def run_frames(model: DNCIMM, rec: RecordingData, horizons=settings.HORIZONS_S) -> RecordingRun:
+def run_frames(model: DNCIMM, rec: RecordingData, horizons=settings.HORIZONS_S, decision=None) -> RecordingRun:
     """The recording frame by frame through the online predictor, as co-simulation steps it
     (one snapshot per frame, neighbours by geometry, features from the running history),
     without SUMO; ``delta``, ``r_centred`` and the decision rule's ``declared`` are kept. Slower than :func:`run_recording`
-    (a Python step per frame), and equal to it up to float rounding."""
+    (a Python step per frame), and equal to it up to float rounding. ``decision``: the rule
+    (:func:`~sumo_dncimm.model.decision.decision_rule`; None: the default)."""
     snap, _, _ = rec.snapshot()
     n = len(snap)
     run = RecordingRun(rec, np.zeros((n, len(horizons), 3), np.float32),
                        np.zeros((n, len(horizons), 3, 3), np.float32), np.zeros((n, len(horizons), 3), np.float32))
     run.declared = np.zeros((n, len(horizons)), np.int8)
-    predictor = OnlinePredictor(model, horizons)
+    predictor = OnlinePredictor(model, horizons, decision=decision)
     frames = rec.table["frame"].to_numpy()
     order = np.argsort(frames, kind="stable")
     bounds = np.flatnonzero(np.r_[True, np.diff(frames[order]) != 0, True])

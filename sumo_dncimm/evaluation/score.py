@@ -10,11 +10,14 @@ lane keeping. Across horizons: the mean macro F1 and the 2-3 s average.
 """
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import numpy as np
 import pandas as pd
 
 from .. import settings
-from ..model.decision import decide_rows
+from ..common.config import DecisionConfig
+from ..model.decision import decide_rows, decision_rule, rule_args
 from ..sources.recording import RecordingData
 from ..training.samples import lane_keeping_rows, recording_samples
 from .metrics import (HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, reversed_after_crossing,
@@ -68,21 +71,24 @@ def expected_calibration_error(probs: np.ndarray, labels: np.ndarray, bins: int 
 
 
 def score(recs: list[RecordingData], log_mu: list[np.ndarray], samples: pd.DataFrame | None = None,
-          horizons=settings.HORIZONS_S, decision: bool = True) -> Metrics:
+          horizons=settings.HORIZONS_S, decision: bool = True, rule: DecisionConfig | None = None) -> Metrics:
     """Metrics of posteriors ``log_mu[k] [N_k, H, 3]`` of recordings ``recs``.
 
     ``samples`` (default: the labelling rules on each recording) lists the scored
     (recording, row, horizon, label). The decision is the posterior's argmax; with
     ``decision`` the same metrics of the decision rule behind ``dncimm.intention``
-    (:mod:`sumo_dncimm.model.decision`) come in ``Metrics.decision``.
+    (:mod:`sumo_dncimm.model.decision`; ``rule``: its parameters, None the default) come in
+    ``Metrics.decision``, with the rule's parameters in its ``rule``.
     """
     if samples is None:
         samples = pd.concat([recording_samples(r) for r in recs], ignore_index=True)
     argmax = [lm.argmax(axis=-1) for lm in log_mu]
     metrics = score_decisions(recs, log_mu, argmax, samples, horizons)
     if decision:
-        decided = [decide_rows(np.exp(lm), r.track_start()) for r, lm in zip(recs, log_mu)]
+        rule = decision_rule() if rule is None else rule
+        decided = [decide_rows(np.exp(lm), r.track_start(), **rule_args(rule)) for r, lm in zip(recs, log_mu)]
         metrics.decision = score_decisions(recs, log_mu, decided, samples, horizons)
+        metrics.decision.rule = asdict(rule)
     return metrics
 
 

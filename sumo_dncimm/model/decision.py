@@ -24,12 +24,13 @@ rows (:func:`decide_rows`), and :func:`decision_step` for a batch of states.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
 
 from .. import settings
+from ..common.config import DEFAULT, DecisionConfig
 
 LK = 0
 
@@ -54,6 +55,37 @@ class DecisionState:
     def put(self, rows: np.ndarray, other: "DecisionState") -> None:
         self.declared[rows], self.pending[rows] = other.declared, other.pending
         self.count[rows], self.age[rows] = other.count, other.age
+
+
+def decision_rule(p_on: float | None = None, confirm: int | None = None, p_off: float | None = None,
+                  warmup_s: float | None = None) -> DecisionConfig:
+    """The rule with these parameters (None: the default's), checked: ``0 <= p_off < p_on <= 1``,
+    ``confirm`` a whole number of frames >= 1, ``warmup_s >= 0``. ValueError names what is wrong."""
+    d = DEFAULT.decision
+    rule = replace(d, p_on=d.p_on if p_on is None else p_on, confirm_frames=d.confirm_frames if confirm is None
+                   else confirm, p_off=d.p_off if p_off is None else p_off,
+                   warmup_s=d.warmup_s if warmup_s is None else warmup_s)
+    if isinstance(rule.confirm_frames, bool) or not isinstance(rule.confirm_frames, (int, np.integer)) \
+            or rule.confirm_frames < 1:
+        raise ValueError(f"confirm must be a whole number of frames >= 1, got {rule.confirm_frames!r}")
+    for name in ("p_on", "p_off", "warmup_s"):
+        v = getattr(rule, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v):
+            raise ValueError(f"{name} must be a number, got {v!r}")
+    if not 0.0 <= rule.p_off < rule.p_on <= 1.0:
+        raise ValueError(f"the rule needs 0 <= p_off < p_on <= 1, got p_on {rule.p_on}, p_off {rule.p_off}")
+    if rule.warmup_s < 0:
+        raise ValueError(f"warmup_s must be >= 0, got {rule.warmup_s}")
+    return rule
+
+
+def rule_args(rule: DecisionConfig | None) -> dict:
+    """The keyword arguments of :func:`decide_rows` / :func:`decide_slots` for ``rule``
+    (None: the default rule)."""
+    if rule is None:
+        return {}
+    return {"confirm": int(rule.confirm_frames), "p_on": float(rule.p_on), "p_off": float(rule.p_off),
+            "warmup": int(round(rule.warmup_s * settings.FRAME_RATE))}
 
 
 def _defaults(confirm, p_on, p_off, warmup):

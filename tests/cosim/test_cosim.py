@@ -126,6 +126,10 @@ def test_the_log_survives_a_killed_run(imported, trained, tmp_path):
     (["cosim", "--free", "--network", "nowhere", "--out", "{out}"], "unknown network 'nowhere'"),
     (["cosim", "{rec}", "--model", "{bad_model}", "--out", "{out}"], "not a sumo-dncimm model file"),
     (["cosim", "--out", "{out}"], "no recording folder given"),
+    (["cosim", "{rec}", "--out", "{out}", "--p-on", "0.1"], "column '--p-on': the rule needs 0 <= p_off < p_on <= 1"),
+    (["cosim", "{rec}", "--out", "{out}", "--p-on", "high"], "--p-on 'high' is not a number"),
+    (["cosim", "{rec}", "--out", "{out}", "--confirm", "0"], "column '--confirm': confirm must be a whole number"),
+    (["evaluate", "{rec}", "--model", "{bad_model}", "--confirm", "2.5"], "--confirm '2.5' is not a whole number"),
 ])
 def test_bad_arguments_exit_2_with_one_line(args, fragment, imported, tmp_path, capsys):
     bad_model = tmp_path / "bad.pt"
@@ -135,6 +139,29 @@ def test_bad_arguments_exit_2_with_one_line(args, fragment, imported, tmp_path, 
     rc = main([a.format(**subst) for a in args])
     err = capsys.readouterr().err
     assert rc == 2 and fragment in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "o").exists()  # refused before SUMO started or RUN was made
+
+
+def test_replay_applies_and_records_another_decision_rule(imported, trained, tmp_path):
+    """cosim --p-on / --confirm: the hook's dncimm.intention (the log's intention) and the
+    scores of the decision rule use that operating point, and run.json / metrics.json say so."""
+    from sumo_dncimm.model.decision import decide_rows, decision_rule, rule_args
+
+    out = tmp_path / "run"
+    assert main(["cosim", str(imported / "04"), "--model", str(trained), "--out", str(out),
+                 "--p-on", "0.8", "--confirm", "3"]) == 0
+    rule = {"confirm_frames": 3, "p_on": 0.8, "warmup_s": settings.DECISION_WARMUP_S, "p_off": settings.DECISION_P_OFF}
+    assert json.loads((out / "run.json").read_text())["model"]["settings"]["decision"] == rule
+    assert json.loads((out / "metrics.json").read_text())["decision"]["rule"] == rule
+    log = read_log(out).sort_values(["vehicle", "horizon", "frame"], kind="stable")
+    for _, g in log.groupby("horizon"):
+        start = np.r_[0, np.flatnonzero(g["vehicle"].to_numpy()[1:] != g["vehicle"].to_numpy()[:-1]) + 1]
+        first = np.repeat(start, np.diff(np.r_[start, len(g)]))
+        probs = g[["pLK", "pLCL", "pLCR"]].to_numpy(np.float32)[:, None, :]
+        want = decide_rows(probs, first, **rule_args(decision_rule(p_on=0.8, confirm=3)))[:, 0]
+        got = g["intention"].map({m: i for i, m in enumerate(settings.MODES)}).to_numpy()
+        assert (got == want).mean() > 0.999, (got != want).sum()  # the log's probabilities: float32 as written
+        assert (got != 0).any()
 
 
 def test_the_hook_runs_under_traci_too(trained, tmp_path):

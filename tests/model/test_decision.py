@@ -1,5 +1,8 @@
 """The decision rule behind dncimm.intention (model/decision.py), on hand-made posteriors."""
+import re
+
 import numpy as np
+import pytest
 
 from sumo_dncimm import settings
 from sumo_dncimm.model.decision import DecisionState, decide_rows, decision_step
@@ -78,3 +81,26 @@ def test_offline_equals_online_per_vehicle():
         for h in range(H):
             assert offline[row:row + n, h].tolist() == _run(list(probs[row:row + n, h]), 2, 0.5, 0.3, 3)
         row += n
+
+
+@pytest.mark.parametrize("kwargs,says", [
+    (dict(p_on=0.1), "p_off < p_on"), (dict(p_on=1.5), "p_on <= 1"), (dict(p_on=float("nan")), "p_on must be a number"),
+    (dict(confirm=0), "confirm must be a whole number"), (dict(confirm=2.5), "confirm must be a whole number"),
+    (dict(p_off=-0.1), "0 <= p_off"), (dict(warmup_s=-1.0), "warmup_s must be >= 0")])
+def test_a_decision_rule_out_of_its_range_is_refused_with_what_is_wrong(kwargs, says):
+    from sumo_dncimm.model.decision import decision_rule
+
+    with pytest.raises(ValueError, match=re.escape(says)):
+        decision_rule(**kwargs)
+
+
+def test_the_default_rule_and_its_arguments_are_the_settings():
+    from sumo_dncimm import settings
+    from sumo_dncimm.model.decision import decision_rule, rule_args
+
+    rule = decision_rule()
+    assert (rule.p_on, rule.confirm_frames, rule.p_off) == (settings.DECISION_P_ON, settings.DECISION_CONFIRM_FRAMES,
+                                                            settings.DECISION_P_OFF)
+    assert rule_args(decision_rule(p_on=0.9, confirm=3)) == {
+        "confirm": 3, "p_on": 0.9, "p_off": settings.DECISION_P_OFF,
+        "warmup": int(round(settings.DECISION_WARMUP_S * settings.FRAME_RATE))}

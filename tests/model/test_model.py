@@ -338,6 +338,15 @@ def test_the_online_predictor_frame_by_frame_equals_the_offline_run(tmp_path):
     declared = decide_rows(np.exp(online.log_mu), rec.track_start())
     np.testing.assert_array_equal(online.declared, declared)
     assert (declared != 0).any() and (declared != online.pred).any()  # not vacuous: the rule differs from argmax
+    # another operating point: online and offline apply the same one
+    from sumo_dncimm.model.decision import decision_rule, rule_args
+
+    rule = decision_rule(p_on=0.8, confirm=4)
+    strict = run_frames(model, rec, decision=rule)
+    np.testing.assert_array_equal(strict.log_mu, online.log_mu)  # the rule does not touch the posterior
+    np.testing.assert_array_equal(strict.declared, decide_rows(np.exp(online.log_mu), rec.track_start(),
+                                                               **rule_args(rule)))
+    assert 0 < (strict.declared != 0).sum() < (declared != 0).sum()  # stricter: fewer lane-change frames
 
 
 def test_the_offline_run_does_not_depend_on_its_chunks(tmp_path, monkeypatch):
