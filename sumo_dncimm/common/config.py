@@ -105,7 +105,7 @@ class TrainingConfig:
     lambda_lk_path: float = 1.0  # [-] weight of -log mu[LK] on every step of the LK samples' windows
     split: tuple[int, ...] = (43, 5, 12)  # train / validation / test recordings, as proportions
     seed: int = 0
-    train_threads: int | None = None  # [-] torch threads for training (None: every core)
+    train_threads: int | None = None  # [-] torch threads for training (None: SUMO_DNCIMM_TRAIN_THREADS, else 1)
 
 
 _SECTIONS = {"time": TimeConfig, "features": FeatureConfig, "imm": IMMConfig, "decision": DecisionConfig,

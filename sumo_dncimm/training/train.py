@@ -34,7 +34,7 @@ from ..evaluation.metrics import f1_scores
 from ..model.calibration import DirectClassifier
 from ..model.dncimm import DNCIMM
 from ..progress import Progress, say
-from ..torch_threads import cores_allowed, torch_threads
+from ..torch_threads import torch_threads
 from .dataset import WindowSet
 
 
@@ -157,14 +157,20 @@ def _validate(model, val: WindowSet, cfg: TrainConfig, val_g=None) -> dict:
             "val_mean_macro_f1": float(np.mean(list(per_h.values()))) if per_h else 0.0}
 
 
+TRAIN_THREADS_DEFAULT = 1  # [threads] see train_threads
+
+
 def train_threads() -> int:
     """Torch threads for training: ``settings.TRAIN_THREADS``, else the environment's
-    ``SUMO_DNCIMM_TRAIN_THREADS``, else :func:`~sumo_dncimm.torch_threads.cores_allowed`
-    (the cores this process may run on).
+    ``SUMO_DNCIMM_TRAIN_THREADS``, else one (TRAIN_THREADS_DEFAULT).
 
-    Set it to 1 on a machine whose other cores are busy: torch's threads wait for each
-    other at every operation, and with a core taken by another process two threads run
-    many times slower than one.
+    Why one: the unrolled IMM is some thousand small operations per batch, and torch's
+    threads hand each other every one of them. With OMP_WAIT_POLICY=PASSIVE (set by the
+    package: spinning threads collapse when another process holds a core) the second
+    thread sleeps between them, and two threads ran slower than one on this project's
+    2-core machine even when it was quiet (220 against 136 ms per batch of 1,024 windows;
+    ``train`` of 3,684 samples x 20 epochs 20-23 against 12-15 s). Ask for more where
+    you have measured that they pay.
     """
     if settings.TRAIN_THREADS:
         return int(settings.TRAIN_THREADS)
@@ -177,7 +183,7 @@ def train_threads() -> int:
         if n < 1:
             raise InputError(f"SUMO_DNCIMM_TRAIN_THREADS={env!r}", expected="a whole number of threads >= 1")
         return n
-    return cores_allowed()
+    return TRAIN_THREADS_DEFAULT
 
 
 def train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainResult:

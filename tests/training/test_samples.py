@@ -97,12 +97,9 @@ def test_training_threads_from_the_environment_else_the_cores_we_may_use(monkeyp
     monkeypatch.setattr(settings, "TRAIN_THREADS", None)
     monkeypatch.delenv("SUMO_DNCIMM_TRAIN_THREADS", raising=False)
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    assert train_threads() == len(os.sched_getaffinity(0))
-    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # a job's cap counts too
-    assert train_threads() == 1
-    monkeypatch.delenv("OMP_NUM_THREADS")
-    monkeypatch.setenv("SUMO_DNCIMM_TRAIN_THREADS", "1")
-    assert train_threads() == 1
+    assert train_threads() == 1  # one thread unless asked (see its docstring: two ran slower here)
+    monkeypatch.setenv("SUMO_DNCIMM_TRAIN_THREADS", "2")
+    assert train_threads() == 2
     for bad in ("0", "two", "-3"):
         monkeypatch.setenv("SUMO_DNCIMM_TRAIN_THREADS", bad)
         with pytest.raises(InputError, match="SUMO_DNCIMM_TRAIN_THREADS"):
