@@ -59,21 +59,23 @@ def _decision_option(args: argparse.Namespace):
 
     if args.p_on is None and args.confirm is None:
         return None
-    values = {}
-    for option, name, kind in (("--p-on", "p_on", float), ("--confirm", "confirm", int)):
-        text = getattr(args, name)
+
+    def number(text, option, kind, what):
         if text is None:
-            continue
-        try:
-            values[name] = kind(text)
-        except ValueError:
-            raise InputError(f"{option} {text!r} is not a {'number' if kind is float else 'whole number'}",
-                             column=option, expected="P_ON in (P_OFF, 1], CONFIRM >= 1 frames") from None
-    try:
-        return decision_rule(**values)
-    except ValueError as exc:
-        option = "--confirm" if "confirm" in str(exc) else "--p-on"
-        raise InputError(str(exc), column=option, expected="P_ON in (P_OFF, 1], CONFIRM >= 1 frames") from None
+            return None
+
+        def parse(t):
+            try:
+                return kind(t)
+            except ValueError:
+                raise ValueError(f"{option} {t!r} is not a {what}") from None
+        return _option_value(parse, text, option)
+
+    p_on = number(args.p_on, "--p-on", float, "number")
+    confirm = number(args.confirm, "--confirm", int, "whole number")
+    # the range is checked option by option, so that the message names the one at fault
+    _option_value(lambda _: decision_rule(confirm=confirm), None, "--confirm")
+    return _option_value(lambda _: decision_rule(p_on=p_on, confirm=confirm), None, "--p-on")
 
 
 def _decision_arguments(p: argparse.ArgumentParser) -> None:

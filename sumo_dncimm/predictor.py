@@ -24,7 +24,7 @@ from . import settings
 from .common.config import DecisionConfig
 from .features import FeatureHistory, RowFeatures
 from .model.bank import BankOutput, IntentionBank, same_keys
-from .model.decision import DecisionState, decide_slots, decision_rule, rule_args
+from .model.decision import DecisionState, check_rule, decide_slots, decision_rule, rule_args
 from .model.dncimm import DNCIMM
 from .snapshot import FAULT_OK, Neighbours, Snapshot, vehicle_faults
 from .torch_threads import cores_allowed
@@ -129,7 +129,7 @@ class OnlinePredictor:
         self.bank = IntentionBank(model, self.horizons)
         self.slots = Slots()
         self.decision = DecisionState.empty(0)  # rows slot * H + h: the rule behind dncimm.intention
-        self.rule = decision_rule() if decision is None else decision  # its parameters
+        self.rule = decision_rule() if decision is None else check_rule(decision)  # its parameters
         self._rule_args = rule_args(self.rule)
         self._threads_big = None  # "auto": threads for big batches
         if threads == "auto":

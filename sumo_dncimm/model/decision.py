@@ -62,9 +62,14 @@ def decision_rule(p_on: float | None = None, confirm: int | None = None, p_off: 
     """The rule with these parameters (None: the default's), checked: ``0 <= p_off < p_on <= 1``,
     ``confirm`` a whole number of frames >= 1, ``warmup_s >= 0``. ValueError names what is wrong."""
     d = DEFAULT.decision
-    rule = replace(d, p_on=d.p_on if p_on is None else p_on, confirm_frames=d.confirm_frames if confirm is None
-                   else confirm, p_off=d.p_off if p_off is None else p_off,
-                   warmup_s=d.warmup_s if warmup_s is None else warmup_s)
+    return check_rule(replace(d, p_on=d.p_on if p_on is None else p_on,
+                              confirm_frames=d.confirm_frames if confirm is None else confirm,
+                              p_off=d.p_off if p_off is None else p_off,
+                              warmup_s=d.warmup_s if warmup_s is None else warmup_s))
+
+
+def check_rule(rule: DecisionConfig) -> DecisionConfig:
+    """``rule`` if its parameters are in range (see :func:`decision_rule`), else ValueError."""
     if isinstance(rule.confirm_frames, bool) or not isinstance(rule.confirm_frames, (int, np.integer)) \
             or rule.confirm_frames < 1:
         raise ValueError(f"confirm must be a whole number of frames >= 1, got {rule.confirm_frames!r}")

@@ -104,3 +104,12 @@ def test_the_default_rule_and_its_arguments_are_the_settings():
     assert rule_args(decision_rule(p_on=0.9, confirm=3)) == {
         "confirm": 3, "p_on": 0.9, "p_off": settings.DECISION_P_OFF,
         "warmup": int(round(settings.DECISION_WARMUP_S * settings.FRAME_RATE))}
+
+
+def test_a_rule_made_by_hand_is_checked_where_the_predictor_takes_it():
+    from sumo_dncimm.common.config import DecisionConfig
+    from sumo_dncimm.model.decision import check_rule
+
+    assert check_rule(DecisionConfig(p_on=0.9)).p_on == 0.9
+    with pytest.raises(ValueError, match=re.escape("p_off < p_on")):
+        check_rule(DecisionConfig(p_on=0.1))

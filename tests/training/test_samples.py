@@ -85,9 +85,7 @@ def test_the_recorded_settings_name_the_training_lk_ratio_not_the_scoring_one():
     assert cfg.training.lk_loss_share == 0.7 and cfg.training.lambda_lk_path == 0.2 and cfg.training.epochs == 3
 
 
-def test_training_threads_from_the_environment_else_the_cores_we_may_use(monkeypatch):
-    import os
-
+def test_training_threads_from_the_environment_else_one(monkeypatch):
     import pytest
 
     from sumo_dncimm import settings
