@@ -16,7 +16,7 @@ from ..plots.confusion import plot_confusion
 from ..progress import Progress
 from ..reports.builders import FIGURES, evaluation_report
 from ..reports.tables import format_report
-from ..sources.recording import open_recordings
+from ..sources.recording import data_record, open_recordings
 from ..training.split import test_recordings
 from .figures import attempt, calibration_figure, modes_figure, offline_source
 
@@ -41,6 +41,7 @@ def evaluate_model(data: Path, model_path: Path, out: Path | None, recordings: s
     variant = info.get("variant", "full")
     metrics.model = {"file": str(model_path) if model_path else None, "variant": variant,
                      "sha256": info.get("file_sha256")}
+    metrics.data = data_record(data, [r.rid for r in recs])
     metrics.seconds = time.perf_counter() - t0
     if out is not None:
         write_json(out, metrics.to_dict())

@@ -16,7 +16,7 @@ from ..plots.robustness import plot_robustness
 from ..pretrained import pretrained_path
 from ..progress import Progress
 from ..sensor import check_noise_sd
-from ..sources.recording import open_recordings
+from ..sources.recording import data_record, open_recordings
 from ..training.split import test_recordings
 
 DEFAULT_NOISE = "0,0.01,0.03,0.05"  # [m] the levels of the table
@@ -70,9 +70,11 @@ def robustness(data: Path, model_path: Path, noise: str | list[float], out: Path
         results = noise_sweep(model, recs, levels, seed, progress=bar.update)
     label = f"recordings {', '.join(r.rid for r in recs)} of {Path(data).resolve().name}, model {Path(model_path).name}"
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "robustness.json", {"data": str(Path(data).resolve()), "model": str(model_path),
+    scored = data_record(Path(data).resolve(), [r.rid for r in recs])
+    write_json(out / "robustness.json", {"data": scored["path"], "model": str(model_path),
                                          "model_sha256": info.get("file_sha256"),
                                          "recordings": [r.rid for r in recs], "seed": seed,
+                                         "fingerprints": scored["fingerprints"], "data_digest": scored["digest"],
                                          "results": [r.to_dict() for r in results]})
     md = robustness_markdown(results, label)
     write_text(out / "robustness.md", md)

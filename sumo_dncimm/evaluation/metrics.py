@@ -127,7 +127,7 @@ class HorizonMetrics:
 @dataclass
 class Metrics:
     """Scores of posteriors against labels, per horizon [s] (int keys), and what a command
-    adds: the ``model`` (file, variant, sha256), ``seconds``, the co-simulation ``run``
+    adds: the ``model`` (file, variant, sha256), the ``data`` scored, ``seconds``, the co-simulation ``run``
     summary, its ``consistency`` with the offline evaluation and the score of SUMO's own
     lane-change wish. ``to_dict`` gives the metrics JSON (horizons keyed "1", "2", "3")."""
 
@@ -143,6 +143,7 @@ class Metrics:
     sumo_own_wish: "Metrics | None" = None
     decision: "Metrics | None" = None  # the same scores of the decision rule (dncimm.intention)
     rule: dict | None = None  # of a decision's scores: the rule's parameters (DecisionConfig)
+    data: dict | None = None  # what was scored: path, the recordings' fingerprints, their digest
 
     def to_dict(self) -> dict:
         out = {"horizons": {str(h): m.to_dict() for h, m in self.horizons.items()}, "recordings": self.recordings,
@@ -150,7 +151,7 @@ class Metrics:
         if self.macro_f1_2_3s is not None:
             out["macro_f1_2_3s"] = self.macro_f1_2_3s
         out["n_samples"] = self.n_samples
-        for name in ("model", "seconds", "run", "consistency", "rule"):
+        for name in ("model", "data", "seconds", "run", "consistency", "rule"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         if self.sumo_own_wish is not None:
@@ -166,4 +167,4 @@ class Metrics:
         return cls({int(h): HorizonMetrics.from_dict(m) for h, m in d["horizons"].items()}, list(d["recordings"]),
                    d["mean_macro_f1"], d["n_samples"], d.get("macro_f1_2_3s"), d.get("model"), d.get("seconds"),
                    d.get("run"), d.get("consistency"), cls.from_dict(wish) if wish else None,
-                   cls.from_dict(decision) if decision else None, d.get("rule"))
+                   cls.from_dict(decision) if decision else None, d.get("rule"), d.get("data"))

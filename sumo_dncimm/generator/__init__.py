@@ -4,7 +4,9 @@
 XX = 01..N, ``XX_recordingMeta.csv``, ``XX_tracksMeta.csv`` and ``XX_tracks.csv``
 exactly as highD releases them, plus SUMO's own log of the lane changes inside
 the recorded rows, ``sumo_truth/XX_laneChanges.csv`` (id, frame of the first row
-in the new lane, SUMO fromLane/toLane index, direction left/right).
+in the new lane, SUMO fromLane/toLane index, direction left/right), and what wrote
+them, ``sumo_truth/XX_generator.json`` (the job, the digest of the generator's code, the
+git commit, the recording's fingerprint and each file's sha256).
 ``python -m sumo_dncimm.generator --help`` is its command line and
 ``python -m sumo_dncimm.generator.shipped`` rebuilds the shipped networks.
 
@@ -33,8 +35,8 @@ every row; see :mod:`.tracks` for the rare rows on a marking.
 from importlib import import_module
 
 _FROM = {"generate": "core", "generate_recording": "core", "layouts_for": "core", "TRUTH_COLUMNS": "core",
-         "TRUTH_DIR": "core", "TRUTH_FILE": "core", "RecordingStats": "stats", "format_stats": "stats",
-         "lane_change_events": "stats", "lane_change_summary": "stats"}
+         "TRUTH_DIR": "core", "TRUTH_FILE": "core", "GENERATOR_FILE": "core", "RecordingStats": "stats",
+         "format_stats": "stats", "lane_change_events": "stats", "lane_change_summary": "stats"}
 __all__ = list(_FROM)
 
 

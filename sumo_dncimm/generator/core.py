@@ -22,7 +22,8 @@ import numpy as np
 from highd_import.columns import (RECORDING_META_COLUMNS, RECORDING_META_FILE, TRACKS_COLUMNS,
                                   TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
 
-from ..common.files import partial_path
+from ..common.files import partial_path, write_text
+from ..common.provenance import generated_record
 from ..sensor import POSITION_NOISE_SD, add_position_noise, check_noise_sd
 from .demand import TRUCK_SHARE
 from .drivers import LateralOptions
@@ -38,6 +39,7 @@ from .writer import write_rows, write_table
 FRAME_RATE = 25  # [Hz]
 TRUTH_DIR = "sumo_truth"
 TRUTH_FILE = "{rid}_laneChanges.csv"
+GENERATOR_FILE = "{rid}_generator.json"  # what wrote the recording (common/provenance.py)
 TRUTH_COLUMNS = ("id", "frame", "fromLane", "toLane", "direction")
 MAX_RECORDINGS = 99  # two-digit recording ids
 MAX_DEMAND = 7000.0  # [veh/h per carriageway] beyond any highway's capacity
@@ -147,9 +149,12 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     write_table(out / TRACKS_META_FILE.format(rid=rid), TRACKS_META_COLUMNS, tables.tracks_meta)
     (out / TRUTH_DIR).mkdir(exist_ok=True)
     write_table(out / TRUTH_DIR / TRUTH_FILE.format(rid=rid), TRUTH_COLUMNS, tables.truth)
-    # recordingMeta last: its presence marks a complete recording.
+    # recordingMeta last of the highD files: its presence marks a complete recording (the
+    # generator record after it needs its fingerprint).
     write_rows(out / RECORDING_META_FILE.format(rid=rid), RECORDING_META_COLUMNS,
                [_recording_meta_row(rid, layout, tables.tracks_meta, tables.frames, meta_rng)])
+    _write_generator_record(out, rid, {"index": int(index), "seed": int(seed), "recipe": recipe,
+                                       "position_noise": float(position_noise), "lateral": options.as_dict()})
     seconds = time.perf_counter() - t0
     info = {"seconds": seconds, "nudged_rows": tables.nudged_rows,
             "overlap_rows": tables.overlap_rows, "drawn": len(run.fleet),
@@ -160,6 +165,19 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     if not stats:
         return info
     return recording_stats(out, rid, recipe_name(recipe), **info)
+
+
+def _write_generator_record(out: Path, rid: str, job: dict) -> None:
+    """``sumo_truth/XX_generator.json``: what wrote recording ``rid`` (the job, the generator's
+    code digest, the git checkout) and the sha256 of its files, so that a copy of the data can be
+    told apart from another made by other code (:mod:`sumo_dncimm.common.provenance`)."""
+    from ..sources.recording import fingerprint  # the fingerprint the model files record
+
+    files = {name.format(rid=rid): out / name.format(rid=rid)
+             for name in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE)}
+    files[f"{TRUTH_DIR}/{TRUTH_FILE.format(rid=rid)}"] = out / TRUTH_DIR / TRUTH_FILE.format(rid=rid)
+    record = generated_record(job, files, fingerprint(out, rid))
+    write_text(out / TRUTH_DIR / GENERATOR_FILE.format(rid=rid), json.dumps(record, indent=1, sort_keys=True) + "\n")
 
 
 def _worker_command(job: dict) -> list[str]:
@@ -183,6 +201,7 @@ def _remove_partial(out: Path, rids: list[str]) -> None:
             for path in (out / name.format(rid=rid), partial_path(out / name.format(rid=rid))):
                 path.unlink(missing_ok=True)
         (out / TRUTH_DIR / TRUTH_FILE.format(rid=rid)).unlink(missing_ok=True)
+        (out / TRUTH_DIR / GENERATOR_FILE.format(rid=rid)).unlink(missing_ok=True)
     for tmp in out.glob(".sumo-run-*"):
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -11,7 +11,6 @@ starts or is written.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import pickle
@@ -23,6 +22,7 @@ import torch
 from .. import settings
 from ..common.errors import InputError
 from ..common.files import atomic_write
+from ..common.provenance import file_sha256
 from ..features import FEATURE_SCHEMA_VERSION, N_FEATURES
 from ..imm import MotionModels
 from .calibration import N_MODES, CalibrationNet, DirectClassifier
@@ -59,14 +59,6 @@ def save_model(path: str | Path, model: DNCIMM | DirectClassifier, info: dict) -
     with atomic_write(path) as tmp:
         torch.save(payload, tmp)
     return path
-
-
-def file_hash(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 _EXPECTED = "a file written by 'sumo-dncimm train'"
@@ -280,5 +272,5 @@ def load_model(path: str | Path, kind: str | None = None) -> tuple[DNCIMM | Dire
         raise InputError(f"cannot be loaded ({str(exc).splitlines()[0]})", file=path,
                          expected=_EXPECTED) from None
     model.eval()
-    info["file_sha256"] = file_hash(path)
+    info["file_sha256"] = file_sha256(path)
     return model, info

@@ -63,6 +63,9 @@ def format_report(name: str, metrics: Metrics) -> str:
                      f"{sup['LK']}/{sup['LCL']}/{sup['LCR']} | "
                      f"{m.robust_prediction_time_s.median:.2f} s | "
                      f"{m.false_alarms_per_hour:.1f} | {m.reversed_after_crossing:.0%} | {m.ece:.3f} |")
+    if metrics.data:  # which copy of the data: compare digests before comparing scores
+        lines.append(f"\ndata: {len(metrics.data['fingerprints'])} recordings of {metrics.data['path']}, "
+                     f"digest {metrics.data['digest']}")
     return "\n".join(lines)
 
 

@@ -22,6 +22,7 @@ from highd_import.reader import read_recording, read_recording_meta
 from highd_import.roadframe import RoadGeometry
 
 from ..common.errors import InputError
+from ..common.provenance import data_digest
 from ..common.selection import discover_recordings, parse_selection
 from ..common.tracks import TrackIndex
 from ..sensor import add_position_noise
@@ -176,6 +177,13 @@ def fingerprint(path: str | Path, rid: str) -> str:
         meta = read_recording_meta(path / f"{rid}_recordingMeta.csv")
     text = "|".join(f"{k}={meta.get(k)}" for k in _FINGERPRINT_KEYS)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def data_record(path: str | Path, rids: list[str]) -> dict:
+    """What a score was measured on: the folder, each recording's fingerprint and the digest of
+    them all (equal digests: the same copy of the data; :mod:`sumo_dncimm.common.provenance`)."""
+    prints = {rid: fingerprint(path, rid) for rid in rids}
+    return {"path": str(path), "fingerprints": prints, "digest": data_digest(prints)}
 
 
 def recording_ids(path: str | Path) -> list[str]:

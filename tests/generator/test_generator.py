@@ -13,9 +13,11 @@ import pytest
 
 from highd_import.columns import (NEIGHBOUR_ID_COLUMNS, RECORDING_META_COLUMNS, RECORDING_META_FILE,
                                   TRACKS_COLUMNS, TRACKS_FILE, TRACKS_META_COLUMNS, TRACKS_META_FILE)
-from sumo_dncimm.generator import (TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, format_stats, generate,
+from sumo_dncimm.common.provenance import file_sha256, source_digest
+from sumo_dncimm.generator import (GENERATOR_FILE, TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, format_stats, generate,
                                    layouts_for)
 from sumo_dncimm.generator.networks import LAYOUTS, NETWORKS_DIR, load_layout
+from sumo_dncimm.sources.recording import fingerprint
 
 pytestmark = pytest.mark.sumo  # the generator drives SUMO
 
@@ -115,6 +117,21 @@ def test_determinism_and_seed(generated, tmp_path):
                                     "lanes": "3" if same[0].layout == "highway3x3" else "2"})
     f = TRACKS_FILE.format(rid="01")
     assert (tmp_path / "other" / f).read_bytes() != (out / f).read_bytes()
+    # what wrote each copy: the same record for the same job, the files' own hashes
+    record = _generator_record(out, "01")
+    assert _generator_record(tmp_path / "same", "01") == record
+    assert record["generator_sha256"] == source_digest() and record["job"]["seed"] == SEED
+    assert record["fingerprint"] == fingerprint(out, "01")
+    assert set(record["files"]) == {RECORDING_META_FILE.format(rid="01"), TRACKS_META_FILE.format(rid="01"), f, t}
+    for name, sha in record["files"].items():
+        assert file_sha256(out / name) == sha, name
+    other = _generator_record(tmp_path / "other", "01")
+    assert other["files"][f] != record["files"][f] and other["fingerprint"] != record["fingerprint"]
+    assert other["job"]["seed"] == SEED + 1
+
+
+def _generator_record(folder: Path, rid: str) -> dict:
+    return json.loads((folder / TRUTH_DIR / GENERATOR_FILE.format(rid=rid)).read_text())
 
 
 def test_first_id_writes_the_same_recording_into_another_folder(generated, tmp_path):

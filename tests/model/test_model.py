@@ -10,6 +10,7 @@ import torch
 from sumo_dncimm import settings
 from sumo_dncimm.cli import main
 from sumo_dncimm.common.errors import InputError
+from sumo_dncimm.common.provenance import data_digest
 from sumo_dncimm.evaluation.metrics import f1_scores, false_alarms_per_hour, robust_prediction_time
 from sumo_dncimm.features import N_FEATURES, RowFeatures, horizon_onehot
 from sumo_dncimm.model.bank import IntentionBank
@@ -201,6 +202,10 @@ def test_train_then_evaluate_end_to_end(imported, trained, tmp_path, capsys):
     assert "| DNC-IMM (this run) |" in printed and "(paper, real highD)" in printed
     m = json.loads(metrics_path.read_text())
     assert m["recordings"] == ["04"]
+    # which copy of the data was scored: its fingerprints and their digest, printed too
+    from sumo_dncimm.sources.recording import fingerprint
+    assert m["data"]["fingerprints"] == {"04": fingerprint(imported, "04")}
+    assert m["data"]["digest"] == data_digest(m["data"]["fingerprints"]) and m["data"]["digest"] in printed
     for h in ("1", "2", "3"):
         hm = m["horizons"][h]
         assert set(hm["f1"]) == {"LK", "LCL", "LCR"} and 0 <= hm["macro_f1"] <= 1
