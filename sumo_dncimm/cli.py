@@ -142,7 +142,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_ablate(args: argparse.Namespace) -> int:
     from .commands.ablate import ablate
 
-    ablate(args.data, args.out, args.epochs, args.seed, args.recordings, args.val, args.lk_ratio)
+    if args.seeds:
+        from .commands.ablate import ablate_seeds
+
+        ablate_seeds(args.data, args.out, args.seeds, args.epochs, args.recordings, args.val, args.lk_ratio)
+    else:
+        ablate(args.data, args.out, args.epochs, args.seed, args.recordings, args.val, args.lk_ratio)
     print(f"wrote {Path(args.out).resolve() / 'ablation.md'} and ablation.json")
     return 0
 
@@ -282,6 +287,26 @@ def _locations(text: str) -> str:
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
+
+
+MAX_SEEDS = 20  # [-] of one ablate --seeds run
+
+
+def _seed_list(text: str) -> list[int]:
+    """``0-2`` or ``0,1,5``: distinct non-negative seeds, in the order given."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            first, last = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a list of seeds (e.g. 0-2 or 0,1,5)") from None
+        if first < 0 or last < first:
+            raise argparse.ArgumentTypeError(f"'{part.strip()}' is not a seed or a rising range of non-negative seeds")
+        seeds.extend(range(first, last + 1))
+    if len(set(seeds)) != len(seeds) or not 1 <= len(seeds) <= MAX_SEEDS:
+        raise argparse.ArgumentTypeError(f"'{text}' must name 1-{MAX_SEEDS} distinct seeds")
+    return seeds
 
 
 def _positive_float(text: str) -> float:
@@ -441,6 +466,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("data", type=Path, metavar="DATA")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="models, metrics and the ablation table")
     _training_options(p)
+    p.add_argument("--seeds", type=_seed_list, metavar="LIST",
+                   help="run the ablation once per seed (e.g. 0-2 or 0,1,5; replaces --seed) and write the mean, "
+                   "the range and in how many seeds the paper's order holds")
     p.set_defaults(func=cmd_ablate)
 
     p = sub.add_parser("cosim", help="run DNC-IMM inside SUMO: replay a recording or free traffic",

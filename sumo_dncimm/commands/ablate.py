@@ -1,5 +1,10 @@
 """``sumo-dncimm ablate``: the four DNC-IMM configurations and a direct classifier,
-trained on one split and scored on its test recordings, beside the paper's rows."""
+trained on one split and scored on its test recordings, beside the paper's rows.
+
+With ``--seeds`` the whole ablation runs once per seed (``seed-K/``) and ``ablation.md`` /
+``ablation.json`` give the mean and range over the seeds and in how many of them the paper's
+order holds: two seeds of one recipe differ by more than the variants do on our data, so an
+order seen in one seed is not evidence."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,6 +12,7 @@ from pathlib import Path
 from .. import settings
 from ..common.files import write_json, write_text
 from ..model.dncimm import VARIANT_NAMES, VARIANTS
+from ..model.modelfile import load_model
 from ..plots.common import FigureFile
 from ..plots.confusion import plot_confusion
 from ..progress import say
@@ -89,3 +95,106 @@ def write_ablation_report(out: Path, results: dict, split: dict, data: Path, lab
         figures.append(attempt("confusion", plot_confusion, results["full"]["metrics"], figs, "confusion-full",
                                f"DNC-IMM (full), recordings {', '.join(split['test'])}"))
     return ablation_report(out, results, split, data, label, epochs, seed, lk_ratio, figures)
+
+
+# The paper's claim checked per seed: DNC-IMM above each of these in mean macro F1.
+ORDER_BELOW_FULL = ("likelihood-only", "transition-only", "no-neural")
+
+
+def ablate_seeds(data: Path, out: Path, seeds: list[int], epochs: int = settings.EPOCHS,
+                 recordings: str | None = None, val: str | None = None,
+                 lk_ratio: float = settings.TRAIN_LK_RATIO) -> dict:
+    """:func:`ablate` once per seed into ``out/seed-K``, then the summary over seeds in
+    ``out/ablation.md`` / ``ablation.json`` (:func:`seeds_summary`)."""
+    out = Path(out)
+    runs = {}
+    for seed in seeds:
+        say(f"=== seed {seed} ({len(runs) + 1} of {len(seeds)}) ===")
+        runs[seed] = ablate(data, out / f"seed-{seed}", epochs, seed, recordings, val, lk_ratio)
+    summary = seeds_summary(runs, {seed: _validation_f1(out / f"seed-{seed}" / "full.pt") for seed in seeds})
+    label = f"the recordings in {Path(data).resolve()}"
+    write_json(out / "ablation.json", {"data": str(Path(data).resolve()), "seeds": list(seeds), **summary})
+    md = seeds_markdown(summary, label)
+    write_text(out / "ablation.md", md)
+    print(md)
+    return summary
+
+
+def _validation_f1(model_path: Path) -> float:
+    """The full model's mean macro F1 on its validation recordings at its best epoch."""
+    _, info = load_model(model_path)
+    return float(info["history"][info["best_epoch"] - 1]["val_mean_macro_f1"])
+
+
+def _scores(metrics) -> dict:
+    h = metrics.horizons
+    return {"f1": [h[k].macro_f1 for k in settings.HORIZONS_S], "mean": metrics.mean_macro_f1,
+            "fa": [h[k].false_alarms_per_hour for k in settings.HORIZONS_S]}
+
+
+def seeds_summary(runs: dict[int, dict], validation: dict[int, float]) -> dict:
+    """Per variant and seed the test scores (argmax and decision rule: macro F1 per horizon,
+    mean macro F1, false alarms per hour), their mean and range over seeds, the seeds in
+    which the paper's order holds (DNC-IMM's mean macro F1 above each of
+    ``ORDER_BELOW_FULL``), and the seed whose full model scored best on its validation
+    recordings (a choice that does not look at the test recordings)."""
+    seeds = list(runs)
+    per = {v: {s: {"argmax": _scores(runs[s][v]["metrics"]),
+                   "rule": _scores(runs[s][v]["metrics"].decision) if runs[s][v]["metrics"].decision else None}
+               for s in seeds} for v in ABLATION if all(v in runs[s] for s in seeds)}
+
+    def spread(rows: list[dict]) -> dict:
+        return {"f1": [sum(r["f1"][k] for r in rows) / len(rows) for k in range(len(settings.HORIZONS_S))],
+                "mean": sum(r["mean"] for r in rows) / len(rows),
+                "mean_range": [min(r["mean"] for r in rows), max(r["mean"] for r in rows)],
+                "fa": [sum(r["fa"][k] for r in rows) / len(rows) for k in range(len(settings.HORIZONS_S))]}
+
+    summary = {}
+    for v, by_seed in per.items():
+        summary[v] = {"per_seed": {str(s): r for s, r in by_seed.items()},
+                      "argmax": spread([r["argmax"] for r in by_seed.values()])}
+        if all(r["rule"] for r in by_seed.values()):
+            summary[v]["rule"] = spread([r["rule"] for r in by_seed.values()])
+    holds = [s for s in seeds if "full" in per and all(
+        per["full"][s]["argmax"]["mean"] > per[v][s]["argmax"]["mean"] for v in ORDER_BELOW_FULL if v in per)]
+    in_mean = "full" in summary and all(summary["full"]["argmax"]["mean"] > summary[v]["argmax"]["mean"]
+                                        for v in ORDER_BELOW_FULL if v in summary)
+    best = max(seeds, key=lambda s: validation[s])
+    return {"variants": summary, "order_holds_in_seeds": holds, "order_holds_in_mean": bool(in_mean),
+            "validation_mean_macro_f1": {str(s): validation[s] for s in seeds}, "best_seed_by_validation": best}
+
+
+def seeds_markdown(summary: dict, data_label: str) -> str:
+    seeds = [int(s) for s in summary["validation_mean_macro_f1"]]
+    variants = summary["variants"]
+    lines = [f"# Ablation over {len(seeds)} seeds ({', '.join(map(str, seeds))}) on {data_label}", "",
+             "Mean over the seeds; the range of mean macro F1 over the seeds in brackets. Each seed's own "
+             "table: seed-K/ablation.md.", "",
+             "| Method | F1@1s | F1@2s | F1@3s | Mean (range) | false alarms / h (1 / 2 / 3 s) |",
+             "|---|---|---|---|---|---|"]
+    for v in ABLATION:
+        for kind, suffix in (("argmax", ""), ("rule", ", decision rule")):
+            r = variants.get(v, {}).get(kind)
+            if r:
+                lo, hi = r["mean_range"]
+                lines.append(f"| {VARIANT_NAMES[v]} (ours){suffix} | " + " | ".join(f"{x:.4f}" for x in r["f1"])
+                             + f" | {r['mean']:.4f} ({lo:.4f}-{hi:.4f}) | "
+                             + " / ".join(f"{x:.0f}" for x in r["fa"]) + " |")
+    lines += paper_rows()
+    names = [v for v in ABLATION if v in variants]
+    lines += ["", "Mean macro F1 per seed (argmax):", "",
+              "| seed | " + " | ".join(VARIANT_NAMES[v] for v in names) + " | validation (DNC-IMM) | order holds |",
+              "|---" * (len(names) + 3) + "|"]
+    for s in seeds:
+        cells = [f"{variants[v]['per_seed'][str(s)]['argmax']['mean']:.4f}" for v in names]
+        lines.append(f"| {s} | " + " | ".join(cells) + f" | {summary['validation_mean_macro_f1'][str(s)]:.4f} | "
+                     + ("yes" if s in summary["order_holds_in_seeds"] else "no") + " |")
+    n_hold = len(summary["order_holds_in_seeds"])
+    lines += ["", f"The paper's order (DNC-IMM above Likelihood-only, Transition-only and No Neural IMM in mean "
+              f"macro F1) holds in {n_hold} of {len(seeds)} seeds, and "
+              + ("holds" if summary["order_holds_in_mean"] else "does not hold") + " in the mean over them. "
+              f"Best on the validation recordings: seed {summary['best_seed_by_validation']} "
+              f"(seed-{summary['best_seed_by_validation']}/full.pt).", "",
+              "Rows marked *paper, real highD* are Byun & Kong's figures on the real highD dataset, shown for "
+              "reference only; ours are measured on the data named above."]
+    return "\n".join(lines) + "\n"
