@@ -74,6 +74,7 @@ TRAIN_SETTLE_AFTER_S = _TR.train_settle_after_s  # [s]
 TRAIN_LK_RATIO = _TR.train_lk_ratio  # [-]
 LK_LOSS_SHARE = _TR.lk_loss_share  # [-]
 LAMBDA_LK_PATH = _TR.lambda_lk_path  # [-]
+AVERAGE_LAST_EPOCHS = _TR.average_last_epochs  # [epochs] 0: best epoch; N: weights averaged over the last N
 SPLIT = _TR.split
 SEED = _TR.seed
 TRAIN_THREADS = _TR.train_threads

@@ -60,7 +60,7 @@ def training_settings(cfg: TrainConfig, lk_ratio: float) -> Config:
         DEFAULT.training, epochs=cfg.epochs, batch_size=cfg.batch_size, learning_rate=cfg.lr,
         weight_decay=cfg.weight_decay, lambda_delta=cfg.lambda_delta, lambda_invalid=cfg.lambda_invalid,
         seed=cfg.seed, train_lk_ratio=lk_ratio, lk_loss_share=cfg.lk_loss_share,
-        lambda_lk_path=cfg.lambda_lk_path))
+        lambda_lk_path=cfg.lambda_lk_path, average_last_epochs=cfg.average_last))
 
 
 def model_info(cfg: TrainConfig, split: dict, result: TrainResult, data: Path, lk_ratio: float,
@@ -72,7 +72,7 @@ def model_info(cfg: TrainConfig, split: dict, result: TrainResult, data: Path, l
         "window_frames": window_frames(), "samples": {"train": n_train, "val": n_val},
         "history": [{k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
                      for k, v in row.items()} for row in result.history],
-        "best_epoch": result.best_epoch, "train_seconds": result.seconds,
+        "best_epoch": result.best_epoch, "averaged": result.averaged, "train_seconds": result.seconds,
         "versions": {"sumo_dncimm": __version__, "torch": torch.__version__,
                      "python": platform.python_version()},
         "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",

@@ -105,6 +105,10 @@ class TrainingConfig:
     lambda_lk_path: float = 1.0  # [-] weight of -log mu[LK] on every step of the LK samples' windows
     split: tuple[int, ...] = (43, 5, 12)  # train / validation / test recordings, as proportions
     seed: int = 0
+    # [epochs] 0: keep the epoch best on validation; N: the mean of the weights after each of
+    # the last N epochs (stochastic weight averaging: less spread between seeds than a pick
+    # by a small validation set)
+    average_last_epochs: int = 0
     train_threads: int | None = None  # [-] torch threads for training (None: SUMO_DNCIMM_TRAIN_THREADS, else 1)
 
 

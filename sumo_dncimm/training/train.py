@@ -50,6 +50,7 @@ class TrainConfig:
     lk_loss_share: float = settings.LK_LOSS_SHARE
     lambda_lk_path: float = settings.LAMBDA_LK_PATH
     seed: int = settings.SEED
+    average_last: int = settings.AVERAGE_LAST_EPOCHS  # 0: the best epoch; N: the mean weights of the last N
 
 
 @dataclass
@@ -58,6 +59,7 @@ class TrainResult:
     history: list = field(default_factory=list)  # one dict per epoch
     best_epoch: int = 0
     seconds: float = 0.0
+    averaged: dict | None = None  # with average_last: the epochs averaged and the average's validation
 
 
 def normalisation(train: WindowSet) -> tuple[torch.Tensor, torch.Tensor]:
@@ -216,6 +218,8 @@ def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainR
     val_g = torch.from_numpy(val_set.sample_features()) if direct else None
     n_batches = int(np.ceil(len(train_set) / cfg.batch_size))
     best, best_state = -1.0, None
+    average_from = cfg.epochs - cfg.average_last + 1 if cfg.average_last else None
+    acc: dict[str, torch.Tensor] | None = None
     bar = Progress(cfg.epochs * n_batches, f"train {cfg.variant}", "batch")
     model.train()
     for epoch in range(1, cfg.epochs + 1):
@@ -243,12 +247,33 @@ def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainR
         improved = val["val_mean_macro_f1"] > best
         if improved:
             best, best_state, result.best_epoch = val["val_mean_macro_f1"], copy.deepcopy(model.state_dict()), epoch
+        if average_from is not None and epoch >= average_from:
+            acc = _accumulate(acc, model.state_dict())
         f1 = " / ".join(f"{v:.3f}" for v in val["val_macro_f1"].values())
         say(f"epoch {epoch}/{cfg.epochs}: loss {epoch_loss[0]:.4f} (post {epoch_loss[1]:.4f}, "
             f"delta {epoch_loss[2]:.4f}, invalid {epoch_loss[3]:.4f}); val loss {val['val_loss']:.4f}, "
             f"val macro F1 {f1} (1/2/3 s){'  *best' if improved else ''}")
     bar.close()
-    model.load_state_dict(best_state)
+    if acc is not None:
+        n = cfg.epochs - average_from + 1
+        model.load_state_dict({k: (v / n).to(best_state[k].dtype) for k, v in acc.items()})
+        model.eval()
+        val = _validate(model, val_set, cfg, val_g)
+        result.averaged = {"from_epoch": average_from, "to_epoch": cfg.epochs, **val}
+        f1 = " / ".join(f"{v:.3f}" for v in val["val_macro_f1"].values())
+        say(f"weights averaged over epochs {average_from}-{cfg.epochs}: val loss {val['val_loss']:.4f}, "
+            f"val macro F1 {f1} (1/2/3 s)")
+    else:
+        model.load_state_dict(best_state)
     model.eval()
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _accumulate(acc: dict | None, state: dict) -> dict:
+    """The running sum (float64) of the weights of the epochs averaged."""
+    if acc is None:
+        return {k: v.detach().to(torch.float64).clone() for k, v in state.items()}
+    for k, v in state.items():
+        acc[k] += v.detach().to(torch.float64)
+    return acc
