@@ -21,6 +21,7 @@ from ..reports.tables import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_rows
 from ..training.split import choose_split
 from .evaluate import evaluate_model
 from .figures import ablation_figure, attempt, variant_models
+from ..training.train import kept_epochs
 from .train import prepare, train_model
 
 ABLATION = VARIANTS + ("direct",)
@@ -36,7 +37,8 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
     lines += paper_rows()
     lines += ["", "Rows marked *paper, real highD* are Byun & Kong's figures on the real highD "
               "dataset, shown for reference only; ours are measured on the data named above.", "",
-              "| Method | train time [s] | best epoch | robust pred. time @2 s (median) [s] | false alarms/h @2 s |",
+              "| Method | train time [s] | weights kept (epochs) | robust pred. time @2 s (median) [s] | "
+              "false alarms/h @2 s |",
               "|---|---|---|---|---|"]
     for variant in ABLATION:
         if variant in results:
@@ -44,7 +46,7 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
             m2 = r["metrics"].horizons.get(2)
             lead = m2.robust_prediction_time_s.median if m2 else float("nan")
             alarms = m2.false_alarms_per_hour if m2 else float("nan")
-            lines.append(f"| {VARIANT_NAMES[variant]} | {r['train_seconds']:.0f} | {r['best_epoch']} | "
+            lines.append(f"| {VARIANT_NAMES[variant]} | {r['train_seconds']:.0f} | {r.get('kept', r['best_epoch'])} | "
                          f"{lead:.2f} | {alarms:.1f} |")
     return "\n".join(lines) + "\n"
 
@@ -64,7 +66,7 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
         metrics = evaluate_model(data, path, out / f"{variant}.metrics.json",
                                  ",".join(split["test"]), quiet=True, report=False)
         results[variant] = {"metrics": metrics, "train_seconds": res.seconds,
-                            "best_epoch": res.best_epoch, "model": str(path)}
+                            "best_epoch": res.best_epoch, "kept": kept_epochs(res), "model": str(path)}
     label = data_label or f"the recordings in {Path(data).resolve()}"
     paper = {k: dict(zip(("1", "2", "3"), v)) for k, v in PAPER_HIGHD.items()}
     write_json(out / "ablation.json", {"split": split, "data": str(Path(data).resolve()),
@@ -121,8 +123,10 @@ def ablate_seeds(data: Path, out: Path, seeds: list[int], epochs: int = settings
 
 
 def _validation_f1(model_path: Path) -> float:
-    """The full model's mean macro F1 on its validation recordings at its best epoch."""
+    """The full model's mean macro F1 on its validation recordings (of the weights it kept)."""
     _, info = load_model(model_path)
+    if info.get("averaged"):
+        return float(info["averaged"]["val_mean_macro_f1"])
     return float(info["history"][info["best_epoch"] - 1]["val_mean_macro_f1"])
 
 

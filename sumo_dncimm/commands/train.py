@@ -18,7 +18,7 @@ from ..sources.recording import fingerprint, open_recordings
 from ..training.dataset import WINDOW_COLUMNS, WindowSet, build_windows, concat_windows, window_frames
 from ..training.samples import samples_of
 from ..training.split import choose_split
-from ..training.train import TrainConfig, TrainResult, train
+from ..training.train import TrainConfig, TrainResult, kept_epochs, train
 
 
 def windows_of(data: Path, rids: list[str], lk_ratio: float, seed: int) -> WindowSet | None:
@@ -92,5 +92,5 @@ def train_model(data: Path, out: Path, variant: str = "full", epochs: int = sett
     info = model_info(cfg, split, result, data, lk_ratio, len(train_set), len(val_set))
     info["fingerprints"] = {rid: fingerprint(data, rid) for rid in split["train"] + split["val"]}
     save_model(out, result.model, info)
-    say(f"trained {variant} in {result.seconds:.1f} s (best epoch {result.best_epoch}); wrote {out}")
+    say(f"trained {variant} in {result.seconds:.1f} s (weights kept: {kept_epochs(result)}); wrote {out}")
     return Path(out), result, info

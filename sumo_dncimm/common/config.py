@@ -108,7 +108,7 @@ class TrainingConfig:
     # [epochs] 0: keep the epoch best on validation; N: the mean of the weights after each of
     # the last N epochs (stochastic weight averaging: less spread between seeds than a pick
     # by a small validation set)
-    average_last_epochs: int = 0
+    average_last_epochs: int = 10
     train_threads: int | None = None  # [-] torch threads for training (None: SUMO_DNCIMM_TRAIN_THREADS, else 1)
 
 

@@ -129,11 +129,11 @@ def ablation_report(out: Path, results: dict, split: dict, data: Path, label: st
     rows = []
     for v, r in results.items():
         m2 = r["metrics"].horizons.get(settings.HEADLINE_HORIZON_S)
-        rows.append([VARIANT_NAMES[v], fmt(r["train_seconds"], 1), r["best_epoch"],
+        rows.append([VARIANT_NAMES[v], fmt(r["train_seconds"], 1), r.get("kept", r["best_epoch"]),
                      fmt(m2.robust_prediction_time_s.median if m2 else None, 2),
                      fmt(m2.false_alarms_per_hour if m2 else None, 1),
                      (r["metrics"].model or {}).get("sha256", "")[:12]])
-    rep.table(["Method", "train time [s]", "best epoch", f"robust pred. time @{settings.HEADLINE_HORIZON_S} s "
+    rep.table(["Method", "train time [s]", "weights kept (epochs)", f"robust pred. time @{settings.HEADLINE_HORIZON_S} s "
                "(median) [s]", f"false alarms/h @{settings.HEADLINE_HORIZON_S} s", "model sha256"], rows)
     rep.section("Figures")
     add_figures(rep, out, figures)

@@ -15,8 +15,11 @@ lane-keeping frames without tilting the posterior towards LK.
 
 Gradients flow through every IMM step of the window (TRAIN_WINDOW_S, 1 s by default:
 the IMM starts at the window's first frame and is calibrated at the 25 frames up to the
-sample). AdamW with the paper's hyper-parameters; the checkpoint kept is the one with
-the best validation macro F1 (mean over horizons, on the validation windows).
+sample). AdamW with the paper's hyper-parameters. The weights kept are the mean of the
+weights after each of the last AVERAGE_LAST_EPOCHS epochs (stochastic weight averaging: seeds
+of the shipped recipe spread far less than when the epoch best on the small validation set is
+kept; the README's Results give the figures); with 0, that best epoch (validation macro F1,
+mean over horizons).
 """
 from __future__ import annotations
 
@@ -218,7 +221,8 @@ def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainR
     val_g = torch.from_numpy(val_set.sample_features()) if direct else None
     n_batches = int(np.ceil(len(train_set) / cfg.batch_size))
     best, best_state = -1.0, None
-    average_from = cfg.epochs - cfg.average_last + 1 if cfg.average_last else None
+    # a run of fewer epochs than average_last averages all of them
+    average_from = max(1, cfg.epochs - cfg.average_last + 1) if cfg.average_last else None
     acc: dict[str, torch.Tensor] | None = None
     bar = Progress(cfg.epochs * n_batches, f"train {cfg.variant}", "batch")
     model.train()
@@ -268,6 +272,13 @@ def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainR
     model.eval()
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def kept_epochs(result: TrainResult) -> str:
+    """Which weights training kept, for tables: ``mean 11-20`` (averaged) or ``best 16``."""
+    if result.averaged:
+        return f"mean {result.averaged['from_epoch']}-{result.averaged['to_epoch']}"
+    return f"best {result.best_epoch}"
 
 
 def _accumulate(acc: dict | None, state: dict) -> dict:

@@ -47,3 +47,20 @@ def test_without_averaging_the_best_epoch_is_kept(monkeypatch):
     train, val = _sets()
     res = T._train(train, val, T.TrainConfig(variant="full", epochs=2, seed=2, batch_size=32, average_last=0))
     assert res.averaged is None and res.best_epoch in (1, 2)
+
+
+def test_a_run_shorter_than_the_average_averages_every_epoch(monkeypatch):
+    seen = []
+    real = T._accumulate
+
+    def spy(acc, state):
+        seen.append({k: v.detach().clone() for k, v in state.items()})
+        return real(acc, state)
+
+    monkeypatch.setattr(T, "_accumulate", spy)
+    train, val = _sets()
+    res = T._train(train, val, T.TrainConfig(variant="full", epochs=2, seed=2, batch_size=32, average_last=10))
+    assert len(seen) == 2 and res.averaged["from_epoch"] == 1 and T.kept_epochs(res) == "mean 1-2"
+    for k, v in res.model.state_dict().items():  # the mean of the two, not their sum over 10
+        torch.testing.assert_close(v, ((seen[0][k].double() + seen[1][k].double()) / 2).to(v.dtype),
+                                   rtol=0, atol=0, msg=k)

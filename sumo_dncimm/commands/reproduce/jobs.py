@@ -124,6 +124,7 @@ def windows_job(plan: dict, layout: Layout, rid: str) -> dict:
 
 def train_job(plan: dict, layout: Layout, variant: str, threads: int) -> dict:
     from ...training.store import load_parts
+    from ...training.train import kept_epochs
     from ..train import train_model
 
     opts, split = plan["options"], plan["split"]
@@ -141,7 +142,8 @@ def train_job(plan: dict, layout: Layout, variant: str, threads: int) -> dict:
     path, result, _ = train_model(layout.work, layout.model(variant), variant, opts["epochs"], opts["seed"],
                                   split={k: split[k] for k in ("train", "val", "test")}, sets=tuple(sets),
                                   lk_ratio=opts["lk_ratio"])
-    return {"model": str(path), "best_epoch": result.best_epoch, "train_seconds": result.seconds,
+    return {"model": str(path), "best_epoch": result.best_epoch, "kept": kept_epochs(result),
+            "train_seconds": result.seconds,
             "samples": {"train": len(sets[0]), "val": len(sets[1])}, "epochs": len(result.history)}
 
 
