@@ -13,6 +13,8 @@ import hashlib
 import subprocess
 from functools import lru_cache
 from importlib import metadata
+
+from .version import __version__
 from pathlib import Path
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # sumo_dncimm/
@@ -70,6 +72,18 @@ def installed_version(distribution: str) -> str | None:
         return None
 
 
+FINGERPRINT_KEYS = ("id", "locationId", "month", "weekDay", "startTime", "duration",
+                    "numVehicles", "totalDrivenDistance", "totalDrivenTime")
+
+
+def meta_fingerprint(meta: dict) -> str:
+    """A short hash of a recording's meta data (recordingMeta's values, read as
+    :func:`highd_import.reader.read_recording_meta` reads them): tells whether two
+    recordings of one id are the same (model files record it for their training recordings)."""
+    text = "|".join(f"{k}={meta.get(k)}" for k in FINGERPRINT_KEYS)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
 def data_digest(fingerprints: dict[str, str]) -> str:
     """Short digest of a data set from its recordings' fingerprints ``{rid: fp}``
     (:func:`sumo_dncimm.sources.recording.fingerprint`): equal digests, the same recordings."""
@@ -77,13 +91,12 @@ def data_digest(fingerprints: dict[str, str]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:DIGEST_CHARS]
 
 
-def generated_record(job: dict, files: dict[str, Path], fingerprint: str) -> dict:
+def generated_record(job: dict, files: dict[str, Path]) -> dict:
     """What ``generate`` writes beside a recording (``sumo_truth/XX_generator.json``): the
     job (seed, index, recipe, lateral model, sensor noise), the package's and SUMO's versions, the digest of
-    the generator's code, the git checkout where there is one, the recording's fingerprint
-    and the sha256 of each file written."""
-    from .version import __version__
+    the generator's code, the git checkout where there is one and the sha256 of each file
+    written."""
     return {"job": job, "sumo_dncimm": __version__, "sumo": installed_version("eclipse-sumo"),
             "generator_sha256": source_digest(),
-            "git": git_state(), "fingerprint": fingerprint,
+            "git": git_state(),
             "files": {name: file_sha256(p) for name, p in sorted(files.items())}}

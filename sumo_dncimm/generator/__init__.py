@@ -6,7 +6,7 @@ exactly as highD releases them, plus SUMO's own log of the lane changes inside
 the recorded rows, ``sumo_truth/XX_laneChanges.csv`` (id, frame of the first row
 in the new lane, SUMO fromLane/toLane index, direction left/right), and what wrote
 them, ``sumo_truth/XX_generator.json`` (the job, the digest of the generator's code, the
-git commit, the recording's fingerprint and each file's sha256).
+git commit and each file's sha256).
 ``python -m sumo_dncimm.generator --help`` is its command line and
 ``python -m sumo_dncimm.generator.shipped`` rebuilds the shipped networks.
 

@@ -150,7 +150,7 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
     (out / TRUTH_DIR).mkdir(exist_ok=True)
     write_table(out / TRUTH_DIR / TRUTH_FILE.format(rid=rid), TRUTH_COLUMNS, tables.truth)
     # recordingMeta last of the highD files: its presence marks a complete recording (the
-    # generator record after it needs its fingerprint).
+    # generator record after it hashes it too).
     write_rows(out / RECORDING_META_FILE.format(rid=rid), RECORDING_META_COLUMNS,
                [_recording_meta_row(rid, layout, tables.tracks_meta, tables.frames, meta_rng)])
     _write_generator_record(out, rid, {"index": int(index), "seed": int(seed), "recipe": recipe,
@@ -171,12 +171,10 @@ def _write_generator_record(out: Path, rid: str, job: dict) -> None:
     """``sumo_truth/XX_generator.json``: what wrote recording ``rid`` (the job, the generator's
     code digest, the git checkout) and the sha256 of its files, so that a copy of the data can be
     told apart from another made by other code (:mod:`sumo_dncimm.common.provenance`)."""
-    from ..sources.recording import fingerprint  # the fingerprint the model files record
-
     files = {name.format(rid=rid): out / name.format(rid=rid)
              for name in (RECORDING_META_FILE, TRACKS_META_FILE, TRACKS_FILE)}
     files[f"{TRUTH_DIR}/{TRUTH_FILE.format(rid=rid)}"] = out / TRUTH_DIR / TRUTH_FILE.format(rid=rid)
-    record = generated_record(job, files, fingerprint(out, rid))
+    record = generated_record(job, files)
     write_text(out / TRUTH_DIR / GENERATOR_FILE.format(rid=rid), json.dumps(record, indent=1, sort_keys=True) + "\n")
 
 

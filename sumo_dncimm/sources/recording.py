@@ -6,7 +6,6 @@ validated in memory by :mod:`highd_import`) or a work folder written by
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import zlib
 from dataclasses import dataclass
@@ -22,7 +21,7 @@ from highd_import.reader import read_recording, read_recording_meta
 from highd_import.roadframe import RoadGeometry
 
 from ..common.errors import InputError
-from ..common.provenance import data_digest
+from ..common.provenance import data_digest, meta_fingerprint
 from ..common.selection import discover_recordings, parse_selection
 from ..common.tracks import TrackIndex
 from ..sensor import add_position_noise
@@ -161,10 +160,6 @@ def open_recordings(path: str | Path, selection: str | None = None,
     return [load_raw(path, rid) for rid in chosen]
 
 
-_FINGERPRINT_KEYS = ("id", "locationId", "month", "weekDay", "startTime", "duration",
-                     "numVehicles", "totalDrivenDistance", "totalDrivenTime")
-
-
 def fingerprint(path: str | Path, rid: str) -> str:
     """A short hash of a recording's meta data (read from recordingMeta or the import's
     recording.json, not the tracks): tells whether two recordings of one id are the same."""
@@ -175,8 +170,7 @@ def fingerprint(path: str | Path, rid: str) -> str:
         meta = _read_imported(where, lambda p: dict(json.loads(p.read_text())["meta"]))
     else:
         meta = read_recording_meta(path / f"{rid}_recordingMeta.csv")
-    text = "|".join(f"{k}={meta.get(k)}" for k in _FINGERPRINT_KEYS)
-    return hashlib.sha1(text.encode()).hexdigest()[:16]
+    return meta_fingerprint(meta)
 
 
 def data_record(path: str | Path, rids: list[str]) -> dict:

@@ -17,7 +17,6 @@ from sumo_dncimm.common.provenance import file_sha256, source_digest
 from sumo_dncimm.generator import (GENERATOR_FILE, TRUTH_COLUMNS, TRUTH_DIR, TRUTH_FILE, format_stats, generate,
                                    layouts_for)
 from sumo_dncimm.generator.networks import LAYOUTS, NETWORKS_DIR, load_layout
-from sumo_dncimm.sources.recording import fingerprint
 
 pytestmark = pytest.mark.sumo  # the generator drives SUMO
 
@@ -121,12 +120,11 @@ def test_determinism_and_seed(generated, tmp_path):
     record = _generator_record(out, "01")
     assert _generator_record(tmp_path / "same", "01") == record
     assert record["generator_sha256"] == source_digest() and record["job"]["seed"] == SEED
-    assert record["fingerprint"] == fingerprint(out, "01")
     assert set(record["files"]) == {RECORDING_META_FILE.format(rid="01"), TRACKS_META_FILE.format(rid="01"), f, t}
     for name, sha in record["files"].items():
         assert file_sha256(out / name) == sha, name
     other = _generator_record(tmp_path / "other", "01")
-    assert other["files"][f] != record["files"][f] and other["fingerprint"] != record["fingerprint"]
+    assert other["files"][f] != record["files"][f]
     assert other["job"]["seed"] == SEED + 1
 
 
