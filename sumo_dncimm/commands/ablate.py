@@ -174,15 +174,15 @@ def seeds_markdown(summary: dict, data_label: str) -> str:
     lines = [f"# Ablation over {len(seeds)} seeds ({', '.join(map(str, seeds))}) on {data_label}", "",
              "Mean over the seeds; the range of mean macro F1 over the seeds in brackets. Each seed's own "
              "table: seed-K/ablation.md.", "",
-             "| Method | F1@1s | F1@2s | F1@3s | Mean (range) | false alarms / h (1 / 2 / 3 s) |",
-             "|---|---|---|---|---|---|"]
+             "| Method | F1@1s | F1@2s | F1@3s | 2-3 s | Mean (range) | false alarms / h (1 / 2 / 3 s) |",
+             "|---|---|---|---|---|---|---|"]
     for v in ABLATION:
         for kind, suffix in (("argmax", ""), ("rule", ", decision rule")):
             r = variants.get(v, {}).get(kind)
             if r:
                 lo, hi = r["mean_range"]
                 lines.append(f"| {VARIANT_NAMES[v]} (ours){suffix} | " + " | ".join(f"{x:.4f}" for x in r["f1"])
-                             + f" | {r['mean']:.4f} ({lo:.4f}-{hi:.4f}) | "
+                             + f" | {(r['f1'][1] + r['f1'][2]) / 2:.4f} | {r['mean']:.4f} ({lo:.4f}-{hi:.4f}) | "
                              + " / ".join(f"{x:.0f}" for x in r["fa"]) + " |")
     lines += paper_rows()
     names = [v for v in ABLATION if v in variants]

@@ -39,7 +39,11 @@ def test_summary_means_ranges_order_and_validation_choice():
     assert summary["best_seed_by_validation"] == 1
     md = ab.seeds_markdown(summary, "hand-made scores")
     assert "holds in 1 of 2 seeds, and holds in the mean" in md
-    assert "| DNC-IMM (ours) | 0.9300 | 0.9400 | 0.9500 | 0.9400 (0.9300-0.9500) | 15 / 30 / 45 |" in md
+    assert "| DNC-IMM (ours) | 0.9300 | 0.9400 | 0.9500 | 0.9450 | 0.9400 (0.9300-0.9500) | 15 / 30 / 45 |" in md
+    header = next(line for line in md.splitlines() if line.startswith("| Method"))
+    for line in md.splitlines():  # our rows and the paper's have the header's columns
+        if "(ours)" in line or "(paper, real highD)" in line:
+            assert line.count("|") == header.count("|"), line
     assert "| 0 | 0.9300 | 0.9400 | 0.9000 | 0.4600 | 0.9200 | 0.9100 | no |" in md
     assert "(paper, real highD)" in md
 
