@@ -74,7 +74,8 @@ def robustness(data: Path, model_path: Path, noise: str | list[float], out: Path
     write_json(out / "robustness.json", {"data": scored["path"], "model": str(model_path),
                                          "model_sha256": info.get("file_sha256"),
                                          "recordings": [r.rid for r in recs], "seed": seed,
-                                         "fingerprints": scored["fingerprints"], "data_digest": scored["digest"],
+                                         "fingerprints": scored["fingerprints"],
+                                         "tracks_sha256": scored["tracks_sha256"], "data_digest": scored["digest"],
                                          "results": [r.to_dict() for r in results]})
     md = robustness_markdown(results, label)
     write_text(out / "robustness.md", md)

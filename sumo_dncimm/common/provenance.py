@@ -5,7 +5,7 @@ data is the copy that was scored. Generated recordings depend on the generator's
 (a change of a driver model changes every file), so ``generate`` writes beside each
 recording the digest of that code and the hash of each file it wrote
 (:func:`generated_record`), and ``evaluate`` records a digest of the data it scored
-(:func:`data_digest` over the recordings' fingerprints).
+(:func:`data_digest` over the sha256 of the recordings' tracks files).
 """
 from __future__ import annotations
 
@@ -84,10 +84,10 @@ def meta_fingerprint(meta: dict) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def data_digest(fingerprints: dict[str, str]) -> str:
-    """Short digest of a data set from its recordings' fingerprints ``{rid: fp}``
-    (:func:`sumo_dncimm.sources.recording.fingerprint`): equal digests, the same recordings."""
-    text = "|".join(f"{rid}={fp}" for rid, fp in sorted(fingerprints.items()))
+def data_digest(hashes: dict[str, str]) -> str:
+    """Short digest of a data set from one hash per recording ``{rid: hash}`` (``evaluate``:
+    the sha256 of each recording's tracks file): equal digests, the same recordings."""
+    text = "|".join(f"{rid}={h}" for rid, h in sorted(hashes.items()))
     return hashlib.sha256(text.encode()).hexdigest()[:DIGEST_CHARS]
 
 

@@ -21,7 +21,7 @@ from highd_import.reader import read_recording, read_recording_meta
 from highd_import.roadframe import RoadGeometry
 
 from ..common.errors import InputError
-from ..common.provenance import data_digest, meta_fingerprint
+from ..common.provenance import data_digest, file_sha256, meta_fingerprint
 from ..common.selection import discover_recordings, parse_selection
 from ..common.tracks import TrackIndex
 from ..sensor import add_position_noise
@@ -173,11 +173,24 @@ def fingerprint(path: str | Path, rid: str) -> str:
     return meta_fingerprint(meta)
 
 
+def tracks_file(path: str | Path, rid: str) -> Path:
+    """The file that holds recording ``rid``'s rows: an import's ``tracks.parquet`` or
+    highD's ``XX_tracks.csv``."""
+    path = Path(path)
+    kind, _ = available(path)
+    if kind == "single":
+        return path / "tracks.parquet"
+    return path / rid / "tracks.parquet" if kind == "imported" else path / f"{rid}_tracks.csv"
+
+
 def data_record(path: str | Path, rids: list[str]) -> dict:
-    """What a score was measured on: the folder, each recording's fingerprint and the digest of
-    them all (equal digests: the same copy of the data; :mod:`sumo_dncimm.common.provenance`)."""
-    prints = {rid: fingerprint(path, rid) for rid in rids}
-    return {"path": str(path), "fingerprints": prints, "digest": data_digest(prints)}
+    """What a score was measured on: the folder, each recording's fingerprint (its meta data,
+    as model files record it), the sha256 of each recording's tracks file and the digest of
+    those (equal digests: the same rows, byte for byte; two copies that differ only in position
+    noise share fingerprints, not digests; :mod:`sumo_dncimm.common.provenance`)."""
+    shas = {rid: file_sha256(tracks_file(path, rid)) for rid in rids}
+    return {"path": str(path), "fingerprints": {rid: fingerprint(path, rid) for rid in rids},
+            "tracks_sha256": shas, "digest": data_digest(shas)}
 
 
 def recording_ids(path: str | Path) -> list[str]:

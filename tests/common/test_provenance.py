@@ -43,3 +43,27 @@ def test_file_sha256_reads_in_blocks(tmp_path):
 def test_git_state_of_this_checkout_or_none():
     state = git_state()
     assert state is None or (len(state["commit"]) == 40 and isinstance(state["dirty"], bool))
+
+
+def test_data_record_tells_copies_apart_by_their_rows(tmp_path):
+    """Two copies whose tracks differ only in a position (as noise would make them) share
+    the meta fingerprint the model files use, but not the data digest."""
+    import shutil
+
+    from highd_rows import write_recording
+
+    from sumo_dncimm.sources.recording import data_record
+
+    a = write_recording(tmp_path / "a")
+    b = tmp_path / "b"
+    shutil.copytree(a, b)
+    tracks = b / "01_tracks.csv"
+    lines = tracks.read_text().splitlines()
+    cells = lines[1].split(",")
+    cells[3] = f"{float(cells[3]) + 0.03:.2f}"  # one y 3 cm off
+    tracks.write_text("\n".join([lines[0], ",".join(cells), *lines[2:]]) + "\n")
+    ra, rb = data_record(a, ["01"]), data_record(b, ["01"])
+    assert ra["fingerprints"] == rb["fingerprints"]
+    assert ra["tracks_sha256"]["01"] == file_sha256(a / "01_tracks.csv") != rb["tracks_sha256"]["01"]
+    assert ra["digest"] == data_digest(ra["tracks_sha256"]) != rb["digest"]
+    assert data_record(a, ["01"]) == ra  # the same bytes, the same record

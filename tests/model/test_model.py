@@ -203,9 +203,11 @@ def test_train_then_evaluate_end_to_end(imported, trained, tmp_path, capsys):
     m = json.loads(metrics_path.read_text())
     assert m["recordings"] == ["04"]
     # which copy of the data was scored: its fingerprints and their digest, printed too
+    from sumo_dncimm.common.provenance import file_sha256
     from sumo_dncimm.sources.recording import fingerprint
     assert m["data"]["fingerprints"] == {"04": fingerprint(imported, "04")}
-    assert m["data"]["digest"] == data_digest(m["data"]["fingerprints"]) and m["data"]["digest"] in printed
+    assert m["data"]["tracks_sha256"] == {"04": file_sha256(imported / "04" / "tracks.parquet")}
+    assert m["data"]["digest"] == data_digest(m["data"]["tracks_sha256"]) and m["data"]["digest"] in printed
     for h in ("1", "2", "3"):
         hm = m["horizons"][h]
         assert set(hm["f1"]) == {"LK", "LCL", "LCR"} and 0 <= hm["macro_f1"] <= 1
