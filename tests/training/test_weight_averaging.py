@@ -22,7 +22,8 @@ def test_accumulate_sums_in_float64():
     assert a["w"].tolist() == [1.0, 2.0]  # the model's own tensors are not touched
 
 
-def test_the_model_kept_is_the_mean_of_the_last_epochs(monkeypatch):
+def _spy_on_averaging(monkeypatch) -> list[dict]:
+    """The weights of every epoch that goes into the average, as the trainer hands them over."""
     seen = []
     real = T._accumulate
 
@@ -31,6 +32,11 @@ def test_the_model_kept_is_the_mean_of_the_last_epochs(monkeypatch):
         return real(acc, state)
 
     monkeypatch.setattr(T, "_accumulate", spy)
+    return seen
+
+
+def test_the_model_kept_is_the_mean_of_the_last_epochs(monkeypatch):
+    seen = _spy_on_averaging(monkeypatch)
     train, val = _sets()
     cfg = T.TrainConfig(variant="full", epochs=3, seed=2, batch_size=32, average_last=2)
     res = T._train(train, val, cfg)
@@ -50,14 +56,7 @@ def test_without_averaging_the_best_epoch_is_kept(monkeypatch):
 
 
 def test_a_run_shorter_than_the_average_averages_every_epoch(monkeypatch):
-    seen = []
-    real = T._accumulate
-
-    def spy(acc, state):
-        seen.append({k: v.detach().clone() for k, v in state.items()})
-        return real(acc, state)
-
-    monkeypatch.setattr(T, "_accumulate", spy)
+    seen = _spy_on_averaging(monkeypatch)
     train, val = _sets()
     res = T._train(train, val, T.TrainConfig(variant="full", epochs=2, seed=2, batch_size=32, average_last=10))
     assert len(seen) == 2 and res.averaged["from_epoch"] == 1 and T.kept_epochs(res) == "mean 1-2"
