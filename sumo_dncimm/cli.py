@@ -126,7 +126,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from .commands.train import train_model
 
     train_model(args.data, args.out, args.variant, args.epochs, args.seed, args.recordings,
-                args.val, args.lk_ratio)
+                args.val, args.lk_ratio, average_last=args.average_last)
     return 0
 
 
@@ -145,9 +145,11 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     if args.seeds:
         from .commands.ablate import ablate_seeds
 
-        ablate_seeds(args.data, args.out, args.seeds, args.epochs, args.recordings, args.val, args.lk_ratio)
+        ablate_seeds(args.data, args.out, args.seeds, args.epochs, args.recordings, args.val, args.lk_ratio,
+                     average_last=args.average_last)
     else:
-        ablate(args.data, args.out, args.epochs, args.seed, args.recordings, args.val, args.lk_ratio)
+        ablate(args.data, args.out, args.epochs, args.seed, args.recordings, args.val, args.lk_ratio,
+               average_last=args.average_last)
     print(f"wrote {Path(args.out).resolve() / 'ablation.md'} and ablation.json")
     return 0
 
@@ -289,6 +291,16 @@ def _locations(text: str) -> str:
     return text
 
 
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative")
+    return value
+
+
 MAX_SEEDS = 20  # [-] of one ablate --seeds run
 
 
@@ -328,6 +340,10 @@ def _training_options(p: argparse.ArgumentParser) -> None:
                    help="LK training samples per LC sample per recording and horizon, drawn across "
                    f"all lane-keeping frames (default {settings.TRAIN_LK_RATIO:g}; scoring always "
                    f"uses the published {settings.LK_RATIO:g})")
+    p.add_argument("--average-last", type=_non_negative_int, default=settings.AVERAGE_LAST_EPOCHS, metavar="N",
+                   help="keep the mean of the weights after each of the last N epochs (default "
+                   f"{settings.AVERAGE_LAST_EPOCHS}; 0: the epoch best on validation, as the paper and the shipped "
+                   "file)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -53,7 +53,7 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
 
 def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = settings.SEED,
            recordings: str | None = None, val: str | None = None, lk_ratio: float = settings.TRAIN_LK_RATIO,
-           data_label: str | None = None) -> dict:
+           data_label: str | None = None, average_last: int = settings.AVERAGE_LAST_EPOCHS) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     split = choose_split(data, recordings, val, seed)
@@ -62,7 +62,7 @@ def ablate(data: Path, out: Path, epochs: int = settings.EPOCHS, seed: int = set
     for variant in ABLATION:
         say(f"--- {VARIANT_NAMES[variant]} ---")
         path, res, info = train_model(data, out / f"{variant}.pt", variant, epochs, seed,
-                                      split=split, sets=sets, lk_ratio=lk_ratio)
+                                      split=split, sets=sets, lk_ratio=lk_ratio, average_last=average_last)
         metrics = evaluate_model(data, path, out / f"{variant}.metrics.json",
                                  ",".join(split["test"]), quiet=True, report=False)
         results[variant] = {"metrics": metrics, "train_seconds": res.seconds,
@@ -105,14 +105,15 @@ ORDER_BELOW_FULL = ("likelihood-only", "transition-only", "no-neural")
 
 def ablate_seeds(data: Path, out: Path, seeds: list[int], epochs: int = settings.EPOCHS,
                  recordings: str | None = None, val: str | None = None,
-                 lk_ratio: float = settings.TRAIN_LK_RATIO) -> dict:
+                 lk_ratio: float = settings.TRAIN_LK_RATIO, average_last: int = settings.AVERAGE_LAST_EPOCHS) -> dict:
     """:func:`ablate` once per seed into ``out/seed-K``, then the summary over seeds in
     ``out/ablation.md`` / ``ablation.json`` (:func:`seeds_summary`)."""
     out = Path(out)
     runs = {}
     for seed in seeds:
         say(f"=== seed {seed} ({len(runs) + 1} of {len(seeds)}) ===")
-        runs[seed] = ablate(data, out / f"seed-{seed}", epochs, seed, recordings, val, lk_ratio)
+        runs[seed] = ablate(data, out / f"seed-{seed}", epochs, seed, recordings, val, lk_ratio,
+                            average_last=average_last)
     summary = seeds_summary(runs, {seed: _validation_f1(out / f"seed-{seed}" / "full.pt") for seed in seeds})
     label = f"the recordings in {Path(data).resolve()}"
     write_json(out / "ablation.json", {"data": str(Path(data).resolve()), "seeds": list(seeds), **summary})

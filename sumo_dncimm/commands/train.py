@@ -82,12 +82,12 @@ def model_info(cfg: TrainConfig, split: dict, result: TrainResult, data: Path, l
 def train_model(data: Path, out: Path, variant: str = "full", epochs: int = settings.EPOCHS,
                 seed: int = settings.SEED, recordings: str | None = None, val: str | None = None,
                 lk_ratio: float = settings.TRAIN_LK_RATIO, split: dict | None = None,
-                sets=None) -> tuple[Path, TrainResult, dict]:
+                sets=None, average_last: int = settings.AVERAGE_LAST_EPOCHS) -> tuple[Path, TrainResult, dict]:
     split = split or choose_split(data, recordings, val, seed)
     say(f"recordings: train {','.join(split['train'])} | validation {','.join(split['val'])} | "
         f"test {','.join(split['test']) or '-'}")
     train_set, val_set = sets or prepare(data, split, lk_ratio, seed)
-    cfg = TrainConfig(variant=variant, epochs=epochs, seed=seed)
+    cfg = TrainConfig(variant=variant, epochs=epochs, seed=seed, average_last=average_last)
     result = train(train_set, val_set, cfg)
     info = model_info(cfg, split, result, data, lk_ratio, len(train_set), len(val_set))
     info["fingerprints"] = {rid: fingerprint(data, rid) for rid in split["train"] + split["val"]}

@@ -60,14 +60,14 @@ def test_order_fails_in_the_mean_when_a_single_correction_leads():
 def test_ablate_seeds_runs_each_seed_in_its_folder(monkeypatch, tmp_path):
     calls = []
 
-    def fake_ablate(data, out, epochs, seed, recordings, val, lk_ratio):
-        calls.append((out.name, seed, epochs, recordings, val))
+    def fake_ablate(data, out, epochs, seed, recordings, val, lk_ratio, average_last):
+        calls.append((out.name, seed, epochs, recordings, val, average_last))
         return _runs()[seed]
 
     monkeypatch.setattr(ab, "ablate", fake_ablate)
     monkeypatch.setattr(ab, "_validation_f1", lambda path: {"seed-0": 0.9, "seed-1": 0.8}[path.parent.name])
-    ab.ablate_seeds(tmp_path / "data", tmp_path / "out", [0, 1], 3, "01-04", "05")
-    assert calls == [("seed-0", 0, 3, "01-04", "05"), ("seed-1", 1, 3, "01-04", "05")]
+    ab.ablate_seeds(tmp_path / "data", tmp_path / "out", [0, 1], 3, "01-04", "05", average_last=2)
+    assert calls == [("seed-0", 0, 3, "01-04", "05", 2), ("seed-1", 1, 3, "01-04", "05", 2)]
     written = json.loads((tmp_path / "out" / "ablation.json").read_text())
     assert written["seeds"] == [0, 1] and written["best_seed_by_validation"] == 0
     assert "Ablation over 2 seeds (0, 1)" in (tmp_path / "out" / "ablation.md").read_text()

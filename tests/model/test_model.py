@@ -217,6 +217,23 @@ def test_train_then_evaluate_end_to_end(imported, trained, tmp_path, capsys):
     np.testing.assert_allclose(m["macro_f1_2_3s"], (m["horizons"]["2"]["macro_f1"] + m["horizons"]["3"]["macro_f1"]) / 2)
 
 
+def test_train_keeps_averaged_weights_unless_asked_for_the_best_epoch(imported, trained, tmp_path, capsys):
+    _, info = load_model(trained)  # the default: the mean of the last epochs (both, in a 2-epoch run)
+    assert info["averaged"]["from_epoch"] == 1 and info["averaged"]["to_epoch"] == 2
+    assert info["settings"]["training"]["average_last_epochs"] == settings.AVERAGE_LAST_EPOCHS
+    best = tmp_path / "best.pt"
+    assert main(["train", str(imported), "--out", str(best), "--epochs", "2", "--recordings", "01,02",
+                 "--val", "03", "--seed", "5", "--average-last", "0"]) == 0
+    b, info_b = load_model(best)
+    a, _ = load_model(trained)
+    assert info_b["averaged"] is None and info_b["settings"]["training"]["average_last_epochs"] == 0
+    assert not all(torch.equal(x, y) for x, y in zip(a.net.state_dict().values(), b.net.state_dict().values()))
+    with pytest.raises(SystemExit) as exc:
+        main(["train", str(imported), "--out", str(tmp_path / "x.pt"), "--average-last", "-1"])
+    assert exc.value.code == 2 and "--average-last" in capsys.readouterr().err
+    assert not (tmp_path / "x.pt").exists()
+
+
 def test_training_is_reproducible_for_a_seed(imported, trained, tmp_path):
     again = tmp_path / "again.pt"
     assert main(["train", str(imported), "--out", str(again), "--epochs", "2", "--recordings", "01,02",
