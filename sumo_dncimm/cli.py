@@ -267,14 +267,22 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 # --- argument types ----------------------------------------------------------------
-def _positive_int(text: str) -> int:
+def _whole_number(text: str, minimum: int, below: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{value} is not positive")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{value} {below}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _whole_number(text, 1, "is not positive")
+
+
+def _non_negative_int(text: str) -> int:
+    return _whole_number(text, 0, "is negative")
 
 
 def _minutes(text: str) -> float | str:
@@ -289,16 +297,6 @@ def _locations(text: str) -> str:
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is negative")
-    return value
 
 
 MAX_SEEDS = 20  # [-] of one ablate --seeds run

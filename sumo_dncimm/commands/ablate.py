@@ -19,9 +19,9 @@ from ..progress import say
 from ..reports.builders import FIGURES, ablation_report
 from ..reports.tables import PAPER_HIGHD, TABLE_HEADER, paper_rows, table_rows
 from ..training.split import choose_split
+from ..training.train import kept_epochs
 from .evaluate import evaluate_model
 from .figures import ablation_figure, attempt, variant_models
-from ..training.train import kept_epochs
 from .train import prepare, train_model
 
 ABLATION = VARIANTS + ("direct",)
@@ -46,7 +46,7 @@ def ablation_markdown(results: dict, split: dict, data_label: str) -> str:
             m2 = r["metrics"].horizons.get(2)
             lead = m2.robust_prediction_time_s.median if m2 else float("nan")
             alarms = m2.false_alarms_per_hour if m2 else float("nan")
-            lines.append(f"| {VARIANT_NAMES[variant]} | {r['train_seconds']:.0f} | {r.get('kept', r['best_epoch'])} | "
+            lines.append(f"| {VARIANT_NAMES[variant]} | {r['train_seconds']:.0f} | {r['kept']} | "
                          f"{lead:.2f} | {alarms:.1f} |")
     return "\n".join(lines) + "\n"
 

@@ -13,9 +13,9 @@ import hashlib
 import subprocess
 from functools import lru_cache
 from importlib import metadata
+from pathlib import Path
 
 from .version import __version__
-from pathlib import Path
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # sumo_dncimm/
 REPO_ROOT = PACKAGE_ROOT.parent

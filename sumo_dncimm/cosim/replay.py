@@ -93,8 +93,9 @@ def replay(folder: str | Path, model=None, out: str | Path = "run", log_format: 
     cmd = sumo_command(rec, gui, out, fcd, sumo_args)
     conn.start(cmd)
     hook = DNCIMMListener(model, out, conn, neighbours=neighbours, log_format=log_format,
-                          colour=gui, position_noise=position_noise, parameters=parameters, decision=decision, meta={"mode": "replay", "recording": rec.rid,
-                                            "source": str(folder.resolve()), "command": cmd})
+                          colour=gui, position_noise=position_noise, parameters=parameters, decision=decision,
+                          meta={"mode": "replay", "recording": rec.rid, "source": str(folder.resolve()),
+                                "command": cmd})
     conn.addStepListener(hook)
     v = conn.vehicle
     exc_type = conn.TraCIException if hasattr(conn, "TraCIException") else Exception

@@ -143,7 +143,7 @@ class Metrics:
     sumo_own_wish: "Metrics | None" = None
     decision: "Metrics | None" = None  # the same scores of the decision rule (dncimm.intention)
     rule: dict | None = None  # of a decision's scores: the rule's parameters (DecisionConfig)
-    data: dict | None = None  # what was scored: path, the recordings' fingerprints, their digest
+    data: dict | None = None  # what was scored: path, fingerprints, tracks files' sha256, their digest
 
     def to_dict(self) -> dict:
         out = {"horizons": {str(h): m.to_dict() for h, m in self.horizons.items()}, "recordings": self.recordings,

@@ -253,25 +253,28 @@ def _train(train_set: WindowSet, val_set: WindowSet, cfg: TrainConfig) -> TrainR
             best, best_state, result.best_epoch = val["val_mean_macro_f1"], copy.deepcopy(model.state_dict()), epoch
         if average_from is not None and epoch >= average_from:
             acc = _accumulate(acc, model.state_dict())
-        f1 = " / ".join(f"{v:.3f}" for v in val["val_macro_f1"].values())
         say(f"epoch {epoch}/{cfg.epochs}: loss {epoch_loss[0]:.4f} (post {epoch_loss[1]:.4f}, "
-            f"delta {epoch_loss[2]:.4f}, invalid {epoch_loss[3]:.4f}); val loss {val['val_loss']:.4f}, "
-            f"val macro F1 {f1} (1/2/3 s){'  *best' if improved else ''}")
+            f"delta {epoch_loss[2]:.4f}, invalid {epoch_loss[3]:.4f}); {_validation_text(val)}"
+            f"{'  *best' if improved else ''}")
     bar.close()
     if acc is not None:
         n = cfg.epochs - average_from + 1
-        model.load_state_dict({k: (v / n).to(best_state[k].dtype) for k, v in acc.items()})
+        dtypes = {k: v.dtype for k, v in model.state_dict().items()}
+        model.load_state_dict({k: (v / n).to(dtypes[k]) for k, v in acc.items()})
         model.eval()
         val = _validate(model, val_set, cfg, val_g)
         result.averaged = {"from_epoch": average_from, "to_epoch": cfg.epochs, **val}
-        f1 = " / ".join(f"{v:.3f}" for v in val["val_macro_f1"].values())
-        say(f"weights averaged over epochs {average_from}-{cfg.epochs}: val loss {val['val_loss']:.4f}, "
-            f"val macro F1 {f1} (1/2/3 s)")
+        say(f"weights averaged over epochs {average_from}-{cfg.epochs}: {_validation_text(val)}")
     else:
         model.load_state_dict(best_state)
     model.eval()
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _validation_text(val: dict) -> str:
+    f1 = " / ".join(f"{v:.3f}" for v in val["val_macro_f1"].values())
+    return f"val loss {val['val_loss']:.4f}, val macro F1 {f1} (1/2/3 s)"
 
 
 def kept_epochs(result: TrainResult) -> str:
