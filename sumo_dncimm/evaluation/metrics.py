@@ -4,17 +4,22 @@
 * robust prediction time of a lane change: the unbroken run of correct predictions
   counted back from the crossing (the frame before it), in seconds;
 * false alarms per hour of lane keeping: onsets of an LCL/LCR prediction on frames
-  labelled lane keeping, per hour of such frames.
+  labelled lane keeping, per hour of such frames;
+* lane-change recall by the lateral speed toward the target lane at the sample time
+  (the recording's own velocity, not our filter's): a lane change recalled while the
+  vehicle does not yet move sideways was predicted from its context, one recalled while it
+  moves was detected in its motion. The two fail differently on drivers a model never saw.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
 from .. import settings
 
 N_CLASSES = len(settings.MODES)
+LATERAL_SPEED_EDGES = (0.1, 0.3)  # [m/s] below 0.1: no visible move yet; 0.1-0.3 starting; above: moving
 
 
 def confusion(y_true: np.ndarray, y_pred: np.ndarray, n: int = N_CLASSES) -> np.ndarray:
@@ -84,6 +89,43 @@ def reversed_after_crossing(pred_after_crossing: np.ndarray, valid: np.ndarray, 
     return ((pred_after_crossing == (3 - label)[:, None]) & valid).any(axis=1)
 
 
+def recall_by_lateral_speed(y_true: np.ndarray, y_pred: np.ndarray, v_toward: np.ndarray,
+                            edges=LATERAL_SPEED_EDGES) -> list[dict]:
+    """Recall of the lane-change samples in bins of ``v_toward`` [m/s].
+
+    y_true, y_pred [S] classes (LK samples are left out), v_toward [S] the lateral speed
+    toward the target lane at the sample (v_d for LCL, -v_d for LCR; negative: moving
+    away). Bins ``[-inf, e_0), [e_0, e_1), ..., [e_last, inf)``; each
+    ``{"from", "to", "samples", "recall"}`` (bounds None where open; recall NaN when empty).
+    """
+    lc = np.asarray(y_true) != 0
+    v = np.asarray(v_toward, np.float64)[lc]
+    hit = (np.asarray(y_pred) == np.asarray(y_true))[lc]
+    which = np.searchsorted(np.asarray(edges, np.float64), v, side="right")
+    bounds = [None, *edges, None]
+    out = []
+    for b in range(len(edges) + 1):
+        m = which == b
+        out.append({"from": bounds[b], "to": bounds[b + 1], "samples": int(m.sum()),
+                    "recall": float(hit[m].mean()) if m.any() else float("nan")})
+    return out
+
+
+def speed_bin_label(b: dict) -> str:
+    """``< 0.1``, ``0.1-0.3``, ``>= 0.3`` [m/s] for a bin of :func:`recall_by_lateral_speed`."""
+    if b["from"] is None:
+        return f"< {b['to']:g}"
+    if b["to"] is None:
+        return f">= {b['from']:g}"
+    return f"{b['from']:g}-{b['to']:g}"
+
+
+def speed_bins_text(edges=LATERAL_SPEED_EDGES) -> str:
+    """``< 0.1 / 0.1-0.3 / >= 0.3``: the bins of :func:`recall_by_lateral_speed`, for headers."""
+    bounds = [None, *edges, None]
+    return " / ".join(speed_bin_label({"from": a, "to": b}) for a, b in zip(bounds[:-1], bounds[1:]))
+
+
 # --- typed results ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class LeadTime:
@@ -114,6 +156,9 @@ class HorizonMetrics:
     #: share of the lane changes followed, within SETTLE_AFTER_S, by a prediction of the
     #: opposite direction (NaN in files written before it was scored)
     reversed_after_crossing: float = float("nan")
+    #: lane-change recall by lateral speed toward the target at the sample
+    #: (:func:`recall_by_lateral_speed`; empty in files written before it was scored)
+    recall_by_lateral_speed: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -5,8 +5,9 @@ per (row, horizon) and this module reads them at the sample times.
 
 Metrics per horizon: per-class and macro F1, precision, recall, support, confusion
 matrix, expected calibration error of the posterior at the samples, the robust
-prediction time of each lane change (that horizon's IMM), and false alarms per hour of
-lane keeping. Across horizons: the mean macro F1 and the 2-3 s average.
+prediction time of each lane change (that horizon's IMM), false alarms per hour of
+lane keeping, and the lane changes' recall by their lateral speed at the sample (context
+or motion: :func:`~sumo_dncimm.evaluation.metrics.recall_by_lateral_speed`). Across horizons: the mean macro F1 and the 2-3 s average.
 """
 from __future__ import annotations
 
@@ -20,8 +21,8 @@ from ..common.config import DecisionConfig
 from ..model.decision import decide_rows, decision_rule, rule_args
 from ..sources.recording import RecordingData
 from ..training.samples import lane_keeping_rows, recording_samples
-from .metrics import (HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, reversed_after_crossing,
-                      robust_prediction_time)
+from .metrics import (HorizonMetrics, LeadTime, Metrics, f1_scores, false_alarms_per_hour, recall_by_lateral_speed,
+                      reversed_after_crossing, robust_prediction_time)
 ECE_BINS = 10
 
 
@@ -101,17 +102,24 @@ def score_decisions(recs: list[RecordingData], log_mu: list[np.ndarray], pred: l
     max_frames = int(round(10.0 * settings.FRAME_RATE))  # look back at most 10 s
     for hi, h in enumerate(horizons):
         s = samples[samples["horizon"] == settings.HORIZONS_S.index(h)]
-        y_true, probs, y_pred = [], [], []
+        y_true, probs, y_pred, v_d = [], [], [], []
+        have_v_d = all("v_d" in r.table for r in recs)  # a free run's log has none
         for rid, g in s.groupby("recording"):
             rows = g["row"].to_numpy()
             probs.append(np.exp(log_mu[index[rid]][rows, hi]))
             y_pred.append(pred[index[rid]][rows, hi])
             y_true.append(g["label"].to_numpy())
+            if have_v_d:
+                v_d.append(recs[index[rid]].table["v_d"].to_numpy()[rows])
         y_true = np.concatenate(y_true) if y_true else np.empty(0, np.int64)
         probs = np.concatenate(probs) if probs else np.empty((0, 3))
         y_pred = np.concatenate(y_pred).astype(np.int64) if y_pred else np.empty(0, np.int64)
+        v_d = (np.concatenate(v_d) if v_d else np.empty(0)) if have_v_d else None
         m = f1_scores(y_true.astype(np.int64), y_pred)
         m["ece"] = expected_calibration_error(probs, y_true)
+        # + to the left: toward the target is +v_d for LCL (1), -v_d for LCR (2)
+        m["recall_by_lateral_speed"] = [] if v_d is None else \
+            recall_by_lateral_speed(y_true, y_pred, np.where(y_true == 2, -v_d, v_d))
         # robust prediction time and false alarms use every frame of this horizon's IMM
         rpt, reversed_, alarms, hours = [], [], 0, 0.0
         for k, rec in enumerate(recs):

@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import settings
-from ..evaluation.metrics import Metrics
+from ..evaluation.metrics import Metrics, speed_bins_text
 from ..model.dncimm import VARIANT_NAMES
 from ..plots.common import FigureFile
 from ..plots.sweep import free_flow_end
 from ..progress import say
 from .report import Report, command_line, fmt, versions
-from .tables import false_alarms_cell
+from .tables import false_alarms_cell, speed_recall_cell
 
 FIGURES = "report-figures"
 METRIC_HEADER = ["Method (source)", "F1@1s", "F1@2s", "F1@3s", "2-3 s", "Mean",
@@ -49,12 +49,13 @@ def horizon_rows(metrics: Metrics) -> list[list]:
         rows.append([f"{h} s", fmt(m.f1["LK"], 3), fmt(m.f1["LCL"], 3), fmt(m.f1["LCR"], 3),
                      f"{sup['LK']}/{sup['LCL']}/{sup['LCR']}", fmt(rpt.median, 2), fmt(rpt.mean, 2),
                      rpt.events, fmt(m.false_alarms_per_hour, 1), fmt(100 * m.reversed_after_crossing, 0),
-                     fmt(m.ece, 3)])
+                     fmt(m.ece, 3), speed_recall_cell(m.recall_by_lateral_speed) if m.recall_by_lateral_speed else "-"])
     return rows
 
 
 HORIZON_HEADER = ["horizon", "F1 LK", "F1 LCL", "F1 LCR", "samples LK/LCL/LCR", "robust pred. time median [s]",
-                  "mean [s]", "lane changes", "false alarms per h of LK", "reversed after crossing [%]", "ECE"]
+                  "mean [s]", "lane changes", "false alarms per h of LK", "reversed after crossing [%]", "ECE",
+                  f"lane-change recall (samples) at lateral speed toward the target {speed_bins_text()} m/s"]
 
 
 def _model_settings(path, info: dict, sha: str | None = None) -> dict:

@@ -2,7 +2,7 @@
 beside (labelled as such), and the per-horizon detail printed in the terminal."""
 from __future__ import annotations
 
-from ..evaluation.metrics import Metrics
+from ..evaluation.metrics import Metrics, speed_bin_label
 
 PAPER_HIGHD = {  # the paper's figures on REAL highD (Byun & Kong), to set beside ours
     "DNC-IMM": (0.9726, 0.9567, 0.8804),
@@ -63,10 +63,33 @@ def format_report(name: str, metrics: Metrics) -> str:
                      f"{sup['LK']}/{sup['LCL']}/{sup['LCR']} | "
                      f"{m.robust_prediction_time_s.median:.2f} s | "
                      f"{m.false_alarms_per_hour:.1f} | {m.reversed_after_crossing:.0%} | {m.ece:.3f} |")
+    speed = speed_recall_lines(metrics)
+    if speed:
+        lines += ["", *speed]
     if metrics.data:  # which copy of the data: compare digests before comparing scores
         lines.append(f"\ndata: {len(metrics.data['fingerprints'])} recordings of {metrics.data['path']}, "
                      f"digest {metrics.data['digest']}")
     return "\n".join(lines)
+
+
+def speed_recall_cell(bins: list[dict]) -> str:
+    """``0.79 (100) / 0.88 (65) / 1.00 (54)``: recall (samples) per lateral-speed bin."""
+    return " / ".join(f"{b['recall']:.2f} ({b['samples']})" if b["samples"] else "- (0)" for b in bins)
+
+
+def speed_recall_lines(metrics: Metrics) -> list[str]:
+    """Lane-change recall by lateral speed toward the target at the sample, per horizon
+    (none for metrics files written before it was scored)."""
+    bins = {h: m.recall_by_lateral_speed for h, m in metrics.horizons.items() if m.recall_by_lateral_speed}
+    if not bins:
+        return []
+    labels = " / ".join(speed_bin_label(b) for b in next(iter(bins.values())))  # as that file binned them
+    lines = [f"| horizon | lane-change recall (samples) at lateral speed toward the target {labels} m/s |",
+             "|---|---|"]
+    lines += [f"| {h} s | {speed_recall_cell(b)} |" for h, b in bins.items()]
+    lines.append("(the recording's own lateral velocity at the sample; below 0.1 m/s the vehicle does not "
+                 "move sideways yet: what is recalled there came from its context)")
+    return lines
 
 
 def horizon_columns(metrics: Metrics) -> dict:
