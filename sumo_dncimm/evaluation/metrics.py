@@ -96,7 +96,8 @@ def recall_by_lateral_speed(y_true: np.ndarray, y_pred: np.ndarray, v_toward: np
     y_true, y_pred [S] classes (LK samples are left out), v_toward [S] the lateral speed
     toward the target lane at the sample (v_d for LCL, -v_d for LCR; negative: moving
     away). Bins ``[-inf, e_0), [e_0, e_1), ..., [e_last, inf)``; each
-    ``{"from", "to", "samples", "recall"}`` (bounds None where open; recall NaN when empty).
+    ``{"from", "to", "samples", "recall"}`` (bounds None where open; recall None when empty:
+    JSON has no NaN, and a metrics file must read back equal).
     """
     lc = np.asarray(y_true) != 0
     v = np.asarray(v_toward, np.float64)[lc]
@@ -107,7 +108,7 @@ def recall_by_lateral_speed(y_true: np.ndarray, y_pred: np.ndarray, v_toward: np
     for b in range(len(edges) + 1):
         m = which == b
         out.append({"from": bounds[b], "to": bounds[b + 1], "samples": int(m.sum()),
-                    "recall": float(hit[m].mean()) if m.any() else float("nan")})
+                    "recall": float(hit[m].mean()) if m.any() else None})
     return out
 
 

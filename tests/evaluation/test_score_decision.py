@@ -71,7 +71,8 @@ def test_recall_by_lateral_speed_bins_the_lane_change_samples_by_their_motion_to
     assert [(b["from"], b["to"], b["samples"]) for b in bins] == [(None, 0.1, 2), (0.1, 0.3, 2), (0.3, None, 3)]
     assert [b["recall"] for b in bins] == [0.5, 1.0, pytest.approx(2 / 3)]
     assert speed_bins_text() == "< 0.1 / 0.1-0.3 / >= 0.3"
-    assert np.isnan(recall_by_lateral_speed(y_true, y_pred, v, edges=(5.0,))[1]["recall"])
+    assert recall_by_lateral_speed(y_true, y_pred, v, edges=(5.0,))[1] == {"from": 5.0, "to": None, "samples": 0,
+                                                                           "recall": None}
 
 
 def test_score_bins_each_lane_change_sample_by_the_recordings_lateral_velocity_toward_its_target(rec):
