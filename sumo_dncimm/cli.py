@@ -401,7 +401,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lateral", default=DEFAULT_LATERAL, metavar="MODEL",
                    help="drivers' lateral behaviour: sublane (default: SUMO's sublane model with 4-8 s "
                    "manoeuvres, lane wander and abandoned manoeuvres), synthetic (SUMO's LC2013 traffic, our "
-                   "min-jerk lane changes, wander and excursions: a second driver model), or sumo (SUMO's "
+                   "min-jerk lane changes, wander and excursions: a second driver model), mobil (the same with "
+                   "MOBIL deciding the lane changes instead of LC2013: a third), or sumo (SUMO's "
                    "own drivers as in earlier versions; with --position-noise 0 their files byte for byte)")
     p.add_argument("--wander", default=str(WANDER_SD), metavar="SD",
                    help=f"lane wander in lane keeping [m], each driver's drawn around it (default {WANDER_SD}; "

@@ -35,7 +35,7 @@ from .. import settings
 from ..common.errors import InputError
 from ..common.sumo_home import sumo_binary
 from ..generator.demand import draw_fleet_and_write_routes
-from ..generator.drivers import AbandonController, LateralOptions, lateral_rng
+from ..generator.drivers import SYNTHETIC_MODELS, AbandonController, LateralOptions, lateral_rng
 from ..generator.simulate import lane_centre_distance
 from ..generator.networks import NETWORKS_DIR, load_layout
 from ..progress import Progress
@@ -88,7 +88,7 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     ``sublane=False``: SUMO's plain model has no lateral positions to move).
     """
     lateral = (lateral or LateralOptions()).checked()
-    if lateral.model == "synthetic":
+    if lateral.model in SYNTHETIC_MODELS:
         raise InputError("the synthetic lateral model rewrites recordings after the run", column="lateral",
                          expected="sublane or sumo in co-simulation")
     name, layout = resolve_network(network)

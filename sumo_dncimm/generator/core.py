@@ -26,7 +26,7 @@ from ..common.files import partial_path, write_text
 from ..common.provenance import generated_record
 from ..sensor import POSITION_NOISE_SD, add_position_noise, check_noise_sd
 from .demand import TRUCK_SHARE
-from .drivers import LateralOptions
+from .drivers import SYNTHETIC_MODELS, LateralOptions
 from .locations import parse_locations
 from .networks import LANES_TO_LAYOUT
 from .recipes import plan_recordings, recipe_layout, recipe_name
@@ -139,7 +139,7 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
                              workdir=out, truck_share=float(recipe.get("truckShare", TRUCK_SHARE)),
                              ramp_share=float(recipe.get("rampShare", 0.0)), lateral=options,
                              lateral_seed=[seed, index, LATERAL_STREAM])
-        if options.model == "synthetic":
+        if options.model in SYNTHETIC_MODELS:
             synthetic = synthesise(run, layout, np.random.default_rng(
                 np.random.SeedSequence([seed, index, SYNTHETIC_STREAM])), options.abandon_rate)
         tables = build_tables(run, layout, speed_from_positions=options.model != "sumo")
@@ -161,7 +161,7 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
             "departed": run.departed, "mean_depart_delay": run.mean_depart_delay,
             "collisions": run.collisions, "congested": bool(recipe.get("congested", False)),
             "abandons_sent": run.abandons_sent + (synthetic.excursions if synthetic else 0),
-            "clipped_lane_changes": synthetic.clipped if synthetic else 0}
+            "clipped_lane_changes": synthetic.clipped if synthetic else 0, "mobil_asked": run.mobil_asked}
     if not stats:
         return info
     return recording_stats(out, rid, recipe_name(recipe), **info)

@@ -28,6 +28,11 @@ that both see the same drivers. Three lateral models, chosen by ``--lateral``:
     duration (optionally time-warped: asymmetric) whose centre crosses the marking between
     SUMO's last frame in the old lane and its first in the new one, inside SUMO's own
     manoeuvre window; smooth, bounded lane wander; abandoned excursions.
+``mobil``
+    A third driver model: the ``synthetic`` one with another logic deciding when to change
+    lanes, MOBIL's incentive and safety criteria on IDM accelerations (:mod:`.mobil`),
+    SUMO's LC2013 only carrying the changes out. For cross-driver tests of a model trained
+    on the other two logics.
 ``sumo``
     The drivers before these models (SL2015, lane centre held exactly, every lane change a
     ramp of ~2.9 s to the crossing). With ``--position-noise 0`` the files are those of
@@ -43,7 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-LATERAL_MODELS = ("sublane", "synthetic", "sumo")
+LATERAL_MODELS = ("sublane", "synthetic", "mobil", "sumo")
+SYNTHETIC_MODELS = ("synthetic", "mobil")  # our lateral trajectories on SUMO's continuous LC2013 changes
 DEFAULT_LATERAL = "sublane"
 
 # --- sublane (SL2015): manoeuvre shape ----------------------------------------------
@@ -212,7 +218,7 @@ def draw_lateral(options: LateralOptions, rng: np.random.Generator, truck: np.nd
 
 def sumo_lateral_args(model: str, lateral_resolution: float) -> list[str]:
     """SUMO options of a lateral model: the sublane model, or LC2013 with continuous changes."""
-    if model == "synthetic":
+    if model in SYNTHETIC_MODELS:
         return ["--lanechange.duration", f"{LANECHANGE_DURATION}"]
     return ["--lateral-resolution", f"{lateral_resolution}"]
 

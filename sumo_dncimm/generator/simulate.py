@@ -24,6 +24,7 @@ from ..common.sumo_home import sumo_home
 
 from .demand import TRUCK_SHARE, Fleet, draw_fleet_and_write_routes
 from .drivers import AbandonController, LateralOptions, lateral_rng, sumo_lateral_args
+from .mobil import MobilController
 from .networks import SECTION_X_MAX, SECTION_X_MIN
 
 STEP_LENGTH = 0.04  # [s] one step = one highD frame (25 Hz)
@@ -62,6 +63,8 @@ class RawRun:
     mean_depart_delay: float = 0.0  # [s] insertion delay behind the drawn departure
     abandons_sent: int = 0  # abandoned manoeuvres the sublane controller commanded
     abandon_commands: np.ndarray | None = None  # (frame, vehicle, target offset [m]) of each command
+    mobil_asked: int = 0  # lane changes the MOBIL controller asked SUMO for (``mobil`` drivers)
+    mobil_commands: np.ndarray | None = None  # (frame, vehicle, SUMO lane index asked for) of each
 
 
 def _sumo_args(net: str, routes: Path, lc_file: Path, seed: int, lateral_args: list[str],
@@ -135,6 +138,8 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
         offsets = lane_offsets(layout)
         controller = AbandonController(options.abandon_rate if options.model == "sublane" else 0.0,
                                        lateral_rng(list(lateral_seed or [0]) + [1]), STEP_LENGTH)
+        mobil = MobilController(lateral_rng(list(lateral_seed or [0]) + [2]), STEP_LENGTH) \
+            if options.model == "mobil" else None
         half_len = 0.5 * fleet.length
         sign = np.where(fleet.direction == 2, 1.0, -1.0)  # image x of travel
         lo, hi = SECTION_X_MIN - WINDOW_MARGIN, SECTION_X_MAX + WINDOW_MARGIN
@@ -151,6 +156,10 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
                 new = libsumo.simulation.getDepartedIDList()
                 for vid in new:
                     vehicle_api.subscribe(vid, SUBSCRIBED)
+                if mobil is not None:
+                    mobil.depart(libsumo, new)
+                    mobil.arrive(libsumo.simulation.getArrivedIDList())
+                    mobil.step(libsumo)
                 if new:
                     departed += len(new)
                     delay += step * STEP_LENGTH * len(new) - float(
@@ -187,7 +196,9 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
         [np.zeros(0, dtype=np.int64)] * 2 + [np.zeros(0)] + [np.zeros(0, dtype=np.int64)] + [np.zeros(0)] * 4
     return RawRun(fleet, *cols, lane_changes=lane_changes, frames=frames, departed=departed,
                   collisions=collisions, mean_depart_delay=delay / max(departed, 1),
-                  abandons_sent=controller.sent,
+                  abandons_sent=controller.sent, mobil_asked=mobil.asked if mobil is not None else 0,
+                  mobil_commands=np.array([(step - warmup_steps, int(v), lane) for step, v, lane in
+                                           (mobil.commands if mobil is not None else [])]).reshape(-1, 3),
                   abandon_commands=np.array([(step - warmup_steps, int(v), target)
                                              for step, v, target in controller.commands]).reshape(-1, 3))
 

@@ -256,6 +256,7 @@ class RecordingStats:
     duration: float = 0.0  # [s] recorded
     abandons_sent: int = 0  # abandoned manoeuvres commanded (sublane) or written (synthetic)
     clipped_lane_changes: int = 0  # synthetic lane changes shortened to fit SUMO's window
+    mobil_asked: int = 0  # lane changes the MOBIL drivers asked SUMO for (``mobil``)
     time_in_view: float = float("nan")  # [s] mean over tracks
     speed_max: float = float("nan")  # [m/s] fastest
     lateral: dict = field(default_factory=dict, repr=False)  # from lateral_figures
@@ -278,6 +279,7 @@ class RecordingStats:
                 + f"; fastest {self.speed_max:.1f} m/s; {self.time_in_view:.1f} s in view"
                 + (f"; {self.abandons_sent} abandoned manoeuvres sent" if self.abandons_sent else "")
                 + (f"; {self.clipped_lane_changes} lane changes shortened" if self.clipped_lane_changes else "")
+                + (f"; {self.mobil_asked} lane changes asked by MOBIL" if self.mobil_asked else "")
                 + f"; {self.seconds:.1f} s" + self._warnings())
 
     def _warnings(self) -> str:
