@@ -20,7 +20,8 @@ after the change::
 
 with the politeness p drawn per driver and the European keep-right bias: +A_BIAS to the
 left, -A_BIAS to the right. Each driver decides every DECISION_INTERVAL, on its own phase,
-and not again within COOLDOWN of its last change. Unlike the other drivers (0.2 s), these
+and not again within COOLDOWN of its last request (SUMO refuses some by its own gap rules:
+117 changes came of 464 requests in a test run). Unlike the other drivers (0.2 s), these
 act at every simulation step: SUMO 1.28 crashes with TraCI lane changes otherwise.
 """
 from __future__ import annotations
@@ -28,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 DECISION_INTERVAL = 1.0  # [s] how often a driver weighs a change
-COOLDOWN = 12.0  # [s] no new decision after a change (the synthetic manoeuvre lasts 5-11 s)
+COOLDOWN = 12.0  # [s] no new decision after a request (the synthetic manoeuvre lasts 5-11 s)
 POLITENESS = (0.3, 0.8)  # [-] uniform, per driver
 A_THRESHOLD = 1.0  # [m/s^2] least net gain that makes a change worth it (0.11-0.17 changes per track at location 1,
 # highD's 0.05-0.16; README: realism)
