@@ -89,7 +89,7 @@ def free(network: str, demand: float, minutes: float, model=None, out: str | Pat
     """
     lateral = (lateral or LateralOptions()).checked()
     if lateral.model in SYNTHETIC_MODELS:
-        raise InputError("the synthetic lateral model rewrites recordings after the run", column="lateral",
+        raise InputError(f"the {lateral.model} lateral model rewrites recordings after the run", column="lateral",
                          expected="sublane or sumo in co-simulation")
     name, layout = resolve_network(network)
     out = Path(out)

@@ -112,19 +112,19 @@ def recall_by_lateral_speed(y_true: np.ndarray, y_pred: np.ndarray, v_toward: np
     return out
 
 
-def speed_bin_label(b: dict) -> str:
-    """``< 0.1``, ``0.1-0.3``, ``>= 0.3`` [m/s] for a bin of :func:`recall_by_lateral_speed`."""
-    if b["from"] is None:
-        return f"< {b['to']:g}"
-    if b["to"] is None:
-        return f">= {b['from']:g}"
-    return f"{b['from']:g}-{b['to']:g}"
+def speed_bin_label(lo: float | None, hi: float | None) -> str:
+    """``< 0.1``, ``0.1-0.3``, ``>= 0.3`` [m/s]: a bin of :func:`recall_by_lateral_speed` by its bounds."""
+    if lo is None:
+        return f"< {hi:g}"
+    if hi is None:
+        return f">= {lo:g}"
+    return f"{lo:g}-{hi:g}"
 
 
 def speed_bins_text(edges=LATERAL_SPEED_EDGES) -> str:
     """``< 0.1 / 0.1-0.3 / >= 0.3``: the bins of :func:`recall_by_lateral_speed`, for headers."""
     bounds = [None, *edges, None]
-    return " / ".join(speed_bin_label({"from": a, "to": b}) for a, b in zip(bounds[:-1], bounds[1:]))
+    return " / ".join(speed_bin_label(a, b) for a, b in zip(bounds[:-1], bounds[1:]))
 
 
 # --- typed results ---------------------------------------------------------------------------

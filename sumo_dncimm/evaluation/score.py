@@ -7,7 +7,7 @@ Metrics per horizon: per-class and macro F1, precision, recall, support, confusi
 matrix, expected calibration error of the posterior at the samples, the robust
 prediction time of each lane change (that horizon's IMM), false alarms per hour of
 lane keeping, and the lane changes' recall by their lateral speed at the sample (context
-or motion: :func:`~sumo_dncimm.evaluation.metrics.recall_by_lateral_speed`). Across horizons: the mean macro F1 and the 2-3 s average.
+or motion: :func:`.metrics.recall_by_lateral_speed`). Across horizons: the mean macro F1 and the 2-3 s average.
 """
 from __future__ import annotations
 
@@ -100,10 +100,10 @@ def score_decisions(recs: list[RecordingData], log_mu: list[np.ndarray], pred: l
     index = {r.rid: k for k, r in enumerate(recs)}
     per_horizon: dict[int, HorizonMetrics] = {}
     max_frames = int(round(10.0 * settings.FRAME_RATE))  # look back at most 10 s
+    have_v_d = all("v_d" in r.table for r in recs)  # a free run's log has none
     for hi, h in enumerate(horizons):
         s = samples[samples["horizon"] == settings.HORIZONS_S.index(h)]
         y_true, probs, y_pred, v_d = [], [], [], []
-        have_v_d = all("v_d" in r.table for r in recs)  # a free run's log has none
         for rid, g in s.groupby("recording"):
             rows = g["row"].to_numpy()
             probs.append(np.exp(log_mu[index[rid]][rows, hi]))

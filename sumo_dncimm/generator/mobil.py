@@ -26,6 +26,8 @@ act at every simulation step: SUMO 1.28 crashes with TraCI lane changes otherwis
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 DECISION_INTERVAL = 1.0  # [s] how often a driver weighs a change
@@ -93,13 +95,29 @@ def choose(incentive_left, safe_left, possible_left, incentive_right, safe_right
     return out
 
 
+class _Seen(NamedTuple):
+    """A deciding driver and the vehicles around it (getLeader / getFollower / getNeighbors'
+    (id, dist), or None)."""
+
+    vid: str
+    lane: int
+    n_lanes: int
+    leader: tuple | None
+    follower: tuple | None
+    left_leader: tuple | None
+    left_follower: tuple | None
+    right_leader: tuple | None
+    right_follower: tuple | None
+
+
 class MobilController:
     """Asks SUMO for MOBIL's lane changes (``conn``: libsumo or traci), every step.
 
     The drivers whose phase falls on this step decide (1 / DECISION_INTERVAL of them a
-    second), unless in a lane change or within COOLDOWN of one: their own data, their
-    leaders' and followers' in their lane and on either side (libsumo's getters: it has
-    no batched form), then the gains of all of them at once.
+    second, kept per phase so that a step reads only those), unless in a lane change or
+    within COOLDOWN of their last request: their own data, their leaders' and followers' in
+    their lane and on either side (libsumo's getters: it has no batched form), then the
+    gains of all of them at once.
     """
 
     def __init__(self, rng: np.random.Generator, step_length: float):
@@ -107,12 +125,12 @@ class MobilController:
         self.step_length = step_length
         self.period = max(1, int(round(DECISION_INTERVAL / step_length)))
         self.cooldown = int(round(COOLDOWN / step_length))
-        self.hold = REQUEST_HOLD
         self.steps = 0
         self.asked = 0  # changes commanded
         self.commands: list[tuple[int, str, int]] = []  # (step, vehicle, lane index asked for)
         self.params: dict[str, tuple] = {}  # vehicle -> (a_max, b, T, s0, length, politeness, phase)
-        self.last_change: dict[str, int] = {}
+        self.phases: list[dict[str, None]] = [{} for _ in range(self.period)]  # phase -> its drivers, in order
+        self.last_request: dict[str, int] = {}
         self.lanes: dict[str, int] = {}  # edge -> lane count
 
     def depart(self, conn, vids) -> None:
@@ -124,55 +142,59 @@ class MobilController:
             # changeLane meets continuous changes and an action step longer than the
             # simulation step: these drivers act every step
             v.setActionStepLength(vid, self.step_length)
+            politeness = float(self.rng.uniform(*POLITENESS))
+            phase = int(self.rng.integers(self.period))
             self.params[vid] = (v.getAccel(vid), v.getDecel(vid), v.getTau(vid), v.getMinGap(vid),
-                                v.getLength(vid), float(self.rng.uniform(*POLITENESS)),
-                                int(self.rng.integers(self.period)))
+                                v.getLength(vid), politeness, phase)
+            self.phases[phase][vid] = None
 
     def arrive(self, vids) -> None:
         for vid in vids:
-            self.params.pop(vid, None)
-            self.last_change.pop(vid, None)
+            p = self.params.pop(vid, None)
+            if p is not None:
+                del self.phases[p[6]][vid]
+            self.last_request.pop(vid, None)
 
     def step(self, conn) -> int:
         """This step's decisions; returns how many changes were asked for."""
         self.steps += 1
-        phase = self.steps % self.period
-        due = [vid for vid, p in self.params.items() if p[6] == phase
-               and self.steps - self.last_change.get(vid, -self.cooldown) >= self.cooldown]
+        due = [vid for vid in self.phases[self.steps % self.period]
+               if self.steps - self.last_request.get(vid, -self.cooldown) >= self.cooldown]
         if not due:
             return 0
         v = conn.vehicle
-        rows = []
+        seen = []
         for vid in due:  # libsumo has no batched getters; the gains below are batched
             edge = v.getRoadID(vid)
             if not edge or edge.startswith(":") or abs(v.getLateralSpeed(vid)) > 1e-6:
                 continue  # on a junction, or in a continuous change
             if edge not in self.lanes:
                 self.lanes[edge] = conn.edge.getLaneNumber(edge)
-            rows.append((vid, v.getLaneIndex(vid), self.lanes[edge], v.getLeader(vid, LOOK), v.getFollower(vid, LOOK),
-                         _nearest(v.getNeighbors(vid, 1)), _nearest(v.getNeighbors(vid, 3)),   # left leader, follower
-                         _nearest(v.getNeighbors(vid, 0)), _nearest(v.getNeighbors(vid, 2))))  # right
-        if not rows:
+            seen.append(_Seen(vid, v.getLaneIndex(vid), self.lanes[edge], v.getLeader(vid, LOOK),
+                              v.getFollower(vid, LOOK), _nearest(v.getNeighbors(vid, 1)),
+                              _nearest(v.getNeighbors(vid, 3)), _nearest(v.getNeighbors(vid, 0)),
+                              _nearest(v.getNeighbors(vid, 2))))  # getNeighbors: bit 0 left, bit 1 followers
+        if not seen:
             return 0
-        c = self._changers(conn, [r[0] for r in rows])
-        lead_old = self._others(conn, [r[3] for r in rows], c["s0"])
-        foll_old = self._others(conn, [r[4] for r in rows], None)
-        lane = np.array([r[1] for r in rows])
-        n_lanes = np.array([r[2] for r in rows])
+        c = self._changers(conn, [r.vid for r in seen])
+        lead_old = self._others(conn, [r.leader for r in seen], c["s0"])
+        foll_old = self._others(conn, [r.follower for r in seen], None)
+        lane = np.array([r.lane for r in seen])
+        n_lanes = np.array([r.n_lanes for r in seen])
         gains = {}
         with np.errstate(invalid="ignore"):  # missing followers: NaN, masked in mobil_gain
-            for side, k in (("left", 5), ("right", 7)):
-                lead_new = self._others(conn, [r[k] for r in rows], c["s0"])
-                foll_new = self._others(conn, [r[k + 1] for r in rows], None)
+            for side in ("left", "right"):
+                lead_new = self._others(conn, [getattr(r, f"{side}_leader") for r in seen], c["s0"])
+                foll_new = self._others(conn, [getattr(r, f"{side}_follower") for r in seen], None)
                 gains[side] = mobil_gain(c, lead_old, lead_new, foll_old, foll_new, c["politeness"])
         decision = choose(gains["left"][0], gains["left"][1] >= -B_SAFE, lane + 1 < n_lanes,
                           gains["right"][0], gains["right"][1] >= -B_SAFE, lane > 0)
         asked = 0
-        for (vid, index, *_), d in zip(rows, decision):
+        for r, d in zip(seen, decision):
             if d:
-                v.changeLane(vid, int(index + d), self.hold)
-                self.last_change[vid] = self.steps
-                self.commands.append((self.steps, vid, int(index + d)))
+                v.changeLane(r.vid, int(r.lane + d), REQUEST_HOLD)
+                self.last_request[r.vid] = self.steps
+                self.commands.append((self.steps, r.vid, int(r.lane + d)))
                 asked += 1
         self.asked += asked
         return asked
@@ -180,7 +202,8 @@ class MobilController:
     def _changers(self, conn, vids) -> dict:
         v = conn.vehicle
         p = np.array([self.params[vid][:6] for vid in vids], dtype=float).reshape(-1, 6)
-        return {"v": np.array([v.getSpeed(vid) for vid in vids]), "v0": np.array([v.getAllowedSpeed(vid) for vid in vids]),
+        return {"v": np.array([v.getSpeed(vid) for vid in vids]),
+                "v0": np.array([v.getAllowedSpeed(vid) for vid in vids]),
                 "a_max": p[:, 0], "b": p[:, 1], "T": p[:, 2], "s0": p[:, 3], "length": p[:, 4], "politeness": p[:, 5]}
 
     def _others(self, conn, found, s0_changer) -> dict:

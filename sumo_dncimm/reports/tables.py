@@ -83,7 +83,8 @@ def speed_recall_lines(metrics: Metrics) -> list[str]:
     bins = {h: m.recall_by_lateral_speed for h, m in metrics.horizons.items() if m.recall_by_lateral_speed}
     if not bins:
         return []
-    labels = " / ".join(speed_bin_label(b) for b in next(iter(bins.values())))  # as that file binned them
+    first = next(iter(bins.values()))  # labels as the file binned them
+    labels = " / ".join(speed_bin_label(b["from"], b["to"]) for b in first)
     lines = [f"| horizon | lane-change recall (samples) at lateral speed toward the target {labels} m/s |",
              "|---|---|"]
     lines += [f"| {h} s | {speed_recall_cell(b)} |" for h, b in bins.items()]

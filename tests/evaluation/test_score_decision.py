@@ -93,7 +93,8 @@ def test_score_bins_each_lane_change_sample_by_the_recordings_lateral_velocity_t
         bins = m.horizons[h].recall_by_lateral_speed
         assert sum(b["samples"] for b in bins) == len(x) == 2
         toward = np.where(x["label"] == 2, -v[x["row"]], v[x["row"]])
-        assert [b["samples"] for b in bins] == [int((toward < 0.1).sum()), int(((toward >= 0.1) & (toward < 0.3)).sum()),
+        assert [b["samples"] for b in bins] == [int((toward < 0.1).sum()),
+                                                int(((toward >= 0.1) & (toward < 0.3)).sum()),
                                                 int((toward >= 0.3).sum())]
     # 1 s: vehicle 1 moves left at 0.96 m/s (an LCL, recalled), vehicle 2 away from its LCR (missed)
     assert [b["samples"] for b in m.horizons[1].recall_by_lateral_speed] == [1, 0, 1]
