@@ -4,8 +4,8 @@ into alarms (issue 8: 3 cm once gave 7,000+ false alarms per hour).
 On the session's small generated set (SUMO's sublane drivers with wander, recorded
 exactly; 2.6 hours of lane keeping), the shipped model runs on the positions as written
 and with the sensor model's 3 cm per axis and frame added. Measured when the model was
-shipped (2 s IMM, argmax; the model retrained on wmix56): 51 false alarms per hour
-clean, 105 with 3 cm; macro F1 1.000 / 0.967 clean, 1.000 / 0.967 with noise at 1 / 2 s. The bounds leave room for
+shipped (2 s IMM, argmax; seed 0 of the README's recipe on wmix60): 54 false alarms per
+hour clean, 96 with 3 cm; macro F1 1.000 / 0.978 clean, 1.000 / 0.967 with noise at 1 / 2 s. The bounds leave room for
 another machine's rounding, not for a regression of the kind the round-1 slope features
 showed (thousands per hour).
 """
