@@ -161,7 +161,8 @@ def generate_recording(out_dir: str | Path, index: int, layout_name: str, minute
             "departed": run.departed, "mean_depart_delay": run.mean_depart_delay,
             "collisions": run.collisions, "congested": bool(recipe.get("congested", False)),
             "abandons_sent": run.abandons_sent + (synthetic.excursions if synthetic else 0),
-            "clipped_lane_changes": synthetic.clipped if synthetic else 0, "mobil_asked": run.mobil_asked}
+            "clipped_lane_changes": synthetic.clipped if synthetic else 0,
+            "mobil_asked": len(run.mobil_commands)}
     if not stats:
         return info
     return recording_stats(out, rid, recipe_name(recipe), **info)

@@ -110,6 +110,18 @@ class _Seen(NamedTuple):
     right_follower: tuple | None
 
 
+class _Driver(NamedTuple):
+    """What the controller keeps of a vehicle from its insertion on."""
+
+    a_max: float  # [m/s^2] SUMO's accel
+    b: float  # [m/s^2] SUMO's decel (IDM's comfortable deceleration)
+    T: float  # [s] SUMO's tau (IDM's time headway)
+    s0: float  # [m] SUMO's minGap
+    length: float  # [m]
+    politeness: float  # [-] MOBIL's p, drawn
+    phase: int  # [steps] the step of each decision interval on which it decides
+
+
 class MobilController:
     """Asks SUMO for MOBIL's lane changes (``conn``: libsumo or traci), every step.
 
@@ -126,9 +138,8 @@ class MobilController:
         self.period = max(1, int(round(DECISION_INTERVAL / step_length)))
         self.cooldown = int(round(COOLDOWN / step_length))
         self.steps = 0
-        self.asked = 0  # changes commanded
         self.commands: list[tuple[int, str, int]] = []  # (step, vehicle, lane index asked for)
-        self.params: dict[str, tuple] = {}  # vehicle -> (a_max, b, T, s0, length, politeness, phase)
+        self.drivers: dict[str, _Driver] = {}
         self.phases: list[dict[str, None]] = [{} for _ in range(self.period)]  # phase -> its drivers, in order
         self.last_request: dict[str, int] = {}
         self.lanes: dict[str, int] = {}  # edge -> lane count
@@ -144,15 +155,15 @@ class MobilController:
             v.setActionStepLength(vid, self.step_length)
             politeness = float(self.rng.uniform(*POLITENESS))
             phase = int(self.rng.integers(self.period))
-            self.params[vid] = (v.getAccel(vid), v.getDecel(vid), v.getTau(vid), v.getMinGap(vid),
-                                v.getLength(vid), politeness, phase)
+            self.drivers[vid] = _Driver(v.getAccel(vid), v.getDecel(vid), v.getTau(vid), v.getMinGap(vid),
+                                        v.getLength(vid), politeness, phase)
             self.phases[phase][vid] = None
 
     def arrive(self, vids) -> None:
         for vid in vids:
-            p = self.params.pop(vid, None)
-            if p is not None:
-                del self.phases[p[6]][vid]
+            d = self.drivers.pop(vid, None)
+            if d is not None:
+                del self.phases[d.phase][vid]
             self.last_request.pop(vid, None)
 
     def step(self, conn) -> int:
@@ -196,15 +207,16 @@ class MobilController:
                 self.last_request[r.vid] = self.steps
                 self.commands.append((self.steps, r.vid, int(r.lane + d)))
                 asked += 1
-        self.asked += asked
         return asked
 
     def _changers(self, conn, vids) -> dict:
         v = conn.vehicle
-        p = np.array([self.params[vid][:6] for vid in vids], dtype=float).reshape(-1, 6)
-        return {"v": np.array([v.getSpeed(vid) for vid in vids]),
-                "v0": np.array([v.getAllowedSpeed(vid) for vid in vids]),
-                "a_max": p[:, 0], "b": p[:, 1], "T": p[:, 2], "s0": p[:, 3], "length": p[:, 4], "politeness": p[:, 5]}
+        drivers = [self.drivers[vid] for vid in vids]
+        out = {k: np.array([getattr(d, k) for d in drivers], dtype=float)
+               for k in ("a_max", "b", "T", "s0", "length", "politeness")}
+        out["v"] = np.array([v.getSpeed(vid) for vid in vids])
+        out["v0"] = np.array([v.getAllowedSpeed(vid) for vid in vids])
+        return out
 
     def _others(self, conn, found, s0_changer) -> dict:
         """Arrays of the vehicles ``found`` ((id, dist) or None each). SUMO's dist runs, for
@@ -216,13 +228,12 @@ class MobilController:
         out["gap"] = np.full(n, np.inf)
         v = conn.vehicle
         for i, f in enumerate(found):
-            if not f or not f[0] or f[0] not in self.params:
+            d = self.drivers.get(f[0]) if f and f[0] else None
+            if d is None:
                 continue
-            vid = f[0]
-            a_max, b, T, s0 = self.params[vid][:4]
-            out["v"][i], out["v0"][i] = v.getSpeed(vid), v.getAllowedSpeed(vid)
-            out["a_max"][i], out["b"][i], out["T"][i], out["s0"][i] = a_max, b, T, s0
-            out["gap"][i] = float(f[1]) + (s0_changer[i] if s0_changer is not None else s0)
+            out["v"][i], out["v0"][i] = v.getSpeed(f[0]), v.getAllowedSpeed(f[0])
+            out["a_max"][i], out["b"][i], out["T"][i], out["s0"][i] = d.a_max, d.b, d.T, d.s0
+            out["gap"][i] = float(f[1]) + (s0_changer[i] if s0_changer is not None else d.s0)
         return out
 
 

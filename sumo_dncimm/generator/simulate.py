@@ -63,8 +63,8 @@ class RawRun:
     mean_depart_delay: float = 0.0  # [s] insertion delay behind the drawn departure
     abandons_sent: int = 0  # abandoned manoeuvres the sublane controller commanded
     abandon_commands: np.ndarray | None = None  # (frame, vehicle, target offset [m]) of each command
-    mobil_asked: int = 0  # lane changes the MOBIL controller asked SUMO for (``mobil`` drivers)
     mobil_commands: np.ndarray | None = None  # (frame, vehicle, SUMO lane index asked for) of each
+    # lane change the MOBIL controller asked for (``mobil`` drivers; empty otherwise)
 
 
 def _sumo_args(net: str, routes: Path, lc_file: Path, seed: int, lateral_args: list[str],
@@ -196,11 +196,14 @@ def run_simulation(layout: dict, minutes: float, demand: float, rng: np.random.G
         [np.zeros(0, dtype=np.int64)] * 2 + [np.zeros(0)] + [np.zeros(0, dtype=np.int64)] + [np.zeros(0)] * 4
     return RawRun(fleet, *cols, lane_changes=lane_changes, frames=frames, departed=departed,
                   collisions=collisions, mean_depart_delay=delay / max(departed, 1),
-                  abandons_sent=controller.sent, mobil_asked=mobil.asked if mobil is not None else 0,
-                  mobil_commands=np.array([(step - warmup_steps, int(v), lane) for step, v, lane in
-                                           (mobil.commands if mobil is not None else [])]).reshape(-1, 3),
-                  abandon_commands=np.array([(step - warmup_steps, int(v), target)
-                                             for step, v, target in controller.commands]).reshape(-1, 3))
+                  abandons_sent=controller.sent,
+                  mobil_commands=_by_frame(mobil.commands if mobil is not None else [], warmup_steps),
+                  abandon_commands=_by_frame(controller.commands, warmup_steps))
+
+
+def _by_frame(commands, warmup_steps: int) -> np.ndarray:
+    """[K, 3] (frame, vehicle, value) of a controller's (step, vehicle id, value) commands."""
+    return np.array([(step - warmup_steps, int(v), value) for step, v, value in commands]).reshape(-1, 3)
 
 
 def worker_env() -> None:
