@@ -2,8 +2,17 @@
 
 Parquet (default) or CSV. Parquet parts are separate files ``predictions/part-NNNNN.parquet``
 (each complete when it appears: written under a temporary name, then renamed), so a run
-that crashes loses at most the chunk in memory and ``pandas.read_parquet(RUN/predictions)``
-reads the rest. CSV appends to ``predictions.csv`` and flushes per chunk.
+that crashes loses at most the chunk in memory and the part being written, and
+``pandas.read_parquet(RUN/predictions)`` reads the rest. CSV appends to ``predictions.csv``
+and flushes per chunk.
+
+Where the process may run on more than one CPU, a part is compressed and written by one
+background thread while the simulation goes on (the step's thread builds the part's table,
+then hands it over): compressing a 200,000-row part takes 40-60 ms, which would otherwise
+stall one SUMO step in every ~230 at 300 vehicles. At most one part is in flight (the next
+flush waits for it), so memory stays bounded; a failed write is raised by the next flush or
+by ``close``, which waits for the writer. The thread blocks on its queue between parts,
+never spins.
 
 Columns: ``time`` [s], ``frame``, ``vehicle`` (SUMO id), ``horizon`` [s], ``pLK``, ``pLCL``,
 ``pLCR``, ``intention`` (the class written onto the vehicle: the decision rule's), ``lane`` (index from the right), ``d`` [m], the calibration
@@ -13,6 +22,7 @@ signals ``delta_<from>_<to>`` (9) and ``r_<mode>`` (3, centred), and, in free mo
 from __future__ import annotations
 
 import os
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -30,10 +40,22 @@ R_COLUMNS = [f"r_{m}" for m in MODES]
 CHUNK_ROWS = int(os.environ.get("SUMO_DNCIMM_LOG_CHUNK", 200_000))  # rows kept in memory before a chunk is written
 
 
+def _cpus() -> int:
+    """CPUs this process may run on (its affinity; OMP_NUM_THREADS limits compute threads,
+    not a writer that waits on its queue)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 class PredictionLog:
     """Collects per-step arrays and writes them out every CHUNK_ROWS rows."""
 
-    def __init__(self, folder: str | Path, fmt: str = "parquet", chunk_rows: int = CHUNK_ROWS):
+    def __init__(self, folder: str | Path, fmt: str = "parquet", chunk_rows: int = CHUNK_ROWS,
+                 background: bool | None = None):
+        """``background``: write Parquet parts in a writer thread (None: where the process
+        may use more than one CPU)."""
         if fmt not in ("parquet", "csv"):
             raise ValueError("log format must be parquet or csv")
         self.folder = Path(folder)
@@ -47,6 +69,10 @@ class PredictionLog:
         self._named = np.empty(0, np.int64)  # the keys of the last step, all in _names (sorted)
         self._written_parts = 0
         self.rows_written = 0
+        if background is None:
+            background = _cpus() > 1
+        self._writer = ThreadPoolExecutor(1, "dncimm-log") if background and fmt == "parquet" else None
+        self._pending: Future | None = None  # the part the writer is on
         if fmt == "parquet":
             self.path = self.folder / "predictions"
             self.path.mkdir(exist_ok=True)
@@ -126,9 +152,14 @@ class PredictionLog:
             return
         table = self._table()
         if self.fmt == "parquet":
-            # In this thread, not a background one: a part being written in the background
-            # would be a second chunk that a crash could lose.
-            _write_part(table, self.path / f"part-{self._written_parts:05d}.parquet")
+            name = self.path / f"part-{self._written_parts:05d}.parquet"
+            self._wait()
+            try:
+                if self._writer is None:
+                    raise RuntimeError("no writer")
+                self._pending = self._writer.submit(_write_part, table, name)
+            except RuntimeError:  # no writer, or the interpreter is exiting (atexit: no new threads)
+                _write_part(table, name)
         else:
             with open(self.path, "a", newline="") as fh:
                 table.to_pandas().to_csv(fh, index=False, header=self._header, float_format="%.6g")
@@ -141,8 +172,21 @@ class PredictionLog:
         self._names = {}
         self._named = self._named[:0]
 
+    def _wait(self) -> None:
+        """Wait for the part in flight; its error, if it failed, is raised here."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
     def close(self) -> None:
-        self.flush()
+        """Write what is buffered and wait for the writer. Safe to call twice."""
+        try:
+            self.flush()
+            self._wait()
+        finally:
+            if self._writer is not None:
+                self._writer.shutdown(wait=True)
+                self._writer = None
 
 
 def _write_part(table, name: Path) -> None:
