@@ -130,6 +130,7 @@ def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path, th
                 libsumo.simulationStep()
         vehicles = 0
         hook_s0, hook_k0 = (hook.seconds, hook.steps) if hook else (0.0, 0)
+        parts0 = dict(hook.record.parts) if hook else {}
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             libsumo.simulationStep()
@@ -137,12 +138,14 @@ def _sumo_run(n: int, sublane: bool, steps: int, with_hook: bool, work: Path, th
         seconds = (time.perf_counter() - t0) / steps
         cpu = (time.process_time() - c0) / steps  # all threads of this process: spinning shows here
         hook_s = (hook.seconds - hook_s0) / max(hook.steps - hook_k0, 1) if hook else 0.0  # the timed steps
+        parts = {k: (v - parts0[k]) / max(hook.steps - hook_k0, 1) for k, v in hook.record.parts.items()} \
+            if hook else {}
     finally:
         if hook is not None:
             hook.close()  # also unregisters it
         libsumo.close()
     return {"step_s": seconds, "cpu_s": cpu, "vehicles": vehicles / steps, "hook_step_s": hook_s,
-            "threads": hook.threads if hook else None}
+            "threads": hook.threads if hook else None, "parts_step_s": parts}
 
 
 def bench_sumo(counts=(50, 150, 300), steps: int = 250, repeats: int = 3, headline_at: int | None = 300) -> list[dict]:
@@ -164,15 +167,21 @@ def bench_sumo(counts=(50, 150, 300), steps: int = 250, repeats: int = 3, headli
             hook_s = float(np.median([h["hook_step_s"] for _, h in pairs]))
             vehicles = float(np.median([h["vehicles"] for _, h in pairs]))
             each = [h["step_s"] / a["step_s"] for a, h in pairs]
+            # what a hook whose model cost nothing would add: libsumo's getters and setters
+            calls = float(np.median([h["parts_step_s"]["libsumo_calls"] for _, h in pairs]))
             rows.append({"sublane": sublane, "vehicles": round(vehicles), "repeats": repeats,
                          "parameters": parameters,
                          "sumo_ms": alone * 1e3, "sumo_hook_ms": hooked * 1e3, "ratio": hooked / alone,
                          "ratio_min": min(each), "ratio_max": max(each),
-                         "hook_ms": hook_s * 1e3, "hook_us_per_vehicle": hook_s * 1e6 / max(vehicles, 1)})
+                         "hook_ms": hook_s * 1e3, "hook_us_per_vehicle": hook_s * 1e6 / max(vehicles, 1),
+                         "libsumo_ms": calls * 1e3, "floor_ratio": (alone + calls) / alone,
+                         "parts_ms": {k: float(np.median([h["parts_step_s"][k] for _, h in pairs])) * 1e3
+                                      for k in pairs[0][1]["parts_step_s"]}})
             say(f"  SUMO {'sublane' if sublane else 'plain'} {rows[-1]['vehicles']} vehicles "
                 f"(parameters {parameters}): "
                 f"{rows[-1]['sumo_ms']:.2f} ms alone, {rows[-1]['sumo_hook_ms']:.2f} ms with the hook "
-                f"(x{rows[-1]['ratio']:.2f}; pairs x{min(each):.2f}-{max(each):.2f})")
+                f"(x{rows[-1]['ratio']:.2f}; pairs x{min(each):.2f}-{max(each):.2f}); libsumo's getters and "
+                f"setters alone {calls * 1e3:.2f} ms (x{rows[-1]['floor_ratio']:.2f})")
     return rows
 
 
@@ -338,12 +347,17 @@ def bench_scale(n: int = 10_000, steps: int = 50) -> dict:
     for name, r in res.items():
         out[name] = {"ms_per_step": r["step_s"] * 1e3, "steps_per_s": 1.0 / r["step_s"],
                      "real_time_factor": settings.DT / r["step_s"], "peak_rss_mb": r["peak_rss_mb"],
-                     "hook_ms": r["hook_step_s"] * 1e3}
+                     "hook_ms": r["hook_step_s"] * 1e3,
+                     "libsumo_ms": r["parts_step_s"].get("libsumo_calls", 0.0) * 1e3}
     out["ratio"] = res["hook"]["step_s"] / res["alone"]["step_s"]
     a, h = out["alone"], out["hook"]
+    # SUMO alone plus libsumo's getters and setters of the hook's run: a model that cost nothing
+    out["floor_ms_per_step"] = a["ms_per_step"] + h["libsumo_ms"]
+    out["floor_real_time_factor"] = settings.DT * 1e3 / out["floor_ms_per_step"]
     say(f"  {out['vehicles']} vehicles, plain: SUMO alone {a['ms_per_step']:.1f} ms/step ({a['real_time_factor']:.2f}x "
         f"real time, {a['peak_rss_mb']:.0f} MB), with the hook {h['ms_per_step']:.1f} ms/step "
-        f"({h['real_time_factor']:.2f}x real time, {h['peak_rss_mb']:.0f} MB): x{out['ratio']:.2f}")
+        f"({h['real_time_factor']:.2f}x real time, {h['peak_rss_mb']:.0f} MB): x{out['ratio']:.2f}; libsumo's getters "
+        f"and setters alone {h['libsumo_ms']:.1f} ms/step (SUMO + those: {out['floor_real_time_factor']:.2f}x real time)")
     return out
 
 
@@ -495,13 +509,16 @@ def bench_highd_size(cache: Path, spec: dict = HIGHD_SIZE, name: str = "highd-si
                 f"    s=replay({str(work / '01')!r}, None, d, progress=False)\n"
                 f"RESULT={{'seconds': s['wall_seconds'], 'real_time_factor': s['real_time_factor'], "
                 f"'hook_us_per_vehicle_step': s['hook_us_per_vehicle_step'], 'hook_seconds': s['hook_seconds'], "
-                f"'faults': s['faults']}}")
+                f"'libsumo_seconds': s['hook_seconds_by_part']['libsumo_calls'], 'faults': s['faults']}}")
     # The replay less the hook's own time (timed inside the run): SUMO and the replay's
     # moveToXY loop, i.e. the same replay without the hook.
     rp["without_hook_s"] = rp["seconds"] - rp["hook_seconds"]
     rp["hook_ratio"] = rp["seconds"] / rp["without_hook_s"]
+    # a hook whose model cost nothing would still spend libsumo's getters and setters
+    rp["floor_ratio"] = (rp["without_hook_s"] + rp["libsumo_seconds"]) / rp["without_hook_s"]
     say(f"  replay with the hook: {rp['seconds']:.1f} s = {rp['real_time_factor']:.1f}x real time, "
-        f"of which the hook {rp['hook_seconds']:.1f} s (x{rp['hook_ratio']:.2f} the replay without it), "
+        f"of which the hook {rp['hook_seconds']:.1f} s (x{rp['hook_ratio']:.2f} the replay without it; "
+        f"libsumo's getters and setters alone {rp['libsumo_seconds']:.1f} s, x{rp['floor_ratio']:.2f}), "
         f"peak {rp['peak_rss_mb']:.0f} MB")
     return {"import": imp, "evaluate": ev, "replay": rp}
 
@@ -582,8 +599,9 @@ def format_bench(r: dict) -> str:
                if reps > 1 else "One run of each.")
         lines += [how, "",
                   "| SUMO model | vehicles | SUMO alone [ms/step] | SUMO + hook [ms/step] | ratio | range "
-                  "| hook [ms/step] | hook [us/vehicle-step] |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| hook [ms/step] | hook [us/vehicle-step] | of it libsumo's getters, setters [ms/step] "
+                  "| (SUMO + those) / SUMO |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for row in r["sumo"]:
             model = 'sublane 0.25 m' if row['sublane'] else 'plain'
             if row.get("parameters", "all") != "all":
@@ -591,7 +609,8 @@ def format_bench(r: dict) -> str:
             lines.append(f"| {model} | {row['vehicles']} | "
                          f"{row['sumo_ms']:.2f} | {row['sumo_hook_ms']:.2f} | {row['ratio']:.2f} | "
                          f"{row.get('ratio_min', row['ratio']):.2f}-{row.get('ratio_max', row['ratio']):.2f} | "
-                         f"{row.get('hook_ms', float('nan')):.3f} | {row['hook_us_per_vehicle']:.1f} |")
+                         f"{row.get('hook_ms', float('nan')):.3f} | {row['hook_us_per_vehicle']:.1f} | "
+                         f"{row.get('libsumo_ms', float('nan')):.3f} | {row.get('floor_ratio', float('nan')):.2f} |")
         one = [row for row in r["sumo"] if row["vehicles"] == 1]
         if one:
             lines += ["", "The hook's fixed cost per step (its time at 1 vehicle): " +
@@ -638,7 +657,12 @@ def format_bench(r: dict) -> str:
             x = sc[name]
             lines.append(f"| {title} | {x['ms_per_step']:.1f} | {x['steps_per_s']:.1f} | {x['real_time_factor']:.2f}x | "
                          f"{x['peak_rss_mb']:.0f} |")
-        lines += [f"| ratio | {sc['ratio']:.2f} | | | |", ""]
+        lines += [f"| ratio | {sc['ratio']:.2f} | | | |"]
+        if "floor_ms_per_step" in sc:
+            lines.append(f"| SUMO alone + the hook's libsumo getters and setters (a model that cost nothing) | "
+                         f"{sc['floor_ms_per_step']:.1f} | {1e3 / sc['floor_ms_per_step']:.1f} | "
+                         f"{sc['floor_real_time_factor']:.2f}x | |")
+        lines.append("")
     for key, title in (("highd_size", "highD-size recording (17 min)"), ("highd_rows", "1M-row recording (26 min)")):
         if key not in r:
             continue
@@ -649,7 +673,9 @@ def format_bench(r: dict) -> str:
                   f"| evaluate (offline) | {h['evaluate']['seconds']:.1f} | {h['evaluate']['peak_rss_mb']:.0f} | shipped model, 3 horizons, every frame |",
                   f"| replay with the hook | {h['replay']['seconds']:.1f} | {h['replay']['peak_rss_mb']:.0f} | "
                   f"{h['replay']['real_time_factor']:.1f}x real time, hook {h['replay']['hook_us_per_vehicle_step']:.0f} us/vehicle-step, "
-                  f"{h['replay']['hook_seconds']:.1f} s: x{h['replay']['hook_ratio']:.2f} the replay without it |",
+                  f"{h['replay']['hook_seconds']:.1f} s: x{h['replay']['hook_ratio']:.2f} the replay without it; "
+                  f"libsumo's getters and setters {h['replay'].get('libsumo_seconds', float('nan')):.1f} s: "
+                  f"x{h['replay'].get('floor_ratio', float('nan')):.2f} |",
                   ""]
     if "training" in r:
         t = r["training"]

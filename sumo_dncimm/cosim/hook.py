@@ -179,13 +179,19 @@ class DNCIMMListener(StepListener):
             raise
 
     def _update(self) -> BankOutput:
-        t0 = time.perf_counter()
+        clock = time.perf_counter
+        t0 = clock()
+        calls0 = self.world.call_seconds + self.writer.call_seconds
         now = self.conn.simulation.getTime()
         ids, snap, nb, source_faults = self.world.read(now)
+        t1 = clock()
         res = self.predictor.step(snap, nb, source_faults)
         out = res.output
+        t2 = clock()
         self._check_faults(now, ids, snap, res.fault)
+        t3 = clock()
         self.writer.write(ids, res.slots, res.entering, out, res.fault)
+        t4 = clock()
         excluded = int(np.count_nonzero(res.fault))
         if self.log is not None:
             log_ids, rows = ids, slice(None)
@@ -197,7 +203,10 @@ class DNCIMMListener(StepListener):
                             snap.d[rows], out.delta[rows], out.r_centred[rows], self.horizons, extra,
                             keys=snap.key[rows], intention=out.intention[rows])
         self.latest = (ids, out)
-        self.record.count(len(ids) - excluded, time.perf_counter() - t0, now, excluded)
+        t5 = clock()
+        self.record.count(len(ids) - excluded, t5 - t0, now, excluded,
+                          {"read": t1 - t0, "predict": t2 - t1, "faults": t3 - t2, "write": t4 - t3, "log": t5 - t4,
+                           "libsumo_calls": self.world.call_seconds + self.writer.call_seconds - calls0})
         return out
 
     def _sumo_wish(self, ids: list[str]) -> np.ndarray:

@@ -32,6 +32,14 @@ class FaultLog:
             pd.DataFrame(self.rows, columns=["time", "vehicle", "kind", "detail"]).to_csv(tmp, index=False)
 
 
+STEP_PARTS = ("read", "predict", "faults", "write", "log", "libsumo_calls")
+# read: SumoWorld.read (libsumo's getters, the tables, lane geometry); predict: features,
+# bank, decision rule; faults: teleports, collisions, departures; write: the parameter and
+# colour writes; log: the prediction log. libsumo_calls: the time spent inside libsumo's
+# per-vehicle getters and setters of read and write (a part of those two): what a hook whose
+# model cost nothing would still spend.
+
+
 class RunRecord:
     """Counts a run's steps and the hook's time, collects its faults and meta data, and
     writes ``run.json`` / ``faults.csv`` into ``out`` (nothing when ``out`` is None).
@@ -51,12 +59,18 @@ class RunRecord:
         self.vehicle_steps = 0  # vehicles predicted (= logged), summed over steps
         self.excluded_vehicle_steps = 0  # vehicles left out of a step, summed over steps
         self.seconds = 0.0
+        self.parts = dict.fromkeys(STEP_PARTS, 0.0)  # [s] the hook's time by part of its step, summed
         self.first_time: float | None = None  # [s] simulation time of the first step the hook ran
         self.last_time: float | None = None  # [s] and of the last (the log's last time)
 
-    def count(self, vehicles: int, seconds: float, time_s: float | None = None, excluded: int = 0) -> None:
+    def count(self, vehicles: int, seconds: float, time_s: float | None = None, excluded: int = 0,
+              parts: dict | None = None) -> None:
         """One step at simulation time ``time_s`` of ``vehicles`` predicted vehicles (and
-        ``excluded`` left out) that took the hook ``seconds``."""
+        ``excluded`` left out) that took the hook ``seconds`` (``parts``: of them, seconds
+        by STEP_PARTS)."""
+        if parts:
+            for k, v in parts.items():
+                self.parts[k] += v
         self.steps += 1
         self.vehicle_steps += vehicles
         self.excluded_vehicle_steps += excluded
@@ -72,6 +86,7 @@ class RunRecord:
                 "excluded_vehicle_steps": self.excluded_vehicle_steps,
                 "first_step_time_s": self.first_time, "last_step_time_s": self.last_time,
                 "hook_seconds": self.seconds, "hook_us_per_vehicle_step": per,
+                "hook_seconds_by_part": {k: round(v, 6) for k, v in self.parts.items()},
                 "faults": dict(self.faults.counts)}
 
     def write(self, finished: bool, sumo_version: str | None, interface: str,

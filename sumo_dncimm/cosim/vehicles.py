@@ -14,6 +14,7 @@ reads "nan"), and, with colours, UNKNOWN_COLOUR; once, when it is left out.
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 
 import numpy as np
@@ -83,6 +84,7 @@ class VehicleWriter:
         self._unknown_text = [UNKNOWN_INTENTION if k.endswith(".intention") else UNKNOWN_PROBABILITY
                               for k in self.keys]
         self._shown_unknown: set[str] = set()  # vehicles that carry the unknown values now
+        self.call_seconds = 0.0  # [s] spent in setParameter / setColor of every step, summed
 
     def codes(self, out: BankOutput) -> np.ndarray:
         """[N, 4H + 4] the value of every parameter as a code: probability x 1000, or the
@@ -125,6 +127,7 @@ class VehicleWriter:
             np.ascontiguousarray(slots, np.int64), np.ascontiguousarray(entering, np.bool_),
             out.probs.dtype.type(10 ** PROB_DECIMALS), len(_PROB_TEXT))
         v = self.conn.vehicle
+        t0 = time.perf_counter()
         if n_sent:
             # texts by table lookup, then one C-level map over the calls, no Python loop body
             deque(map(self._set_parameter, np.asarray(ids, object)[rows[:n_sent]], self._keys_obj[cols[:n_sent]],
@@ -133,6 +136,7 @@ class VehicleWriter:
             codes = self._last_codes[slots[colour_rows[:n_colour]], self._colour_col]
             for i, c in zip(colour_rows[:n_colour].tolist(), codes.tolist()):  # only those that changed
                 v.setColor(ids[i], INTENTION_COLOURS[int(c)])
+        self.call_seconds += time.perf_counter() - t0
 
     def _write_unknown(self, ids: list[str]) -> None:
         """The unknown values onto the vehicles left out this step that do not carry them yet."""

@@ -37,6 +37,7 @@ researcher can probe inside SUMO what a tracker's noise does.
 """
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -98,6 +99,7 @@ class SumoWorld:
         self.departures: list[Departure] = []  # gone since the previous read
         self.lane_ids: list[str] = []  # of the last read, in its order
         self._extents: dict[object, tuple[np.ndarray, np.ndarray]] = {}  # carriageway -> lane s ranges
+        self.call_seconds = 0.0  # [s] spent in the per-vehicle getters of every step, summed
         # the per-vehicle getters of every step, as libsumo's C functions where they are its own
         v = conn.vehicle
         self._get = tuple(native(v, name) for name in ("getIDList", "getLaneID", "getLateralLanePosition",
@@ -235,21 +237,24 @@ class SumoWorld:
         """(vehicle ids, snapshot, neighbours or None for geometry, fault codes [N]) of
         the current step (simulation time ``now`` [s]); fills :attr:`departures`."""
         get_ids, get_lane, get_lateral, get_front, get_speed = self._get
+        t0 = time.perf_counter()
         ids = list(get_ids())
         n = len(ids)
         # libsumo has no batched getters: one call per value, each quantity by one C-level
-        # map over the ids (no Python frame per vehicle). Vehicle and lane rows by dict
-        # look-ups the same way; only ids and lanes not seen before take the Python path.
-        vrows = _table_rows(ids, self._static, self._vehicle)
+        # map over the ids (no Python frame per vehicle).
         self.lane_ids = lane_ids = list(map(get_lane, ids))
+        lateral = np.fromiter(map(get_lateral, ids), np.float64, n)
+        front = np.fromiter(map(get_front, ids), np.float64, n)
+        speed = np.fromiter(map(get_speed, ids), np.float64, n)
+        self.call_seconds += time.perf_counter() - t0
+        # Vehicle and lane rows by dict look-ups the same way; only ids and lanes not seen
+        # before take the Python path (and libsumo's getters of a vehicle's constants).
+        vrows = _table_rows(ids, self._static, self._vehicle)
         rows = _table_rows(lane_ids, self._lanes, self._lane)
         # every per-vehicle field from the tables and the getters, in one compiled pass
         # (the tables grow in the look-ups above)
         (keys, length, width, truck, group, source_faults, d, s, front, edge, lane_len,
-         final) = _vehicle_fields(vrows, rows, self._row_key, self._per_row, self._per_lane,
-                                  np.fromiter(map(get_lateral, ids), np.float64, n),
-                                  np.fromiter(map(get_front, ids), np.float64, n))
-        speed = np.fromiter(map(get_speed, ids), np.float64, n)
+         final) = _vehicle_fields(vrows, rows, self._row_key, self._per_row, self._per_lane, lateral, front)
         if self.position_noise > 0:  # the sensor model, on the straight road's two axes
             s, d = add_position_noise(s, d, self.position_noise, self._noise_rng)
         self._steps += 1

@@ -86,3 +86,39 @@ def test_a_ctrl_c_inside_a_compiled_call_ends_the_step_as_ctrl_c(tmp_path, monke
     assert json.loads((tmp_path / "run" / "run.json").read_text())["interrupted"] == "SIGINT"
     # a SystemError of its own is no Ctrl-C
     assert not signals.ctrl_c_behind(SystemError("x")) and signals.ended_by(SystemError("x")) == "SystemError"
+
+
+def test_run_json_splits_the_hook_time_by_part_and_times_the_libsumo_calls(tmp_path, monkeypatch):
+    """hook_seconds_by_part: the parts add up to the hook's time, and libsumo_calls is the
+    time inside the per-vehicle getters and setters (here made 1 ms each), within read + write."""
+    import time
+
+    sumo = FakeSumo()
+    for k in range(3):
+        sumo.cars[f"c{k}"] = Car(s=50.0 + 30 * k, d=1.5 * LANE_WIDTH)
+    slow = 1e-3
+
+    def slow_speed(vid, fast=sumo.vehicle.getSpeed):
+        time.sleep(slow)
+        return fast(vid)
+
+    def slow_set(vid, key, value, fast=sumo.vehicle.setParameter):
+        time.sleep(slow)
+        return fast(vid, key, value)
+
+    monkeypatch.setattr(sumo.vehicle, "getSpeed", slow_speed)
+    monkeypatch.setattr(sumo.vehicle, "setParameter", slow_set)
+    hook = DNCIMMListener(None, out=tmp_path / "run", conn=sumo, threads=None)
+    steps = 5
+    for _ in range(steps):
+        sumo.step(hook)
+    summary = hook.close()
+    parts = summary["hook_seconds_by_part"]
+    assert set(parts) == {"read", "predict", "faults", "write", "log", "libsumo_calls"}
+    assert abs(sum(v for k, v in parts.items() if k != "libsumo_calls") - summary["hook_seconds"]) < 1e-3
+    # every step reads 3 speeds; the first writes all 16 parameters of each vehicle
+    assert parts["libsumo_calls"] >= (steps * 3 + 16 * 3) * slow
+    assert parts["libsumo_calls"] <= parts["read"] + parts["write"] + 1e-6
+    assert parts["read"] >= steps * 3 * slow and parts["write"] >= 16 * 3 * slow
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["summary"]["hook_seconds_by_part"]["libsumo_calls"] == round(parts["libsumo_calls"], 6)
