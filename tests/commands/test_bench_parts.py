@@ -51,14 +51,17 @@ def test_the_spinner_burns_one_core_and_ends_with_its_block():
 
 def test_the_sumo_table_gives_the_hooks_fixed_cost_and_the_predictor_line():
     row = {"sublane": False, "repeats": 3, "parameters": "all", "sumo_ms": 0.01, "sumo_hook_ms": 0.16,
-           "ratio": 16.0, "ratio_min": 15.0, "ratio_max": 17.0, "hook_ms": 0.15, "hook_us_per_vehicle": 150.0}
-    r = {"machine": "m", "sumo": [{**row, "vehicles": 1}, {**row, "vehicles": 300, "hook_ms": 1.2}],
+           "ratio": 16.0, "ratio_min": 15.0, "ratio_max": 17.0, "hook_ms": 0.15, "hook_us_per_vehicle": 150.0,
+           "libsumo_ms": 0.004, "floor_ratio": 1.4}
+    r = {"machine": "m", "sumo": [{**row, "vehicles": 1}, {**row, "vehicles": 300, "hook_ms": 1.2, "libsumo_ms": 0.6,
+                                                                 "floor_ratio": 2.71}],
          "predictor": [{"vehicles": 1, "step_us": 61.0, "us_per_vehicle": 61.0},
                        {"vehicles": 26, "step_us": 140.0, "us_per_vehicle": 5.4}]}
     md = bench.format_bench(r)
     assert "fixed cost per step (its time at 1 vehicle): 0.150 ms (plain)." in md
-    assert "| ratio | range | hook [ms/step] | hook [us/vehicle-step] |\n|---|---|---|---|---|---|---|---|\n" in md
-    assert "| 0.150 | 150.0 |" in md and "| 1.200 |" in md
+    assert ("| ratio | range | hook [ms/step] | hook [us/vehicle-step] | of it libsumo's getters, setters [ms/step] "
+            "| (SUMO + those) / SUMO |\n|---|---|---|---|---|---|---|---|---|---|\n") in md
+    assert "| 0.150 | 150.0 | 0.004 | 1.40 |" in md and "| 1.200 | 150.0 | 0.600 | 2.71 |" in md
     assert "61 us at 1 vehicles, 140 us at 26 vehicles" in md
 
 
@@ -72,7 +75,8 @@ def test_the_highd_replay_child_leaves_nothing_in_tmp(monkeypatch, tmp_path):
     def child(code):
         codes.append(code)
         return {"seconds": 1.0, "rows": 1, "tracks": 1, "duration_s": 60.0, "peak_rss_mb": 1.0,
-                "real_time_factor": 1.0, "hook_us_per_vehicle_step": 1.0, "hook_seconds": 0.5, "faults": 0}
+                "real_time_factor": 1.0, "hook_us_per_vehicle_step": 1.0, "hook_seconds": 0.5, "libsumo_seconds": 0.1,
+                "faults": 0}
 
     monkeypatch.setattr(bench, "_child", child)
     (tmp_path / "x").mkdir()
@@ -85,9 +89,10 @@ def test_the_highd_replay_child_leaves_nothing_in_tmp(monkeypatch, tmp_path):
         (Path(out) / "predictions" / "part-00000.parquet").write_bytes(b"x" * 1000)
         seen.append(Path(out))
         return {"wall_seconds": 2.0, "real_time_factor": 30.0, "hook_us_per_vehicle_step": 5.0,
-                "hook_seconds": 1.0, "faults": 0}
+                "hook_seconds": 1.0, "hook_seconds_by_part": {"libsumo_calls": 0.25}, "faults": 0}
 
     monkeypatch.setattr(replay_module, "replay", fake_replay)
     scope: dict = {}
     exec(codes[-1], scope)
     assert scope["RESULT"]["seconds"] == 2.0 and seen and not seen[0].exists()
+    assert scope["RESULT"]["libsumo_seconds"] == 0.25
