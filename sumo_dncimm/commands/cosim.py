@@ -11,6 +11,7 @@ import pandas as pd
 from .. import settings
 from ..common.files import write_json
 from ..cosim.free import WARMUP_S, free, resolve_network, run_as_recording
+from ..cosim.record import parts_line
 from ..cosim.replay import replay, replay_log_posteriors
 from ..evaluation.metrics import Metrics
 from ..evaluation.offline import run_recording
@@ -104,6 +105,8 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
     if "real_time_factor" in summary:
         say(f"replayed at {summary['real_time_factor']:.1f}x real time; hook "
             f"{summary['hook_us_per_vehicle_step']:.0f} us per vehicle-step")
+        if parts_line(summary):
+            say(f"  ({parts_line(summary)})")
 
 
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),

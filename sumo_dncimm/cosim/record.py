@@ -40,6 +40,16 @@ STEP_PARTS = ("read", "predict", "faults", "write", "log", "libsumo_calls")
 # model cost nothing would still spend.
 
 
+def parts_line(summary: dict) -> str:
+    """The hook's time by part as shares, for the terminal: ``"of the hook's time: read 21%,
+    predict 55%, ...; inside libsumo's calls 25%"`` ("" when the summary has no parts or no time)."""
+    parts, total = summary.get("hook_seconds_by_part"), summary.get("hook_seconds") or 0.0
+    if not parts or total <= 0:
+        return ""
+    shares = ", ".join(f"{k} {100 * parts[k] / total:.0f}%" for k in STEP_PARTS[:-1] if k in parts)
+    return f"of the hook's time: {shares}; inside libsumo's calls {100 * parts.get('libsumo_calls', 0.0) / total:.0f}%"
+
+
 class RunRecord:
     """Counts a run's steps and the hook's time, collects its faults and meta data, and
     writes ``run.json`` / ``faults.csv`` into ``out`` (nothing when ``out`` is None).

@@ -122,3 +122,14 @@ def test_run_json_splits_the_hook_time_by_part_and_times_the_libsumo_calls(tmp_p
     assert parts["read"] >= steps * 3 * slow and parts["write"] >= 16 * 3 * slow
     run = json.loads((tmp_path / "run" / "run.json").read_text())
     assert run["summary"]["hook_seconds_by_part"]["libsumo_calls"] == round(parts["libsumo_calls"], 6)
+
+
+def test_the_parts_line_gives_each_part_as_a_share_of_the_hooks_time():
+    from sumo_dncimm.cosim.record import parts_line
+
+    summary = {"hook_seconds": 2.0, "hook_seconds_by_part": {"read": 0.5, "predict": 1.0, "faults": 0.02,
+                                                              "write": 0.3, "log": 0.18, "libsumo_calls": 0.6}}
+    assert parts_line(summary) == ("of the hook's time: read 25%, predict 50%, faults 1%, write 15%, log 9%; "
+                                   "inside libsumo's calls 30%")
+    assert parts_line({"hook_seconds": 0.0, "hook_seconds_by_part": summary["hook_seconds_by_part"]}) == ""
+    assert parts_line({"hook_seconds": 1.0}) == ""
