@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -265,18 +266,38 @@ class Spinner:
         self.proc.wait()
 
 
+@contextmanager
+def _omp_threads(n: int | None):
+    """OMP_NUM_THREADS set to ``n`` inside the block (None: left as it is), restored after."""
+    if n is None:
+        yield
+        return
+    before = os.environ.get("OMP_NUM_THREADS")
+    os.environ["OMP_NUM_THREADS"] = str(n)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("OMP_NUM_THREADS", None)
+        else:
+            os.environ["OMP_NUM_THREADS"] = before
+
+
 def bench_contended(n: int = 300, steps: int = 150, repeats: int = 3, threads=("auto", 2)) -> list[dict]:
     """The hook's time per step (and SUMO + hook's) at ``n`` plain vehicles without and
-    with a CPU-bound process on the other core, alternately, per thread setting."""
+    with a CPU-bound process on the other core, alternately, per thread setting. A number
+    asks for that many torch threads even where OMP_NUM_THREADS says fewer (the bench's own
+    setting; the hook caps at it otherwise), still never more than the CPUs allowed."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="dncimm-bench-") as tmp:
         work = Path(tmp)
         for th in threads:
             free, busy = [], []
-            for _ in range(repeats):
-                free.append(_sumo_run(n, False, steps, True, work, threads=th))
-                with Spinner():
-                    busy.append(_sumo_run(n, False, steps, True, work, threads=th))
+            with _omp_threads(None if th in ("auto", None) else int(th)):
+                for _ in range(repeats):
+                    free.append(_sumo_run(n, False, steps, True, work, threads=th))
+                    with Spinner():
+                        busy.append(_sumo_run(n, False, steps, True, work, threads=th))
             hook_free = float(np.median([r["hook_step_s"] for r in free]))
             hook_busy = float(np.median([r["hook_step_s"] for r in busy]))
             step_free = float(np.median([r["step_s"] for r in free]))

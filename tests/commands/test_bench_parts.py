@@ -96,3 +96,20 @@ def test_the_highd_replay_child_leaves_nothing_in_tmp(monkeypatch, tmp_path):
     exec(codes[-1], scope)
     assert scope["RESULT"]["seconds"] == 2.0 and seen and not seen[0].exists()
     assert scope["RESULT"]["libsumo_seconds"] == 0.25
+
+
+def test_the_contended_parts_thread_count_lifts_omp_num_threads_inside_the_block_only(monkeypatch):
+    from sumo_dncimm.cosim.hook import hook_threads
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    assert hook_threads(2) == 1  # capped by the bench's own OMP_NUM_THREADS=1 ...
+    with bench._omp_threads(2):
+        assert hook_threads(2) == 2  # ... not inside the threads=2 runs
+    assert os.environ["OMP_NUM_THREADS"] == "1" and hook_threads(2) == 1
+    with bench._omp_threads(None):
+        assert hook_threads(2) == 1
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    with bench._omp_threads(2):
+        assert os.environ["OMP_NUM_THREADS"] == "2"
+    assert "OMP_NUM_THREADS" not in os.environ
