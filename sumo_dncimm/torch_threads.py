@@ -27,14 +27,15 @@ def one_thread():
     return torch_threads(1)
 
 
-def cores_allowed() -> int:
-    """The CPUs this process may run on (``os.sched_getaffinity``; fewer where
-    OMP_NUM_THREADS says so, as batch and reproduce jobs set it)."""
+def cores_allowed(compute: bool = True) -> int:
+    """The CPUs this process may run on (``os.sched_getaffinity``); for ``compute``
+    threads fewer where OMP_NUM_THREADS says so, as batch and reproduce jobs set it (a
+    thread that mostly waits, such as the log's writer, asks with ``compute=False``)."""
     try:
         n = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         n = os.cpu_count() or 1
     env = os.environ.get("OMP_NUM_THREADS", "")
-    if env.isdigit() and int(env) > 0:
+    if compute and env.isdigit() and int(env) > 0:
         n = min(n, int(env))
     return max(1, n)

@@ -105,8 +105,9 @@ def _where(out: Path, cfg: Path | None, summary: dict) -> None:
     if "real_time_factor" in summary:
         say(f"replayed at {summary['real_time_factor']:.1f}x real time; hook "
             f"{summary['hook_us_per_vehicle_step']:.0f} us per vehicle-step")
-        if parts_line(summary):
-            say(f"  ({parts_line(summary)})")
+        shares = parts_line(summary)
+        if shares:
+            say(f"  ({shares})")
 
 
 def cosim_free(network: str, demand: float, minutes: float, model=None, out: Path = Path("run"),

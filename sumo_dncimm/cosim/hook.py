@@ -48,7 +48,7 @@ from ..sources.sumo import SumoWorld
 from ..torch_threads import cores_allowed
 from . import signals
 from .log import PredictionLog
-from .record import FaultLog, RunRecord
+from .record import LIBSUMO_CALLS, FaultLog, RunRecord
 from .vehicles import VehicleWriter, parameter_choice
 from .warmup import warm_up
 
@@ -181,7 +181,6 @@ class DNCIMMListener(StepListener):
     def _update(self) -> BankOutput:
         clock = time.perf_counter
         t0 = clock()
-        calls0 = self.world.call_seconds + self.writer.call_seconds
         now = self.conn.simulation.getTime()
         ids, snap, nb, source_faults = self.world.read(now)
         t1 = clock()
@@ -205,8 +204,9 @@ class DNCIMMListener(StepListener):
         self.latest = (ids, out)
         t5 = clock()
         self.record.count(len(ids) - excluded, t5 - t0, now, excluded,
-                          {"read": t1 - t0, "predict": t2 - t1, "faults": t3 - t2, "write": t4 - t3, "log": t5 - t4,
-                           "libsumo_calls": self.world.call_seconds + self.writer.call_seconds - calls0})
+                          {"read": t1 - t0, "predict": t2 - t1, "faults": t3 - t2, "write": t4 - t3, "log": t5 - t4})
+        # the source and the writer time their own libsumo calls (from the hook's start on)
+        self.record.parts[LIBSUMO_CALLS] = self.world.call_seconds + self.writer.call_seconds
         return out
 
     def _sumo_wish(self, ids: list[str]) -> np.ndarray:

@@ -33,20 +33,12 @@ import pyarrow.parquet as pq
 from .. import settings
 from ..common.files import atomic_write
 from ..common.tracks import TrackIndex
+from ..torch_threads import cores_allowed
 
 MODES = settings.MODES
 DELTA_COLUMNS = [f"delta_{a}_{b}" for a in MODES for b in MODES]
 R_COLUMNS = [f"r_{m}" for m in MODES]
 CHUNK_ROWS = int(os.environ.get("SUMO_DNCIMM_LOG_CHUNK", 200_000))  # rows kept in memory before a chunk is written
-
-
-def _cpus() -> int:
-    """CPUs this process may run on (its affinity; OMP_NUM_THREADS limits compute threads,
-    not a writer that waits on its queue)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 class PredictionLog:
@@ -70,7 +62,7 @@ class PredictionLog:
         self._written_parts = 0
         self.rows_written = 0
         if background is None:
-            background = _cpus() > 1
+            background = cores_allowed(compute=False) > 1
         self._writer = ThreadPoolExecutor(1, "dncimm-log") if background and fmt == "parquet" else None
         self._pending: Future | None = None  # the part the writer is on
         if fmt == "parquet":
@@ -154,11 +146,12 @@ class PredictionLog:
         if self.fmt == "parquet":
             name = self.path / f"part-{self._written_parts:05d}.parquet"
             self._wait()
-            try:
-                if self._writer is None:
-                    raise RuntimeError("no writer")
-                self._pending = self._writer.submit(_write_part, table, name)
-            except RuntimeError:  # no writer, or the interpreter is exiting (atexit: no new threads)
+            if self._writer is not None:
+                try:
+                    self._pending = self._writer.submit(_write_part, table, name)
+                except RuntimeError:  # the interpreter is exiting (atexit): no new work for threads
+                    pass
+            if self._pending is None:
                 _write_part(table, name)
         else:
             with open(self.path, "a", newline="") as fh:

@@ -32,12 +32,12 @@ class FaultLog:
             pd.DataFrame(self.rows, columns=["time", "vehicle", "kind", "detail"]).to_csv(tmp, index=False)
 
 
-STEP_PARTS = ("read", "predict", "faults", "write", "log", "libsumo_calls")
+STEP_PARTS = ("read", "predict", "faults", "write", "log")
 # read: SumoWorld.read (libsumo's getters, the tables, lane geometry); predict: features,
 # bank, decision rule; faults: teleports, collisions, departures; write: the parameter and
-# colour writes; log: the prediction log. libsumo_calls: the time spent inside libsumo's
-# per-vehicle getters and setters of read and write (a part of those two): what a hook whose
-# model cost nothing would still spend.
+# colour writes; log: the prediction log.
+LIBSUMO_CALLS = "libsumo_calls"  # the time inside libsumo's per-vehicle getters and setters of
+# read and write (a part of those two): what a hook whose model cost nothing would still spend
 
 
 def parts_line(summary: dict) -> str:
@@ -46,8 +46,8 @@ def parts_line(summary: dict) -> str:
     parts, total = summary.get("hook_seconds_by_part"), summary.get("hook_seconds") or 0.0
     if not parts or total <= 0:
         return ""
-    shares = ", ".join(f"{k} {100 * parts[k] / total:.0f}%" for k in STEP_PARTS[:-1] if k in parts)
-    return f"of the hook's time: {shares}; inside libsumo's calls {100 * parts.get('libsumo_calls', 0.0) / total:.0f}%"
+    shares = ", ".join(f"{k} {100 * parts[k] / total:.0f}%" for k in STEP_PARTS if k in parts)
+    return f"of the hook's time: {shares}; inside libsumo's calls {100 * parts.get(LIBSUMO_CALLS, 0.0) / total:.0f}%"
 
 
 class RunRecord:
@@ -69,7 +69,7 @@ class RunRecord:
         self.vehicle_steps = 0  # vehicles predicted (= logged), summed over steps
         self.excluded_vehicle_steps = 0  # vehicles left out of a step, summed over steps
         self.seconds = 0.0
-        self.parts = dict.fromkeys(STEP_PARTS, 0.0)  # [s] the hook's time by part of its step, summed
+        self.parts = dict.fromkeys(STEP_PARTS + (LIBSUMO_CALLS,), 0.0)  # [s] the hook's time by part, summed
         self.first_time: float | None = None  # [s] simulation time of the first step the hook ran
         self.last_time: float | None = None  # [s] and of the last (the log's last time)
 
