@@ -14,7 +14,8 @@ one-hot horizon columns differ), and every IMM of every horizon runs in one batc
 :func:`~sumo_dncimm.imm.imm_step`.
 
 Two backends compute the same step. ``"compiled"`` (the default): the network's three
-matrix products in numpy and everything else, calibration and IMM cycle of every row
+matrix products in torch (:mod:`.products`: MKL's mm or oneDNN's linear, the same bits)
+and everything else, calibration and IMM cycle of every row
 included, in numba kernels (:mod:`.compiled`), with the IMM state in float64; a handful
 of calls per step instead of some hundred small torch operations. ``"torch"``: the
 differentiable torch path that training uses (:func:`~sumo_dncimm.imm.imm_step`). Choose
@@ -38,6 +39,7 @@ from ..imm import IMMState, imm_init, imm_step
 from . import compiled as _kernels
 from .calibration import HEAD_SCALE
 from .dncimm import DNCIMM
+from .products import ONEDNN_MIN_VEHICLES, LinearProduct
 
 
 @dataclass
@@ -137,7 +139,10 @@ class IntentionBank:
                 F=a(m64.F), Q=a(m64.Q), g=a(m64.g), R=a(m64.R), log_pi_base=a(m64.log_pi_base()),
                 log_mu0=a(m64.log_mu_initial()), P0=a(m64.P0_diag),
             )
-        self._tw = {k: torch.from_numpy(self._c[k]) for k in ("w_base", "w2t", "wht")}
+        # oneDNN for all three products from ONEDNN_MIN_VEHICLES on (the first layer has a
+        # row per vehicle, the others one per vehicle and horizon): one library per step
+        rows = {"w_base": ONEDNN_MIN_VEHICLES, "w2t": ONEDNN_MIN_VEHICLES * self.H, "wht": ONEDNN_MIN_VEHICLES * self.H}
+        self._products = {k: LinearProduct(self._c[k], r) for k, r in rows.items()}
         self._obs_idx = np.asarray(self._obs, np.int64)
         c, m = self._c, model
         # the kernels' constant arguments, once (per step they are only passed on)
@@ -268,13 +273,14 @@ class IntentionBank:
                 src_v[cont] = order[pos[cont]]
             src = np.where(src_v[:, None] >= 0, src_v[:, None] * H + np.arange(H), -1).ravel()
         if self.model.neural:
-            # the products in torch: its threads are the ones the predictor sets (numpy's
-            # BLAS starts its own, which spin against other processes on a shared machine)
-            mm, t, tw = torch.mm, torch.from_numpy, self._tw
+            # the products in torch (mm or oneDNN, the same bits): its threads are the ones
+            # the predictor sets (numpy's BLAS starts its own, which spin against other
+            # processes on a shared machine)
+            p = self._products
             g = _kernels.normalise(np.ascontiguousarray(feats.base, self._np_dtype), *self._norm_args)
-            h1 = _kernels.expand_relu(mm(t(g), tw["w_base"]).numpy(), c["pre_h"])
-            h2 = _kernels.bias_relu(mm(t(h1), tw["w2t"]).numpy(), c["b2"])
-            heads = mm(t(h2), tw["wht"]).numpy()
+            h1 = _kernels.expand_relu(p["w_base"](g), c["pre_h"])
+            h2 = _kernels.bias_relu(p["w2t"](h1), c["b2"])
+            heads = p["wht"](h2)
         else:
             heads = np.zeros((N * H, 12), self._np_dtype)
         x, P, lm, delta, r_c, finite = _kernels.bank_step(

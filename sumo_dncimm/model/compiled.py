@@ -13,7 +13,8 @@ in torch, in seven calls (four numba kernels, three matrix products)::
                                                                            calibrate, the lateral
                                                                            kernel, its posterior)
 
-The three matrix products are torch's, in the bank's dtype (its threads are the ones
+The three matrix products are torch's (:class:`~sumo_dncimm.model.products.LinearProduct`:
+``torch.mm``, or oneDNN's linear for big ones where it gives the same bits), in the bank's dtype (its threads are the ones
 the predictor sets; numpy's BLAS starts threads of its own, which spin against other
 processes on a shared machine: 8 ms instead of 0.3 for one product here); everything
 element-wise is fused into numba kernels, so the per-step cost no longer grows with the
