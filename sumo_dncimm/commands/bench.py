@@ -13,7 +13,8 @@ What it measures (every ratio from timings taken in this same run):
   model, SUMO alone and with the hook: steps per second, real-time factor, peak memory;
 * the bank (three calibrated IMMs per vehicle, network included) per vehicle-step at
   100 and 1000 vehicles, and the whole per-step pipeline (features + bank);
-* the same IMM run as a per-vehicle loop of FilterPy's IMMEstimator (ratio);
+* the same IMM run as a per-vehicle loop of FilterPy's IMMEstimator, timed in blocks that
+  alternate with the bank's (ratio: the median of the blocks');
 * import, offline evaluation and replay with the hook of a highD-size recording:
   wall time, peak resident memory, replay speed as a multiple of real time;
 * training: seconds for the given epochs on 100k samples (windows of generated data,
@@ -409,25 +410,47 @@ def _time(fn, repeats: int) -> float:
     return (time.perf_counter() - t0) / repeats
 
 
-def bench_bank(counts=(100, 1000)) -> list[dict]:
+def bench_bank(counts=(100, 1000), filterpy: tuple[int, int] | None = None, blocks: int = 5) -> list[dict]:
+    """The bank per vehicle-step at each count (median of ``blocks`` blocks), the IMM alone
+    and the features. ``filterpy=(n, steps)``: the FilterPy loop of n vehicles too, timed in
+    blocks that alternate with the bank's, so that each ratio's two timings come from the
+    same minutes (a shared VM's speed drifts by more than x1.5 within minutes); the ratio is
+    the median of the blocks' ratios, their range beside it."""
     model, _ = load_model(pretrained_path())
-    rows = []
+    runs = []
     for n in counts:
         snap, hist, feats = _frame_features(n)
         bank = IntentionBank(model)
         keys = np.arange(n)
         bank.step(keys, feats)
-        reps = max(20, 20000 // n)
-        t_bank = _time(lambda: bank.step(keys, feats), reps)
+        runs.append((n, snap, hist, feats, bank, keys, max(20, 20000 // n)))
+    fp_step = _filterpy_step(filterpy[0]) if filterpy else None
+    t_bank = {n: [] for n in counts}
+    t_fp = []
+    for _ in range(blocks):
+        if fp_step is not None:
+            t_fp.append(_time(fp_step, filterpy[1]) / filterpy[0])
+        for n, _, _, feats, bank, keys, reps in runs:
+            t_bank[n].append(_time(lambda: bank.step(keys, feats), reps) / n)
+    rows = []
+    for n, snap, hist, feats, _, keys, reps in runs:
         base = IntentionBank(DNCIMM(variant="no-neural"))
         base.step(keys, feats)
         t_imm = _time(lambda: base.step(keys, feats), reps)
         slots = np.arange(n)
         t_feat = _time(lambda: hist.step(snap, slots), reps)
-        rows.append({"vehicles": n, "bank_us": t_bank / n * 1e6, "imm_only_us": t_imm / n * 1e6,
-                     "features_us": t_feat / n * 1e6, "pipeline_us": (t_bank + t_feat) / n * 1e6})
-        say(f"  bank at {n} vehicles: {rows[-1]['bank_us']:.2f} us per vehicle-step (3 horizons), "
-            f"features {rows[-1]['features_us']:.2f} us")
+        bank_s = float(np.median(t_bank[n]))
+        row = {"vehicles": n, "bank_us": bank_s * 1e6, "imm_only_us": t_imm / n * 1e6,
+               "features_us": t_feat / n * 1e6, "pipeline_us": bank_s * 1e6 + t_feat / n * 1e6, "blocks": blocks}
+        if t_fp:
+            each = [f / b for f, b in zip(t_fp, t_bank[n])]
+            row.update(filterpy_us=float(np.median(t_fp)) * 1e6, filterpy_ratio=float(np.median(each)),
+                       filterpy_ratio_min=min(each), filterpy_ratio_max=max(each))
+        rows.append(row)
+        say(f"  bank at {n} vehicles: {row['bank_us']:.2f} us per vehicle-step (3 horizons), "
+            f"features {row['features_us']:.2f} us" +
+            (f"; FilterPy's loop {row['filterpy_us']:.0f} us in the same blocks: {row['filterpy_ratio']:.0f}x "
+             f"(blocks {row['filterpy_ratio_min']:.0f}-{row['filterpy_ratio_max']:.0f}x)" if t_fp else ""))
     return rows
 
 
@@ -451,8 +474,9 @@ def bench_predictor(counts=(1, 26, 300), steps: int = 200) -> list[dict]:
     return rows
 
 
-def bench_filterpy(n: int = 50, steps: int = 20) -> dict:
-    """The same three IMMs per vehicle as a Python loop of FilterPy IMMEstimators."""
+def _filterpy_step(n: int):
+    """One step of the same three IMMs per vehicle as a Python loop of FilterPy
+    IMMEstimators, for n vehicles (a function to call once per step)."""
     from filterpy.kalman import IMMEstimator, KalmanFilter  # a test extra, not a dependency
 
     m = MotionModels.from_settings(dtype=torch.float64)
@@ -480,8 +504,7 @@ def bench_filterpy(n: int = 50, steps: int = 20) -> dict:
             imm.predict(u)
             imm.update(z)
 
-    t = _time(step, steps)
-    return {"vehicles": n, "filterpy_us": t / n * 1e6}
+    return step
 
 
 # --- a highD-size recording: import, evaluate, replay; memory -----------------------------
@@ -592,10 +615,9 @@ def run_bench(out: Path, cache: Path | None = None, quick: bool = False, skip: t
         result["scale"] = bench_scale(n, 10 if quick else 50)
     if "bank" not in skip:
         say("the bank:")
-        result["bank"] = bench_bank((50,) if quick else (100, 1000))
+        result["bank"] = bench_bank((50,) if quick else (100, 1000), filterpy=(5, 3) if quick else (50, 20),
+                                    blocks=2 if quick else 5)
         result["predictor"] = bench_predictor((1,) if quick else (1, 26, 300))
-        result["filterpy"] = bench_filterpy(5 if quick else 50, 3 if quick else 20)
-        say(f"  FilterPy IMMEstimator loop: {result['filterpy']['filterpy_us']:.0f} us per vehicle-step")
     if "highd" not in skip and not quick:
         say("a highD-size recording (17 min, ~1,800 tracks):")
         result["highd_size"] = bench_highd_size(cache)
@@ -642,13 +664,18 @@ def format_bench(r: dict) -> str:
         lines += ["`OnlinePredictor.step` (steady frame; everything of the hook's step but SUMO's reads and writes): " +
                   ", ".join(f"{row['step_us']:.0f} us at {row['vehicles']} vehicles" for row in r["predictor"]) + ".", ""]
     if "bank" in r:
-        fp = r["filterpy"]["filterpy_us"]
-        lines += ["| vehicles | bank, 3 horizons [us/vehicle-step] | IMM only (no network) | features | features + bank | FilterPy loop | FilterPy / bank |",
+        lines += ["The bank and FilterPy's loop timed in alternating blocks (medians; the range of the blocks' "
+                  "ratios in brackets).", "",
+                  "| vehicles | bank, 3 horizons [us/vehicle-step] | IMM only (no network) | features | features + bank | FilterPy loop | FilterPy / bank |",
                   "|---|---|---|---|---|---|---|"]
         for row in r["bank"]:
+            if "filterpy_ratio" in row:
+                fp, ratio = f"{row['filterpy_us']:.0f}", (f"**{row['filterpy_ratio']:.0f}x** "
+                                                          f"({row['filterpy_ratio_min']:.0f}-{row['filterpy_ratio_max']:.0f}x)")
+            else:
+                fp, ratio = "", ""
             lines.append(f"| {row['vehicles']} | {row['bank_us']:.2f} | {row['imm_only_us']:.2f} | "
-                         f"{row['features_us']:.2f} | {row['pipeline_us']:.2f} | {fp:.0f} | "
-                         f"{fp / row['bank_us']:.0f}x |")
+                         f"{row['features_us']:.2f} | {row['pipeline_us']:.2f} | {fp} | {ratio} |")
         lines.append("")
     if "io" in r:
         io = r["io"]

@@ -6,6 +6,8 @@ import os
 import time
 from pathlib import Path
 
+import pytest
+
 from sumo_dncimm.commands import bench
 
 
@@ -113,3 +115,31 @@ def test_the_contended_parts_thread_count_lifts_omp_num_threads_inside_the_block
     with bench._omp_threads(2):
         assert os.environ["OMP_NUM_THREADS"] == "2"
     assert "OMP_NUM_THREADS" not in os.environ
+
+
+def test_the_bank_and_filterpy_are_timed_in_alternating_blocks(monkeypatch):
+    """Each block times FilterPy's loop, then the bank, at the machine's speed of that
+    block: the ratio is the median of the blocks' ratios, which a machine slowing down
+    between blocks leaves alone."""
+    def fp_step():
+        pass
+
+    calls = []
+    slowness = [1.0, 3.0, 1.5]  # block by block
+
+    def fake_time(fn, repeats):
+        kind = "filterpy" if fn is fp_step else "bank"
+        calls.append(kind)
+        slow = slowness[min((len(calls) - 1) // 2, 2)]
+        return slow * (5e-3 if kind == "filterpy" else 2e-4)  # per step: 50 and 100 vehicles
+
+    monkeypatch.setattr(bench, "_filterpy_step", lambda n: fp_step)
+    monkeypatch.setattr(bench, "_time", fake_time)
+    row, = bench.bench_bank((100,), filterpy=(50, 20), blocks=3)
+    assert calls[:6] == ["filterpy", "bank"] * 3
+    # per vehicle-step 1e-4 * slow against 2e-6 * slow: 50x in every block
+    for k in ("filterpy_ratio", "filterpy_ratio_min", "filterpy_ratio_max"):
+        assert row[k] == pytest.approx(50.0), k
+    assert row["bank_us"] == pytest.approx(3.0)  # the median block's: 1.5 * 2 us
+    md = bench.format_bench({"machine": "m", "bank": [row]})
+    assert "| **50x** (50-50x) |" in md
