@@ -2,9 +2,9 @@
 same values bit for bit, whichever is faster for the size.
 
 torch's fp32 ``mm`` (MKL) and oneDNN's ``linear`` (``torch.ops.mkldnn._linear_pointwise``,
-what torch's own compiler emits for a linear layer on a CPU) give the same bits for every
-product of four rows or more on the CPUs measured here. On the project's AMD EPYC VM
-(AVX-512, one thread) oneDNN is about twice as fast for the bank's big products (174 -> 92
+what torch's own compiler emits for a linear layer on a CPU) give the same bits on the
+project's AMD EPYC VM for every product of four rows or more on one thread, twelve or more
+on two. There (AVX-512, one thread) oneDNN is about twice as fast for the bank's big products (174 -> 92
 us for ``[300,183] @ [183,128]``, 185 -> 94 us for ``[900,128] @ [128,64]``; MKL takes a
 slower path on AMD), and its fixed cost (~14 us a call) loses to ``mm`` for small ones: the
 whole bank step breaks even at about 100 vehicles. So the bank sends all three products
