@@ -13,6 +13,7 @@ from torch import Tensor, nn
 
 from .. import settings
 from ..features import N_FEATURES
+from .products import linear
 
 N_MODES = len(settings.MODES)
 HEAD_SCALE = 3.0  # [-] bound of Delta and r (the paper's 3 tanh)
@@ -29,12 +30,12 @@ class Encoder(nn.Module):
 
     def forward(self, g: Tensor) -> Tensor:
         """g [..., 186] (normalised) -> h [..., 64]."""
-        return self.second(self.fc1(g))
+        return self.second(linear(g, self.fc1))
 
     def second(self, pre1: Tensor) -> Tensor:
         """The rest of the encoder from the first layer's pre-activation (lets the bank
         compute the first layer once per vehicle for all horizons)."""
-        return torch.relu(self.fc2(torch.relu(pre1)))
+        return torch.relu(linear(torch.relu(pre1), self.fc2))
 
 
 class CalibrationNet(nn.Module):
@@ -56,7 +57,7 @@ class CalibrationNet(nn.Module):
 
     def forward(self, g: Tensor) -> tuple[Tensor, Tensor]:
         """g [..., 186] normalised -> (Delta [..., 3, 3], r [..., 3])."""
-        return self.from_first_layer(self.encoder.fc1(g))
+        return self.from_first_layer(linear(g, self.encoder.fc1))
 
     def from_first_layer(self, pre1: Tensor) -> tuple[Tensor, Tensor]:
         """The forward pass from the first layer's pre-activation on (the bank computes that

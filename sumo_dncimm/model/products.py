@@ -11,6 +11,10 @@ whole bank step breaks even at about 100 vehicles. So the bank sends all three p
 to oneDNN from ONEDNN_MIN_VEHICLES on (one library per step: the first product after
 another library's pays a second warm-up) and to ``mm`` below.
 
+Training's layers take the same path (:func:`linear`, the encoder's two layers): the forward
+product and the input's gradient by oneDNN, the rest as autograd computes it, so the weights
+after training are bit for bit those of plain ``nn.Linear`` (tested), 2x faster products.
+
 Where the two do not agree bit for bit (another CPU, another dtype, a torch without
 oneDNN) :class:`LinearProduct` does not use oneDNN at all: it checks at construction,
 so that a vehicle's posterior never depends on how many others share its step, and
@@ -83,3 +87,67 @@ class LinearProduct:
         if self._linear is not None and x.shape[0] >= self._min_rows:
             return self._onednn(t).numpy()
         return torch.mm(t, self.w).numpy()
+
+
+# --- the network's layers in training -------------------------------------------------
+LINEAR_MIN_ROWS = 128  # [rows] a layer's products go to oneDNN from here on
+
+
+class _OneDNNLinear(torch.autograd.Function):
+    """``x @ W^T + b`` and its gradients with the bits of ``F.linear``'s (``addmm``'s):
+    the forward product and the input's gradient ``grad @ W`` by oneDNN, the weight's
+    gradient ``grad^T @ x`` and the bias's ``sum(grad, 0)`` as autograd computes them."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias, linear):
+        ctx.save_for_backward(x, weight)
+        ctx.linear = linear
+        return linear(x, weight, bias, "none", [None], "")
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, weight = ctx.saved_tensors
+        grad = grad.contiguous()
+        grad_x = ctx.linear(grad, weight.t().contiguous(), None, "none", [None], "") \
+            if ctx.needs_input_grad[0] else None
+        grad_w = grad.t().mm(x) if ctx.needs_input_grad[1] else None
+        grad_b = grad.sum(0) if ctx.needs_input_grad[2] else None
+        return grad_x, grad_w, grad_b, None
+
+
+_LAYER_AGREES: dict[tuple, bool] = {}
+
+
+def _layer_agrees(layer: torch.nn.Linear, linear) -> bool:
+    """Whether oneDNN gives ``F.linear``'s bits for this layer's shape and dtype, forward
+    and backward (checked once per shape, dtype and torch's thread count)."""
+    key = (layer.in_features, layer.out_features, layer.weight.dtype, torch.get_num_threads())
+    if key not in _LAYER_AGREES:
+        g = torch.Generator().manual_seed(0)
+        ok = True
+        try:
+            for rows in (LINEAR_MIN_ROWS, 4 * LINEAR_MIN_ROWS + 3):
+                w = torch.randn(layer.out_features, layer.in_features, generator=g, dtype=layer.weight.dtype)
+                b = torch.randn(layer.out_features, generator=g, dtype=layer.weight.dtype)
+                x = torch.randn(rows, layer.in_features, generator=g, dtype=layer.weight.dtype)
+                up = torch.randn(rows, layer.out_features, generator=g, dtype=layer.weight.dtype)
+                ok &= torch.equal(torch.nn.functional.linear(x, w, b), linear(x, w, b, "none", [None], ""))
+                ok &= torch.equal(up.mm(w), linear(up, w.t().contiguous(), None, "none", [None], ""))
+        except RuntimeError:  # a dtype oneDNN does not take
+            ok = False
+        _LAYER_AGREES[key] = ok
+    return _LAYER_AGREES[key]
+
+
+def linear(x: torch.Tensor, layer: torch.nn.Linear) -> torch.Tensor:
+    """``layer(x)`` for ``x [..., in]``, the same bits and gradients, by oneDNN where it
+    gives them (float32, contiguous, at least LINEAR_MIN_ROWS rows): training's big
+    products, 2x faster on the AMD EPYC VM. Anything else is ``layer(x)`` itself."""
+    kernel = _onednn_linear()
+    rows = x.numel() // max(x.shape[-1], 1)
+    if (kernel is None or x.dtype != torch.float32 or not x.is_contiguous() or x.dim() < 2
+            or rows < LINEAR_MIN_ROWS or layer.bias is None or not _layer_agrees(layer, kernel)):
+        return layer(x)
+    flat = x.reshape(rows, x.shape[-1])
+    out = _OneDNNLinear.apply(flat, layer.weight, layer.bias, kernel)
+    return out.reshape(*x.shape[:-1], layer.out_features)

@@ -109,3 +109,89 @@ def test_the_bank_gives_the_same_bits_with_onednn_and_with_mm_alone():
     assert np.isfinite(a.log_mu).all()
     assert np.array_equal(a.log_mu, b.log_mu) and np.array_equal(a.delta, b.delta) \
         and np.array_equal(a.r_centred, b.r_centred)
+
+
+# --- the network's layers in training -------------------------------------------------
+def _layer(i=186, o=128, seed=0):
+    torch.manual_seed(seed)
+    layer = torch.nn.Linear(i, o)
+    torch.nn.init.normal_(layer.bias)  # a bias that matters
+    return layer
+
+
+def _forward_backward(fn, layer, x):
+    layer.zero_grad(set_to_none=True)
+    x = x.detach().clone().requires_grad_(True)
+    y = fn(x)
+    (y * torch.linspace(-1, 1, y.numel()).reshape(y.shape)).sum().backward()
+    return y.detach(), x.grad, layer.weight.grad.clone(), layer.bias.grad.clone()
+
+
+@pytest.mark.parametrize("shape", [(300, 186), (20, 25, 186)])
+def test_a_layer_by_onednn_gives_its_bits_and_gradients(monkeypatch, shape):
+    calls = _counting(monkeypatch)
+    layer = _layer()
+    x = torch.randn(*shape)
+    ours = _forward_backward(lambda t: products.linear(t, layer), layer, x)
+    theirs = _forward_backward(layer, layer, x)
+    assert calls, "oneDNN was not used"
+    for a, b in zip(ours, theirs):
+        assert a.shape == b.shape and torch.equal(a, b)
+
+
+def test_small_non_contiguous_or_float64_inputs_are_the_layer_itself(monkeypatch):
+    calls = _counting(monkeypatch)
+    layer = _layer(64, 32)
+    products.linear(torch.randn(products.LINEAR_MIN_ROWS, 64), layer)
+    n = len(calls)
+    assert n > 0
+    products.linear(torch.randn(products.LINEAR_MIN_ROWS - 1, 64), layer)
+    products.linear(torch.randn(64, 2 * products.LINEAR_MIN_ROWS).t(), layer)  # not contiguous
+    products.linear(torch.randn(500, 64, dtype=torch.float64), layer.double())
+    assert len(calls) == n
+
+
+def test_a_kernel_that_disagrees_is_not_used_for_layers(monkeypatch):
+    calls = _counting(monkeypatch, offset=1e-3)
+    products._LAYER_AGREES.clear()
+    layer = _layer(64, 32)
+    x = torch.randn(500, 64)
+    try:
+        y = products.linear(x, layer)
+        probes = len(calls)
+        assert torch.equal(y, layer(x))
+        products.linear(x, layer)
+        assert len(calls) == probes  # checked once, then left alone
+    finally:
+        products._LAYER_AGREES.clear()
+
+
+def test_training_steps_give_the_same_weights_with_onednn_and_without(monkeypatch):
+    """Ten AdamW steps of the calibration network on the same batches: bit for bit the
+    same weights whether its layers run by oneDNN or by torch alone."""
+    from sumo_dncimm.model.calibration import CalibrationNet
+
+    def train(use):
+        if not use:
+            monkeypatch.setattr(products, "_onednn_linear", lambda: None)
+        torch.manual_seed(0)
+        net = CalibrationNet()
+        for head in (net.fc_tr, net.fc_like):  # heads off zero, so every layer gets a gradient
+            torch.nn.init.normal_(head.weight, std=0.1)
+        opt = torch.optim.AdamW(net.parameters(), lr=1e-2)
+        g = torch.Generator().manual_seed(1)
+        for _ in range(10):
+            x = torch.randn(32, 25, 186, generator=g)
+            delta, r = net(x)
+            loss = (delta ** 2).mean() + (r * torch.randn(r.shape, generator=g)).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        monkeypatch.undo()
+        return net.state_dict()
+
+    calls = _counting(monkeypatch)
+    fast = train(True)
+    assert calls
+    plain = train(False)
+    assert all(torch.equal(fast[k], plain[k]) for k in fast)
