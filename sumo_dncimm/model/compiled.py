@@ -14,8 +14,8 @@ in torch, in seven calls (four numba kernels, three matrix products)::
                                                                            kernel, its posterior)
 
 The three matrix products are torch's (:class:`~sumo_dncimm.model.products.LinearProduct`:
-``torch.mm``, or oneDNN's linear for big ones where it gives the same bits), in the bank's dtype (its threads are the ones
-the predictor sets; numpy's BLAS starts threads of its own, which spin against other
+``torch.mm``, or oneDNN's linear for big ones where it gives the same bits), in the bank's
+dtype (its threads are the ones the predictor sets; numpy's BLAS starts threads of its own, which spin against other
 processes on a shared machine: 8 ms instead of 0.3 for one product here); everything
 element-wise is fused into numba kernels, so the per-step cost no longer grows with the
 ~300 small torch operations of the torch path. The IMM state is float64 (see

@@ -1,11 +1,11 @@
-"""The bank's matrix products: ``x @ W`` by torch.mm or by oneDNN's linear kernel, the
-same values bit for bit, whichever is faster for the size.
+"""The network's matrix products, in the bank and in training: ``x @ W`` by torch.mm or by
+oneDNN's linear kernel, the same values bit for bit, whichever is faster for the size.
 
 torch's fp32 ``mm`` (MKL) and oneDNN's ``linear`` (``torch.ops.mkldnn._linear_pointwise``,
 what torch's own compiler emits for a linear layer on a CPU) give the same bits on the
 project's AMD EPYC VM for every product of four rows or more on one thread, twelve or more
-on two. There (AVX-512, one thread) oneDNN is about twice as fast for the bank's big products (174 -> 92
-us for ``[300,183] @ [183,128]``, 185 -> 94 us for ``[900,128] @ [128,64]``; MKL takes a
+on two. There (AVX-512, one thread) oneDNN is about twice as fast for the bank's big
+products (174 -> 92 us for ``[300,183] @ [183,128]``, 185 -> 94 us for ``[900,128] @ [128,64]``; MKL takes a
 slower path on AMD), and its fixed cost (~14 us a call) loses to ``mm`` for small ones: the
 whole bank step breaks even at about 100 vehicles. So the bank sends all three products
 to oneDNN from ONEDNN_MIN_VEHICLES on (one library per step: the first product after
@@ -36,6 +36,23 @@ def _onednn_linear():
         return None
 
 
+def _same_bits(pairs) -> bool:
+    """Whether each ``(a, b)`` of ``pairs`` (two ways to compute one tensor) gives the same
+    bits, on one torch thread and on torch's current number (restored after). A
+    RuntimeError (a dtype or layout that oneDNN does not take) counts as no."""
+    threads = torch.get_num_threads()
+    try:
+        for n in sorted({1, threads}):
+            torch.set_num_threads(n)
+            if not all(torch.equal(a(), b()) for a, b in pairs):
+                return False
+    except RuntimeError:
+        return False
+    finally:
+        torch.set_num_threads(threads)
+    return True
+
+
 class LinearProduct:
     """``x [m, k] @ w [k, n]`` as a numpy array, for a fixed weight ``w`` (numpy, C order).
 
@@ -61,22 +78,12 @@ class LinearProduct:
 
     def _agrees(self) -> bool:
         """Both kernels give the same bits for products oneDNN would take (the fewest rows,
-        a few more, many with a remainder), on one thread and on torch's current number."""
+        a few more, many with a remainder)."""
         rng = np.random.default_rng(0)
         k, r = self.w.shape[0], self._min_rows
         xs = [torch.from_numpy(rng.standard_normal((m, k)).astype(self.w.numpy().dtype))
               for m in (r, r + 61, 4 * r + 3)]
-        threads = torch.get_num_threads()
-        try:
-            for n in sorted({1, threads}):
-                torch.set_num_threads(n)
-                if not all(torch.equal(torch.mm(x, self.w), self._onednn(x)) for x in xs):
-                    return False
-        except RuntimeError:  # a dtype or layout that oneDNN does not take
-            return False
-        finally:
-            torch.set_num_threads(threads)
-        return True
+        return _same_bits([(lambda x=x: torch.mm(x, self.w), lambda x=x: self._onednn(x)) for x in xs])
 
     def _onednn(self, x: torch.Tensor) -> torch.Tensor:
         return self._linear(x, self._w_out_in, None, "none", [None], "")
@@ -119,23 +126,21 @@ _LAYER_AGREES: dict[tuple, bool] = {}
 
 
 def _layer_agrees(layer: torch.nn.Linear, linear) -> bool:
-    """Whether oneDNN gives ``F.linear``'s bits for this layer's shape and dtype, forward
-    and backward (checked once per shape, dtype and torch's thread count)."""
-    key = (layer.in_features, layer.out_features, layer.weight.dtype, torch.get_num_threads())
+    """Whether oneDNN gives ``F.linear``'s bits (float32) for this layer's shape, forward
+    and the input's gradient (checked once per shape and torch's thread count)."""
+    key = (layer.in_features, layer.out_features, torch.get_num_threads())
     if key not in _LAYER_AGREES:
         g = torch.Generator().manual_seed(0)
-        ok = True
-        try:
-            for rows in (LINEAR_MIN_ROWS, 4 * LINEAR_MIN_ROWS + 3):
-                w = torch.randn(layer.out_features, layer.in_features, generator=g, dtype=layer.weight.dtype)
-                b = torch.randn(layer.out_features, generator=g, dtype=layer.weight.dtype)
-                x = torch.randn(rows, layer.in_features, generator=g, dtype=layer.weight.dtype)
-                up = torch.randn(rows, layer.out_features, generator=g, dtype=layer.weight.dtype)
-                ok &= torch.equal(torch.nn.functional.linear(x, w, b), linear(x, w, b, "none", [None], ""))
-                ok &= torch.equal(up.mm(w), linear(up, w.t().contiguous(), None, "none", [None], ""))
-        except RuntimeError:  # a dtype oneDNN does not take
-            ok = False
-        _LAYER_AGREES[key] = ok
+        pairs = []
+        for rows in (LINEAR_MIN_ROWS, 4 * LINEAR_MIN_ROWS + 3):
+            w, b, x, up = (torch.randn(*shape, generator=g) for shape in (
+                (layer.out_features, layer.in_features), (layer.out_features,), (rows, layer.in_features),
+                (rows, layer.out_features)))
+            pairs += [(lambda x=x, w=w, b=b: torch.nn.functional.linear(x, w, b),
+                       lambda x=x, w=w, b=b: linear(x, w, b, "none", [None], "")),
+                      (lambda up=up, w=w: up.mm(w),
+                       lambda up=up, w=w: linear(up, w.t().contiguous(), None, "none", [None], ""))]
+        _LAYER_AGREES[key] = _same_bits(pairs)
     return _LAYER_AGREES[key]
 
 
@@ -145,8 +150,8 @@ def linear(x: torch.Tensor, layer: torch.nn.Linear) -> torch.Tensor:
     products, 2x faster on the AMD EPYC VM. Anything else is ``layer(x)`` itself."""
     kernel = _onednn_linear()
     rows = x.numel() // max(x.shape[-1], 1)
-    if (kernel is None or x.dtype != torch.float32 or not x.is_contiguous() or x.dim() < 2
-            or rows < LINEAR_MIN_ROWS or layer.bias is None or not _layer_agrees(layer, kernel)):
+    if (kernel is None or x.dtype != torch.float32 or not x.is_contiguous() or rows < LINEAR_MIN_ROWS
+            or layer.bias is None or not _layer_agrees(layer, kernel)):
         return layer(x)
     flat = x.reshape(rows, x.shape[-1])
     out = _OneDNNLinear.apply(flat, layer.weight, layer.bias, kernel)
